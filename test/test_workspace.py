@@ -77,6 +77,14 @@ def test_every_console_script_is_installed_where_ros2_run_looks(package):
         assert path.is_file() and os.access(path, os.X_OK), f'{exe} not installed at {path}'
 
 
+@pytest.mark.parametrize('package', PYTHON_PACKAGES)
+def test_config_and_launch_files_are_installed_under_share(package):
+    for folder, pattern in (('config', '*.yaml'), ('launch', '*.launch.py')):
+        for source in (REPO / package / folder).glob(pattern):
+            installed = INSTALL / package / 'share' / package / folder / source.name
+            assert installed.read_bytes() == source.read_bytes(), f'{source} not installed as {installed}'
+
+
 def interface_files():
     return sorted(p.relative_to(REPO / 'softfd_msgs').as_posix()
                   for p in (REPO / 'softfd_msgs').glob('*/*') if p.suffix in ('.msg', '.srv'))
