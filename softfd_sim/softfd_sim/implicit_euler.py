@@ -1,0 +1,178 @@
+"""Linearised backward Euler for M v' = f(q, v) (eq. 9), as SOFA's EulerImplicitSolver.
+
+One Newton iteration of backward Euler per step, with Rayleigh damping
+D = alpha M + beta K_R (restraints K_s are undamped springs):
+
+    (M + h D + h^2 (K_R + K_s)) dv = h (f(q_n) - D v_n - h (K_R + K_s) v_n),
+    v_{n+1} = v_n + dv,   q_{n+1} = q_n + h v_{n+1},
+
+where f is the total force at q_n (elastic, pressure, gravity, restraints),
+K_R the corotated elastic stiffness at q_n
+(`CorotationalElasticity.stiffness_product`) and K_s the diagonal stiffness
+of any restraint springs. Backward Euler is unconditionally stable for the linear
+part and dissipates energy in the high modes, which is what lets dt = 10 ms
+run meshes whose stiffest element modes are far above 1/dt.
+
+The linear system is solved by preconditioned conjugate gradients, the
+operator applied matrix-free. The preconditioner is a sparse LU factor of the
+same matrix at the rest rotations (R = I), warped by per-node rotations,
+P^-1 r = R_n A_0^-1 R_n^T r, so that it stays close to the corotated matrix
+when the trunk bends; it is refactored only when the restraint stiffness
+changes (a fault). Fixed DOFs (the clamped base) are removed from the system.
+
+Units: SI; vectors are flattened (N, 3) node arrays, DOF order (node, axis).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+
+@dataclass
+class SolverStats:
+    """Counters of the last step and totals (for diagnostics and benchmarks)."""
+
+    iterations: int = 0
+    residual: float = 0.0
+    total_iterations: int = 0
+    steps: int = 0
+    factorizations: int = 0
+    not_converged: int = 0
+
+
+class ImplicitEuler:
+    """One linearised backward Euler step at a time.
+
+    Parameters
+    ----------
+    mass : (N,) lumped nodal masses, kg.
+    elasticity : object with ``forces(x)``, ``stiffness_product(dx)``,
+        ``stiffness_matrix()`` and ``node_rotations()`` (a `CorotationalElasticity`).
+    fixed : (N,) bool, nodes held in place.
+    dt : time step h, s.
+    rayleigh_mass, rayleigh_stiffness : alpha (1/s) and beta (s).
+    tol : relative residual at which CG stops; max_iter : iteration cap.
+    """
+
+    def __init__(self, mass, elasticity, fixed, dt: float, rayleigh_mass: float = 0.0,
+                 rayleigh_stiffness: float = 0.0, tol: float = 1e-6, max_iter: int = 100):
+        if not dt > 0:
+            raise ValueError(f'time step must be positive, got {dt}')
+        if rayleigh_mass < 0 or rayleigh_stiffness < 0:
+            raise ValueError('Rayleigh damping coefficients must be >= 0')
+        self.h, self.alpha, self.beta = float(dt), float(rayleigh_mass), float(rayleigh_stiffness)
+        self.elasticity = elasticity
+        self.tol, self.max_iter = tol, max_iter
+        self.n = len(mass)
+        self.free = np.repeat(~np.asarray(fixed, bool), 3)
+        self.m_dof = np.repeat(np.asarray(mass, float), 3)
+        self.k_restraint = np.zeros(3 * self.n)     # diagonal K_s, N/m per DOF
+        self.stats = SolverStats()
+        self._dv = np.zeros(3 * self.n)
+        self._K0 = elasticity.stiffness_matrix()
+        self._factorize()
+
+    # --- the operator A = (1 + h alpha) M + (h beta + h^2) K_R + h^2 K_s -----------------
+    @property
+    def _c_mass(self):
+        return 1.0 + self.h * self.alpha
+
+    @property
+    def _c_stiff(self):
+        return self.h * self.beta + self.h * self.h
+
+    def _apply(self, p_free: np.ndarray) -> np.ndarray:
+        p = np.zeros(3 * self.n)
+        p[self.free] = p_free
+        Kp = self.elasticity.stiffness_product(p.reshape(-1, 3)).ravel()
+        out = self._c_mass * self.m_dof * p + self._c_stiff * Kp + self.h * self.h * self.k_restraint * p
+        return out[self.free]
+
+    def _factorize(self):
+        diag = self._c_mass * self.m_dof + self.h * self.h * self.k_restraint
+        A0 = (self._c_stiff * self._K0 + sp.diags(diag)).tocsr()[self.free][:, self.free]
+        # single precision: a preconditioner needs no more, and its solves run 1.7x faster
+        self._lu = spla.splu(A0.tocsc().astype(np.float32), permc_spec='MMD_AT_PLUS_A',
+                             diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
+        self.stats.factorizations += 1
+
+    def set_restraint(self, k_restraint: np.ndarray) -> None:
+        """Set the diagonal restraint stiffness K_s (3N,), N/m, and refactor the preconditioner."""
+        k_restraint = np.asarray(k_restraint, float)
+        if k_restraint.shape != (3 * self.n,) or np.any(k_restraint < 0):
+            raise ValueError('restraint stiffness must be a non-negative (3N,) array')
+        self.k_restraint = k_restraint.copy()
+        self._factorize()
+
+    def _precondition(self, r_free: np.ndarray, Rn: np.ndarray) -> np.ndarray:
+        r = np.zeros((self.n, 3))
+        r.reshape(-1)[self.free] = r_free
+        local = np.einsum('nji,nj->ni', Rn, r)                 # R_n^T r
+        z = np.zeros(3 * self.n)
+        z[self.free] = self._lu.solve(local.reshape(-1)[self.free].astype(np.float32))
+        return np.einsum('nij,nj->ni', Rn, z.reshape(-1, 3)).reshape(-1)[self.free]   # R_n z
+
+    # --- one step ----------------------------------------------------------------------------
+    def step(self, x: np.ndarray, v: np.ndarray, external) -> tuple[np.ndarray, np.ndarray]:
+        """Advance (x, v) by one step; ``external(x)`` returns the non-elastic forces (N, 3), N.
+
+        The restraint force -K_s (x - anchor) belongs in ``external``; its
+        stiffness K_s must have been given to `set_restraint`.
+        Returns the new positions and velocities (N, 3).
+        """
+        h = self.h
+        f_el = self.elasticity.forces(x)                       # also updates the rotations R_e
+        f_ext = external(x)
+        f = f_el + f_ext
+        vf = v.reshape(-1)
+        Kv = self.elasticity.stiffness_product(v).ravel()
+        rhs = h * (f.reshape(-1) - self.alpha * self.m_dof * vf - (self.beta + h) * Kv
+                   - h * self.k_restraint * vf)
+        b = rhs[self.free]
+        # CG stops at a residual small against the step's force impulses, not against b: near
+        # equilibrium b is a small difference of large forces and a relative test would chase noise.
+        scale = h * (np.linalg.norm(f_el.reshape(-1)[self.free]) + np.linalg.norm(f_ext.reshape(-1)[self.free]))
+        Rn = self.elasticity.node_rotations()
+        dv = self._pcg(b, self._dv[self.free], Rn, scale)
+        self._dv[:] = 0.0
+        self._dv[self.free] = dv
+        v_new = v + self._dv.reshape(-1, 3)
+        return x + h * v_new, v_new
+
+    def _pcg(self, b: np.ndarray, x0: np.ndarray, Rn: np.ndarray, scale: float) -> np.ndarray:
+        stats = self.stats
+        b_norm = max(scale, np.linalg.norm(b))
+        if b_norm == 0.0:
+            stats.iterations, stats.residual = 0, 0.0
+            stats.steps += 1
+            return np.zeros_like(b)
+        x = x0.copy()
+        r = b - self._apply(x)
+        z = self._precondition(r, Rn)
+        p = z.copy()
+        rz = r @ z
+        k = 0
+        res = np.linalg.norm(r) / b_norm
+        while res > self.tol and k < self.max_iter:
+            Ap = self._apply(p)
+            alpha = rz / (p @ Ap)
+            x += alpha * p
+            r -= alpha * Ap
+            res = np.linalg.norm(r) / b_norm
+            k += 1
+            if res <= self.tol:
+                break
+            z = self._precondition(r, Rn)
+            rz_new = r @ z
+            p = z + (rz_new / rz) * p
+            rz = rz_new
+        stats.iterations, stats.residual = k, res
+        stats.total_iterations += k
+        stats.steps += 1
+        if res > self.tol:
+            stats.not_converged += 1
+        return x

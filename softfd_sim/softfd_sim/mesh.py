@@ -1,0 +1,419 @@
+"""Tetrahedral mesh of the three-segment soft trunk, generated from its dimensions.
+
+The trunk (paper Section III-A; ../shared/ARCHITECTURE.md) is three identical
+silicone segments standing side by side around the trunk axis at 120 deg,
+each a tube of outer diameter ``segment_width`` and length
+``segment_length`` with a closed cylindrical air chamber inside, joined to
+their neighbours along their length, with a stiff cap on top. The base
+(z = 0) is fixed; z points up (REP 103).
+
+Construction: the cross-section (the union of the three segment disks) is
+triangulated once, with the chamber circles and the outer boundary resolved
+by nodes; the triangulation is extruded through z layers, and each prism is
+split into three tetrahedra with the diagonal rule "top copy of the lower
+vertex index to bottom copy of the higher" on every side face, which makes
+neighbouring prisms conforming. Triangles inside a chamber circle are left
+out of the chamber's layers: the voids are the chambers, and the faces that
+bound them are the pressure surfaces. Layers above ``segment_length`` are the
+cap.
+
+All lengths are in metres.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+from scipy.spatial import Delaunay
+
+MATERIAL_SILICONE = 0
+MATERIAL_CAP = 1
+
+
+@dataclass(frozen=True)
+class TrunkGeometry:
+    """Dimensions of the trunk, m (defaults: the paper's prototype, Section III-A)."""
+
+    segment_length: float = 0.108   # base to cap, each segment
+    segment_width: float = 0.032    # outer diameter of a segment
+    segment_offset: float = 0.016   # distance of each segment's axis from the trunk axis
+    chamber_radius: float = 0.010   # air chamber radius (wall: width/2 - chamber_radius)
+    end_wall: float = 0.006         # solid silicone below and above each chamber
+    cap_thickness: float = 0.006    # stiff cap on top of the segments
+    # segment i's axis is at azimuth 120 i deg about z: segment 0 on +x (REP 103)
+
+    def __post_init__(self):
+        radius = self.segment_width / 2
+        checks = {
+            'segment_length > 2 * end_wall': self.segment_length > 2 * self.end_wall > 0,
+            '0 < chamber_radius < segment_width / 2': 0 < self.chamber_radius < radius,
+            'segment_offset > 0': self.segment_offset > 0,
+            'cap_thickness > 0': self.cap_thickness > 0,
+            # chambers of neighbouring segments must not touch
+            'chambers apart': (np.sqrt(3) * self.segment_offset > 2 * self.chamber_radius),
+            # the segments must overlap to form one body
+            'segments joined': np.sqrt(3) * self.segment_offset < self.segment_width,
+        }
+        failed = [name for name, ok in checks.items() if not ok]
+        if failed:
+            raise ValueError(f'invalid trunk geometry: {", ".join(failed)} violated ({self})')
+
+    @property
+    def height(self) -> float:
+        """Base to top of the cap, m."""
+        return self.segment_length + self.cap_thickness
+
+    def segment_centers(self) -> np.ndarray:
+        """(3, 2) x, y of each segment's axis, m."""
+        angles = np.radians([0.0, 120.0, 240.0])
+        return self.segment_offset * np.column_stack([np.cos(angles), np.sin(angles)])
+
+
+@dataclass(frozen=True)
+class MeshResolution:
+    """Target element sizes, m: ``h`` in the cross-section, ``h_z`` along the axis."""
+
+    h: float
+    h_z: float
+
+    def __post_init__(self):
+        if not (self.h > 0 and self.h_z > 0):
+            raise ValueError(f'mesh sizes must be positive, got {self}')
+
+
+# Named resolutions. 'default' is the real-time mesh (>= 1000 nodes); 'paper'
+# has about the node count of the paper's SOFA model (9376 nodes, Section III-B).
+RESOLUTIONS = {
+    'coarse': MeshResolution(h=0.0060, h_z=0.0120),
+    'default': MeshResolution(h=0.0045, h_z=0.0090),
+    'fine': MeshResolution(h=0.0030, h_z=0.0060),
+    'paper': MeshResolution(h=0.0021, h_z=0.0048),
+}
+
+
+@dataclass
+class TetMesh:
+    """A linear tetrahedral mesh.
+
+    Attributes
+    ----------
+    nodes : (N, 3) float array, rest positions, m.
+    tets : (E, 4) int array, node indices, positively oriented.
+    material : (E,) int array, MATERIAL_SILICONE or MATERIAL_CAP.
+    chamber_faces : list of three (F_i, 3) int arrays: the triangles bounding
+        chamber i, oriented with their normal pointing into the chamber
+        (out of the solid), so pressure pushes the solid along -normal.
+    fixed : (N,) bool array, nodes held at the base (z = 0).
+    cap_top : (K,) int array, nodes on the top surface of the cap.
+    geometry : the `TrunkGeometry` meshed.
+    info : dict, generation parameters and quality figures.
+    """
+
+    nodes: np.ndarray
+    tets: np.ndarray
+    material: np.ndarray
+    chamber_faces: list
+    fixed: np.ndarray
+    cap_top: np.ndarray
+    geometry: TrunkGeometry
+    info: dict = field(default_factory=dict)
+
+    @property
+    def n_nodes(self) -> int:
+        return len(self.nodes)
+
+    @property
+    def n_tets(self) -> int:
+        return len(self.tets)
+
+
+def tet_volumes(nodes: np.ndarray, tets: np.ndarray) -> np.ndarray:
+    """Signed volumes (E,) of tetrahedra, m^3 (positive: right-handed orientation)."""
+    p = nodes[tets]
+    return np.einsum('ij,ij->i', np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), p[:, 3] - p[:, 0]) / 6.0
+
+
+def tet_quality(nodes: np.ndarray, tets: np.ndarray) -> np.ndarray:
+    """Normalised volume-to-edge quality (E,): 6*sqrt(2)*V / l_rms^3, 1 for a regular tetrahedron.
+
+    Zero for a degenerate element, negative for an inverted one.
+    """
+    p = nodes[tets]
+    edges = [p[:, j] - p[:, i] for i, j in ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3))]
+    l_rms = np.sqrt(sum(np.einsum('ij,ij->i', e, e) for e in edges) / 6.0)
+    return 6.0 * np.sqrt(2.0) * tet_volumes(nodes, tets) / l_rms**3
+
+
+def _signed_area(points, triangles):
+    p = points[triangles]
+    a, b = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
+    return 0.5 * (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
+
+
+def _rotate(points, angle):
+    c, s = np.cos(angle), np.sin(angle)
+    return points @ np.array([[c, s], [-s, c]])
+
+
+def _sector(geometry: TrunkGeometry, h: float):
+    """Triangulate the sector |azimuth| <= 60 deg of the cross-section (segment 0's share).
+
+    By symmetry this sector is exactly the wedge intersected with segment 0's
+    disk (a point of the wedge is nearer segment 0's axis than the others'),
+    a convex region, so a Delaunay triangulation of points placed in it
+    covers it. Points on its two straight edges (the rays at -60 and +60 deg)
+    sit at the same radii, so rotated copies of the sector join conformingly.
+
+    Returns points (P, 2), triangles (T, 3), and the ray index of each point:
+    -1 interior or arc, j >= 0 for the j-th point from the centre on either ray
+    (the centre itself is j = 0, on both rays), and which ray (0: -60 deg, 1: +60 deg).
+    """
+    c0 = geometry.segment_centers()[0]
+    radius, rc = geometry.segment_width / 2, geometry.chamber_radius
+    # the rays run from the trunk axis to the cusps where segment circles meet, at
+    # distance s from the axis with |s e - c0| = radius, e the ray's direction
+    e = np.array([np.cos(np.pi / 3), np.sin(np.pi / 3)])
+    b_coef = -2 * e @ c0
+    s_cusp = (-b_coef + np.sqrt(b_coef**2 - 4 * (c0 @ c0 - radius**2))) / 2
+    s_start = max(0.0, (-b_coef - np.sqrt(b_coef**2 - 4 * (c0 @ c0 - radius**2))) / 2)
+    n_ray = max(1, int(np.ceil((s_cusp - s_start) / h)))
+    radii = np.linspace(s_start, s_cusp, n_ray + 1)
+    e_minus = e * np.array([1, -1])
+    ray_pts = [radii[:, None] * e_minus, radii[1:, None] * e]      # the centre point only once
+    ray_index = np.concatenate([np.arange(n_ray + 1), np.arange(1, n_ray + 1)])
+    ray_side = np.concatenate([np.zeros(n_ray + 1, int), np.ones(n_ray, int)])
+    # the outer arc of segment 0 between the two cusps, cusps excluded (they are ray points)
+    cusp_angle = np.arctan2(*(s_cusp * e - c0)[::-1])
+    n_arc = max(3, int(np.ceil(2 * cusp_angle * radius / h)))
+    arc_angle = np.linspace(-cusp_angle, cusp_angle, n_arc + 1)[1:-1]
+    arc = c0 + radius * np.column_stack([np.cos(arc_angle), np.sin(arc_angle)])
+    n_ch = max(12, int(np.ceil(2 * np.pi * rc / h)))
+    ch_angle = np.linspace(0, 2 * np.pi, n_ch, endpoint=False)
+    chamber = c0 + rc * np.column_stack([np.cos(ch_angle), np.sin(ch_angle)])
+    fixed = np.vstack(ray_pts + [arc, chamber])
+
+    def inside(pts, margin):
+        azimuth = np.abs(np.arctan2(pts[:, 1], pts[:, 0]))
+        to_ray = np.linalg.norm(pts, axis=1) * np.sin(np.pi / 3 - np.minimum(azimuth, np.pi / 3))
+        return ((np.linalg.norm(pts - c0, axis=1) < radius - margin) & (azimuth < np.pi / 3)
+                & (to_ray > margin))
+
+    span = c0[0] + radius
+    rows = np.arange(-span, span + h, h * np.sqrt(3) / 2)
+    lattice = np.array([(x + (k % 2) * h / 2, y) for k, y in enumerate(rows)
+                        for x in np.arange(-h, span + h, h)])
+    keep = inside(lattice, 0.45 * h) & (np.abs(np.linalg.norm(lattice - c0, axis=1) - rc) > 0.45 * h)
+    points = np.vstack([fixed, lattice[keep]])
+    n_fixed, n_rays = len(fixed), len(ray_index)
+    # ray points bulge out by a hair while triangulating, so that Qhull keeps every one of
+    # them as a hull vertex (collinear hull points can be dropped), then snap back
+    bulge = np.zeros_like(points)
+    normal_minus, normal_plus = np.array([e_minus[1], -e_minus[0]]), np.array([-e[1], e[0]])
+    bulge[:n_rays][ray_side == 0] = 1e-7 * h * normal_minus
+    bulge[:n_rays][ray_side == 1] = 1e-7 * h * normal_plus
+    bulge[0] = -1e-7 * h * np.array([1.0, 0.0])
+    for _ in range(5):      # Delaunay, then Laplacian smoothing of the free points
+        triangles = Delaunay(points + bulge).simplices
+        neighbours = [[] for _ in range(len(points))]
+        for a, b, c in triangles:
+            neighbours[a] += [b, c]
+            neighbours[b] += [a, c]
+            neighbours[c] += [a, b]
+        for k in range(n_fixed, len(points)):
+            points[k] = points[neighbours[k]].mean(axis=0)
+    triangles = Delaunay(points + bulge).simplices
+    area = _signed_area(points, triangles)
+    triangles[area < 0] = triangles[area < 0][:, [0, 2, 1]]
+    if np.abs(area).min() < 1e-4 * h * h:
+        raise ValueError(f'degenerate triangle in the cross-section at h = {h}')
+    ray_j = -np.ones(len(points), int)
+    ray_j[:n_rays] = ray_index
+    side = -np.ones(len(points), int)
+    side[:n_rays] = ray_side
+    return points, triangles, ray_j, side
+
+
+def cross_section(geometry: TrunkGeometry, h: float):
+    """Triangulate the trunk's cross-section, exactly symmetric under rotations of 120 deg.
+
+    The sector of segment 0 (`_sector`) is copied rotated by 120 and 240 deg;
+    nodes on the rays between sectors are shared.
+
+    Returns
+    -------
+    points : (P, 2) float array, m.
+    triangles : (T, 3) int array, counter-clockwise.
+    chamber : (T,) int array, the segment whose chamber holds the triangle, or -1.
+    tri_key : (T, 3) int array, an order of each triangle's vertices that the
+        120 deg rotation preserves and that two triangles sharing an edge agree
+        on; the prism split's diagonal rule uses it, so the 3D mesh is
+        symmetric too.
+    """
+    pts, tri, ray_j, side = _sector(geometry, h)
+    interior = np.flatnonzero(ray_j < 0)
+    n_ray = ray_j.max()
+    # global nodes: the centre, then for each ray k (at 60 + 120 k deg) its points j = 1..n_ray,
+    # then each sector's interior points
+    points = [np.zeros((1, 2))]
+    ray_pts = pts[(side == 1) & (ray_j > 0)][np.argsort(ray_j[(side == 1) & (ray_j > 0)])]
+    for k in range(3):
+        points.append(_rotate(ray_pts, 2 * np.pi / 3 * k))
+    for k in range(3):
+        points.append(_rotate(pts[interior], 2 * np.pi / 3 * k))
+    points = np.vstack(points)
+    triangles = []
+    for k in range(3):
+        local = np.empty(len(pts), int)
+        local[interior] = 1 + 3 * n_ray + k * len(interior) + np.arange(len(interior))
+        plus_ray, minus_ray = k, (k - 1) % 3           # rays at azimuth 120k + 60 and 120k - 60
+        for j_side, ray in ((1, plus_ray), (0, minus_ray)):
+            on = (side == j_side) & (ray_j > 0)
+            local[on] = 1 + ray * n_ray + (ray_j[on] - 1)
+        local[(ray_j == 0)] = 0
+        triangles.append(local[tri])
+    triangles = np.vstack(triangles)
+    # a rotation-invariant order of each triangle's vertices for the prism split: the centre,
+    # then ray points by distance from it, then interior points in template order; the two
+    # rays' points at the same distance (which only meet inside one sector) are told apart
+    # by that sector's side, minus before plus
+    key = np.empty(len(points), int)
+    key[0] = 0
+    for ray in range(3):
+        key[1 + ray * n_ray: 1 + (ray + 1) * n_ray] = 1 + np.arange(n_ray)
+    for k in range(3):
+        start = 1 + 3 * n_ray + k * len(interior)
+        key[start:start + len(interior)] = 1 + n_ray + np.arange(len(interior))
+    sector = np.repeat(np.arange(3), len(tri))
+    plus_start = 1 + sector * n_ray
+    on_plus_ray = (triangles >= plus_start[:, None]) & (triangles < (plus_start + n_ray)[:, None])
+    tri_key = 2 * key[triangles] + on_plus_ray
+    centroid = points[triangles].mean(axis=1)
+    dc = np.linalg.norm(centroid[:, None, :] - geometry.segment_centers()[None], axis=2)
+    chamber = np.where((dc < geometry.chamber_radius).any(axis=1), dc.argmin(axis=1), -1)
+    return points, triangles, chamber, tri_key
+
+
+def _z_levels(geometry: TrunkGeometry, h_z: float) -> tuple[np.ndarray, int, int, int]:
+    """Layer boundaries (z levels) and the indices of the chamber's bottom, top and the cap's base."""
+    def divide(a, b, target):
+        count = max(1, int(np.ceil((b - a) / target - 1e-9)))
+        return np.linspace(a, b, count + 1)[1:]
+
+    w, L = geometry.end_wall, geometry.segment_length
+    wall_h = min(h_z, w)    # resolve the end walls by at least one layer
+    z = np.concatenate([[0.0], divide(0.0, w, wall_h), divide(w, L - w, h_z), divide(L - w, L, wall_h),
+                        divide(L, geometry.height, min(h_z, geometry.cap_thickness))])
+    k_bottom = int(np.argmin(np.abs(z - w)))
+    k_top = int(np.argmin(np.abs(z - (L - w))))
+    k_cap = int(np.argmin(np.abs(z - L)))
+    return z, k_bottom, k_top, k_cap
+
+
+def build_trunk_mesh(geometry: TrunkGeometry | None = None,
+                     resolution: str | MeshResolution = 'default') -> TetMesh:
+    """Mesh the trunk at a named resolution (see RESOLUTIONS) or explicit sizes.
+
+    Raises
+    ------
+    ValueError
+        On an unknown resolution name, or if the generated mesh has an inverted
+        or degenerate element (which would be a bug, reported with its quality).
+    """
+    geometry = geometry or TrunkGeometry()
+    if isinstance(resolution, str):
+        if resolution not in RESOLUTIONS:
+            raise ValueError(f'unknown mesh resolution {resolution!r}; choose one of {sorted(RESOLUTIONS)}')
+        name, resolution = resolution, RESOLUTIONS[resolution]
+    else:
+        name = 'custom'
+    points, triangles, chamber, tri_key = cross_section(geometry, resolution.h)
+    z, k_bottom, k_top, k_cap = _z_levels(geometry, resolution.h_z)
+    P, n_layers = len(points), len(z) - 1
+    nodes = np.column_stack([np.tile(points, (len(z), 1)), np.repeat(z, P)])
+
+    # prism -> 3 tets with the conforming diagonal rule (vertices in tri_key order)
+    tri = np.take_along_axis(triangles, np.argsort(tri_key, axis=1), axis=1)
+    v0, v1, v2 = tri[:, 0], tri[:, 1], tri[:, 2]
+    tets, material = [], []
+    for k in range(n_layers):
+        in_chamber_layer = k_bottom <= k < k_top
+        solid = np.ones(len(tri), bool) if not in_chamber_layer else chamber < 0
+        b, t = k * P, (k + 1) * P
+        a0, a1, a2 = v0[solid], v1[solid], v2[solid]
+        layer_tets = np.concatenate([
+            np.column_stack([a0 + b, a1 + b, a2 + b, a0 + t]),
+            np.column_stack([a1 + b, a2 + b, a0 + t, a1 + t]),
+            np.column_stack([a2 + b, a0 + t, a1 + t, a2 + t]),
+        ])
+        tets.append(layer_tets)
+        material.append(np.full(len(layer_tets), MATERIAL_CAP if k >= k_cap else MATERIAL_SILICONE))
+    tets = np.concatenate(tets)
+    material = np.concatenate(material)
+    volume = tet_volumes(nodes, tets)
+    flip = volume < 0
+    tets[flip] = tets[flip][:, [0, 2, 1, 3]]
+
+    # drop nodes no element uses (inside the chambers' layers)
+    used = np.unique(tets)
+    remap = -np.ones(len(nodes), int)
+    remap[used] = np.arange(len(used))
+    chamber_faces = _chamber_faces(tri, chamber, P, k_bottom, k_top, remap, nodes, geometry)
+    nodes, tets = nodes[used], remap[tets]
+
+    quality = tet_quality(nodes, tets)
+    if quality.min() <= 1e-3:
+        raise ValueError(f'mesh generation produced a degenerate or inverted element '
+                         f'(worst quality {quality.min():.3g}); try another resolution')
+    top = np.flatnonzero(np.isclose(nodes[:, 2], geometry.height))
+    info = {
+        'resolution': name, 'h': resolution.h, 'h_z': resolution.h_z,
+        'geometry': asdict(geometry),
+        'n_nodes': len(nodes), 'n_tets': len(tets), 'n_layers': n_layers,
+        'cross_section_points': P,
+        'quality_min': float(quality.min()), 'quality_mean': float(quality.mean()),
+    }
+    return TetMesh(nodes=nodes, tets=tets, material=material, chamber_faces=chamber_faces,
+                   fixed=np.isclose(nodes[:, 2], 0.0), cap_top=top, geometry=geometry, info=info)
+
+
+def _chamber_faces(tri, chamber, P, k_bottom, k_top, remap, nodes, geometry):
+    """Triangles bounding each chamber, oriented with their normal into the chamber.
+
+    ``tri``: the cross-section triangles with vertices in the prism split's order.
+    """
+    centers = geometry.segment_centers()
+    faces = []
+    # side edges of the chamber region in the cross-section: edges with exactly one chamber
+    # triangle, as (earlier, later) in the split order
+    for i in range(3):
+        mine = tri[chamber == i]
+        edges = np.concatenate([mine[:, [0, 1]], mine[:, [1, 2]], mine[:, [0, 2]]])
+        _, first, counts = np.unique(np.sort(edges, axis=1), axis=0, return_index=True, return_counts=True)
+        rim = edges[first[counts == 1]]
+        quads = []
+        for k in range(k_bottom, k_top):
+            b, t = k * P, (k + 1) * P
+            lo, hi = rim[:, 0], rim[:, 1]    # diagonal from the top of the earlier to the bottom of the later
+            quads.append(np.column_stack([lo + b, hi + b, lo + t]))
+            quads.append(np.column_stack([hi + b, hi + t, lo + t]))
+        # bottom floor (z = end_wall) and ceiling (z = length - end_wall)
+        floor = mine + k_bottom * P
+        ceiling = mine + k_top * P
+        tris = remap[np.concatenate(quads + [floor, ceiling])]
+        if (tris < 0).any():
+            raise AssertionError('chamber surface references a removed node')
+        # orient every triangle with its normal pointing into the chamber (towards its axis / mid-height)
+        p = nodes[np.concatenate(quads + [floor, ceiling])]
+        normal = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+        centroid = p.mean(axis=1)
+        axis_point = np.column_stack([np.broadcast_to(centers[i], (len(p), 2)),
+                                      np.full(len(p), geometry.segment_length / 2)])
+        inward = axis_point - centroid
+        is_side = np.arange(len(p)) < sum(len(q) for q in quads)
+        inward[is_side, 2] = 0.0          # side walls: towards the axis
+        inward[~is_side, :2] = 0.0        # floor and ceiling: towards mid-height
+        flip = np.einsum('ij,ij->i', normal, inward) < 0
+        tris[flip] = tris[flip][:, [0, 2, 1]]
+        faces.append(tris)
+    return faces

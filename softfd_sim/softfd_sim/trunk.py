@@ -1,0 +1,240 @@
+"""The soft-trunk FEM model (paper eqs. 9-10) and its time stepping.
+
+M(q) v' = P(q) - F(q, v) + H(q)^T u, with
+- M: lumped mass matrix of the tetrahedral mesh (rho V_e / 4 per node);
+- F: corotational linear-elastic forces (`softfd_sim.elasticity`) and
+  Rayleigh damping (`softfd_sim.implicit_euler`);
+- P: gravity (-z, REP 103) and the restraint of a stuck segment
+  (`softfd_sim.faults`);
+- H(q)^T u: the chamber pressures on the deforming chamber walls, the
+  pressures following the air the pumps move (`softfd_sim.pneumatics`).
+
+The output y = C x (eq. 10) is the end-effector point, the centroid of the
+cap's top surface, with its velocity: a fixed linear selection of nodes, as
+in the paper. The five mocap markers sit on posts on the cap; their
+positions follow the cap's rigid pose (a least-squares fit of its top nodes).
+
+Defaults (documented in softfd_sim/README.md with their sources):
+silicone E = 500 kPa, nu = 0.45, rho = 1070 kg/m^3 (SOFA soft-robot scenes
+use E 450-600 kPa, nu 0.3-0.45); the cap a stiff plastic, E = 50 MPa (100x
+the silicone: rigid for this model while keeping the matrix well
+conditioned), rho = 1240 kg/m^3 (PLA); Rayleigh alpha = 0.1 1/s,
+beta = 0.01 s; g = 9.81 m/s^2; dt = 10 ms.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from softfd_sim.elasticity import CorotationalElasticity
+from softfd_sim.faults import STUCK_STIFFNESS, Fault, FaultSchedule, FaultType
+from softfd_sim.implicit_euler import ImplicitEuler
+from softfd_sim.mesh import MATERIAL_CAP, TetMesh, build_trunk_mesh, tet_volumes
+from softfd_sim.pneumatics import ChamberSurfaces, PneumaticParams, ambient_mass, gauge_pressure, mass_flow
+
+# Marker positions in the cap frame (origin: centre of the cap's top face, z up), m: five
+# reflective balls on 12 mm posts, placed asymmetrically so a mocap system can label them.
+DEFAULT_MARKERS = np.array([
+    [0.024, 0.000, 0.012],
+    [0.006, 0.023, 0.012],
+    [-0.019, 0.012, 0.012],
+    [-0.015, -0.019, 0.012],
+    [0.011, -0.024, 0.012],
+])
+
+
+@dataclass(frozen=True)
+class MaterialParams:
+    """Material and damping parameters (SI)."""
+
+    young: float = 5.0e5            # silicone Young's modulus, Pa
+    poisson: float = 0.45
+    density: float = 1070.0         # kg/m^3
+    cap_young: float = 5.0e7        # Pa
+    cap_poisson: float = 0.3
+    cap_density: float = 1240.0     # kg/m^3
+    rayleigh_mass: float = 0.1      # alpha, 1/s
+    rayleigh_stiffness: float = 0.01  # beta, s
+    gravity: float = 9.81           # m/s^2, along -z
+
+    def __post_init__(self):
+        if not (self.young > 0 and self.cap_young > 0 and self.density > 0 and self.cap_density > 0
+                and 0 <= self.poisson < 0.5 and 0 <= self.cap_poisson < 0.5
+                and self.rayleigh_mass >= 0 and self.rayleigh_stiffness >= 0 and self.gravity >= 0):
+            raise ValueError(f'invalid material parameters: {self}')
+
+
+class SimulationError(RuntimeError):
+    """The simulation left its valid range (non-finite state, inverted elements)."""
+
+
+def kabsch(reference: np.ndarray, current: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rigid transform (R, t) with current ~ R @ reference + t, least squares (Kabsch), for (K, 3) points."""
+    ref_c, cur_c = reference.mean(axis=0), current.mean(axis=0)
+    H = (reference - ref_c).T @ (current - cur_c)
+    U, _, Vt = np.linalg.svd(H)
+    d = np.sign(np.linalg.det(Vt.T @ U.T))
+    R = Vt.T @ np.diag([1.0, 1.0, d]) @ U.T
+    return R, cur_c - R @ ref_c
+
+
+class TrunkSimulator:
+    """The three-segment trunk: state, inputs, faults and outputs, advanced in steps of ``dt``.
+
+    Parameters
+    ----------
+    mesh : a `TetMesh`, or a resolution name for `build_trunk_mesh` (default 'default').
+    material, pneumatics : parameter sets.
+    dt : time step, s.
+    markers : (5, 3) marker positions in the cap frame, m.
+    """
+
+    def __init__(self, mesh: TetMesh | str = 'default', material: MaterialParams = MaterialParams(),
+                 pneumatics: PneumaticParams = PneumaticParams(), dt: float = 0.01,
+                 markers: np.ndarray = DEFAULT_MARKERS, solver_tol: float = 1e-6):
+        self.mesh = build_trunk_mesh(resolution=mesh) if isinstance(mesh, str) else mesh
+        self.material, self.pneumatics, self.dt = material, pneumatics, float(dt)
+        m = self.mesh
+        cap = m.material == MATERIAL_CAP
+        young = np.where(cap, material.cap_young, material.young)
+        poisson = np.where(cap, material.cap_poisson, material.poisson)
+        density = np.where(cap, material.cap_density, material.density)
+        self.elasticity = CorotationalElasticity(m.nodes, m.tets, young, poisson)
+        self.node_mass = np.bincount(m.tets.ravel(), np.repeat(density * tet_volumes(m.nodes, m.tets) / 4, 4),
+                                     minlength=m.n_nodes)
+        self.solver = ImplicitEuler(self.node_mass, self.elasticity, m.fixed, self.dt,
+                                    material.rayleigh_mass, material.rayleigh_stiffness, tol=solver_tol)
+        self.gravity_force = np.zeros((m.n_nodes, 3))
+        self.gravity_force[:, 2] = -material.gravity * self.node_mass
+        self.markers_local = np.asarray(markers, float)
+        if self.markers_local.ndim != 2 or self.markers_local.shape[1] != 3:
+            raise ValueError('markers must be a (K, 3) array of positions in the cap frame')
+        self.chambers = ChamberSurfaces(m.chamber_faces, m.n_nodes)
+        self._cap_ref = m.nodes[m.cap_top]
+        self._cap_origin = self._cap_ref.mean(axis=0)
+        self._segment_of_node = self._assign_segments()
+        self.faults = FaultSchedule()
+        self._anchor = None
+        self.reset()
+
+    # --- state -------------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Back to rest: undeformed, still, chambers at ambient pressure, no faults, t = 0."""
+        self.time = 0.0
+        self.steps = 0
+        self.x = self.mesh.nodes.copy()
+        self.v = np.zeros_like(self.x)
+        self.u = np.zeros(3)
+        self.air_mass = ambient_mass(self.chambers.volumes(self.x), self.pneumatics)
+        self.faults = FaultSchedule()
+        self._set_restraints()
+
+    @property
+    def q_rest(self) -> np.ndarray:
+        """Rest node positions, flattened (n = 3N,), m."""
+        return self.mesh.nodes.reshape(-1)
+
+    def chamber_volume(self) -> np.ndarray:
+        """(3,) current chamber volumes, m^3."""
+        return self.chambers.volumes(self.x)
+
+    def gauge_pressure(self) -> np.ndarray:
+        """(3,) chamber gauge pressures, Pa."""
+        return gauge_pressure(self.air_mass, self.chamber_volume(), self.pneumatics)
+
+    # --- outputs -------------------------------------------------------------------------------
+    def end_effector(self) -> np.ndarray:
+        """y (6,): end-effector position (m) and velocity (m/s) in softfd_base."""
+        top = self.mesh.cap_top
+        return np.concatenate([self.x[top].mean(axis=0), self.v[top].mean(axis=0)])
+
+    def cap_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """(R, t): the cap frame's orientation and origin (the end-effector point), m."""
+        R, t = kabsch(self._cap_ref, self.x[self.mesh.cap_top])
+        return R, R @ self._cap_origin + t
+
+    def markers(self) -> np.ndarray:
+        """(K, 3) marker positions in softfd_base, m."""
+        R, origin = self.cap_pose()
+        return origin + self.markers_local @ R.T
+
+    def energy(self) -> dict:
+        """Kinetic, elastic and gravitational potential energy, J (gravity datum z = 0)."""
+        kinetic = 0.5 * float(np.einsum('n,ni,ni->', self.node_mass, self.v, self.v))
+        return {'kinetic': kinetic, 'elastic': self.elasticity.energy(self.x),
+                'gravity': float(self.material.gravity * self.node_mass @ self.x[:, 2])}
+
+    # --- faults ------------------------------------------------------------------------------
+    def inject_fault(self, fault: Fault) -> Fault:
+        """Schedule a fault (see `softfd_sim.faults`); it starts at its onset (or now)."""
+        fault = self.faults.inject(fault, self.time)
+        self._activate_due()
+        return fault
+
+    def clear_faults(self, kind=FaultType.NONE, segment: int = 255) -> list[Fault]:
+        """Clear faults by type (NONE: every type) and segment (255: every segment)."""
+        removed = self.faults.clear(kind, segment)
+        if any(f.type == FaultType.SEGMENT_STUCK for f in removed):
+            self._set_restraints()
+        return removed
+
+    def _activate_due(self) -> list[Fault]:
+        started = self.faults.advance(self.time)
+        if any(f.type == FaultType.SEGMENT_STUCK for f in started):
+            self._set_restraints()
+        return started
+
+    def _assign_segments(self) -> np.ndarray:
+        """Segment index (0-2) of each node: the nearest segment axis; -1 for cap nodes."""
+        geometry = self.mesh.geometry
+        d = np.linalg.norm(self.mesh.nodes[:, None, :2] - geometry.segment_centers()[None], axis=2)
+        seg = d.argmin(axis=1)
+        seg[self.mesh.nodes[:, 2] > geometry.segment_length + 1e-9] = -1
+        return seg
+
+    def gripped_nodes(self, segment: int) -> np.ndarray:
+        """Nodes a SEGMENT_STUCK restraint holds: segment's nodes over its upper two thirds."""
+        length = self.mesh.geometry.segment_length
+        z = self.mesh.nodes[:, 2]
+        return np.flatnonzero((self._segment_of_node == segment) & (z >= length / 3) & (z <= length + 1e-9))
+
+    def _set_restraints(self) -> None:
+        k = np.zeros(3 * self.mesh.n_nodes)
+        anchor = np.full_like(self.x, np.nan)
+        for segment, fault in self.faults.stuck().items():
+            nodes = self.gripped_nodes(segment)
+            k.reshape(-1, 3)[nodes] = fault.magnitude * STUCK_STIFFNESS / len(nodes)
+            previous = self._anchor[nodes] if self._anchor is not None else np.full((len(nodes), 3), np.nan)
+            anchor[nodes] = np.where(np.isnan(previous), self.x[nodes], previous)
+        self._anchor = anchor
+        self._k_restraint = k.reshape(-1, 3)
+        self.solver.set_restraint(k)
+
+    # --- stepping ------------------------------------------------------------------------------
+    def _external(self, gauge: np.ndarray):
+        def forces(x):
+            f = self.gravity_force + self.chambers.forces(x, gauge)
+            held = ~np.isnan(self._anchor[:, 0])
+            if held.any():
+                f[held] -= self._k_restraint[held] * (x[held] - self._anchor[held])
+            return f
+        return forces
+
+    def step(self, u) -> None:
+        """Advance one step of dt with the command u (3,) in [-1, 1] (clipped; non-finite rejected)."""
+        u = np.asarray(u, float).reshape(-1)
+        if u.shape != (3,) or not np.all(np.isfinite(u)):
+            raise ValueError(f'command must be 3 finite numbers, got {u}')
+        self.u = np.clip(u, -1.0, 1.0)
+        self._activate_due()
+        gauge = self.gauge_pressure()
+        flow = mass_flow(self.u, gauge, self.pneumatics, self.faults.supply_factor(), self.faults.blocked())
+        x, v = self.solver.step(self.x, self.v, self._external(gauge))
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(v))):
+            raise SimulationError(f'non-finite state at t = {self.time:.3f} s')
+        self.x, self.v = x, v
+        self.air_mass = np.maximum(self.air_mass + self.dt * flow, 1e-9)
+        self.time = (self.steps + 1) * self.dt
+        self.steps += 1
