@@ -22,7 +22,7 @@ ALL_PACKAGES = ['softfd_msgs', *PYTHON_PACKAGES]
 # Python import name -> the rosdep key a package.xml must declare for it.
 ROSDEP_KEYS = {
     'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'yaml': 'python3-yaml',
-    'matplotlib': 'python3-matplotlib', 'serial': 'python3-serial',
+    'matplotlib': 'python3-matplotlib', 'serial': 'python3-serial', 'numba': 'python3-numba',
 }
 # Imports with no rosdep key: they must be pinned in requirements.in instead
 # (see docs/development.md, "Dependencies").

@@ -68,6 +68,7 @@ class ImplicitEuler:
         self.elasticity = elasticity
         self.tol, self.max_iter = tol, max_iter
         self.n = len(mass)
+        self.free_nodes = np.flatnonzero(~np.asarray(fixed, bool))
         self.free = np.repeat(~np.asarray(fixed, bool), 3)
         self.m_dof = np.repeat(np.asarray(mass, float), 3)
         self.k_restraint = np.zeros(3 * self.n)     # diagonal K_s, N/m per DOF
@@ -86,14 +87,14 @@ class ImplicitEuler:
         return self.h * self.beta + self.h * self.h
 
     def _apply(self, p_free: np.ndarray) -> np.ndarray:
-        p = np.zeros(3 * self.n)
-        p[self.free] = p_free
-        Kp = self.elasticity.stiffness_product(p.reshape(-1, 3)).ravel()
-        out = self._c_mass * self.m_dof * p + self._c_stiff * Kp + self.h * self.h * self.k_restraint * p
-        return out[self.free]
+        p = np.zeros((self.n, 3))
+        p[self.free_nodes] = p_free.reshape(-1, 3)
+        Kp = self.elasticity.stiffness_product(p)[self.free_nodes].reshape(-1)
+        return self._diag_free * p_free + self._c_stiff * Kp
 
     def _factorize(self):
         diag = self._c_mass * self.m_dof + self.h * self.h * self.k_restraint
+        self._diag_free = diag[self.free]
         A0 = (self._c_stiff * self._K0 + sp.diags(diag)).tocsr()[self.free][:, self.free]
         # single precision: a preconditioner needs no more, and its solves run 1.7x faster
         self._lu = spla.splu(A0.tocsc().astype(np.float32), permc_spec='MMD_AT_PLUS_A',
@@ -108,13 +109,10 @@ class ImplicitEuler:
         self.k_restraint = k_restraint.copy()
         self._factorize()
 
-    def _precondition(self, r_free: np.ndarray, Rn: np.ndarray) -> np.ndarray:
-        r = np.zeros((self.n, 3))
-        r.reshape(-1)[self.free] = r_free
-        local = np.einsum('nji,nj->ni', Rn, r)                 # R_n^T r
-        z = np.zeros(3 * self.n)
-        z[self.free] = self._lu.solve(local.reshape(-1)[self.free].astype(np.float32))
-        return np.einsum('nij,nj->ni', Rn, z.reshape(-1, 3)).reshape(-1)[self.free]   # R_n z
+    def _precondition(self, r_free: np.ndarray, Rn_free: np.ndarray) -> np.ndarray:
+        local = np.einsum('nji,nj->ni', Rn_free, r_free.reshape(-1, 3))       # R_n^T r
+        z = self._lu.solve(local.reshape(-1).astype(np.float32)).reshape(-1, 3)
+        return np.einsum('nij,nj->ni', Rn_free, z).reshape(-1)                 # R_n z
 
     # --- one step ----------------------------------------------------------------------------
     def step(self, x: np.ndarray, v: np.ndarray, external) -> tuple[np.ndarray, np.ndarray]:
@@ -127,31 +125,35 @@ class ImplicitEuler:
         h = self.h
         f_el = self.elasticity.forces(x)                       # also updates the rotations R_e
         f_ext = external(x)
-        f = f_el + f_ext
-        vf = v.reshape(-1)
-        Kv = self.elasticity.stiffness_product(v).ravel()
-        rhs = h * (f.reshape(-1) - self.alpha * self.m_dof * vf - (self.beta + h) * Kv
-                   - h * self.k_restraint * vf)
-        b = rhs[self.free]
-        # CG stops at a residual small against the step's force impulses, not against b: near
-        # equilibrium b is a small difference of large forces and a relative test would chase noise.
+        vf, x0 = v.reshape(-1), self._dv
+        # The initial CG residual r0 = rhs - A x0 needs K_R twice (rhs has -h (beta + h) K_R v,
+        # A x0 has (h beta + h^2) K_R x0); K_R is linear, so one product serves both:
+        # r0 = h f - h alpha M v - h^2 K_s (v + x0) - c_m M x0 - K_R (h (beta + h) v + c_s x0).
+        K_combo = self.elasticity.stiffness_product((h * (self.beta + h) * vf + self._c_stiff * x0)
+                                                     .reshape(-1, 3)).ravel()
+        r0 = (h * (f_el + f_ext).reshape(-1) - h * self.alpha * self.m_dof * vf
+              - h * h * self.k_restraint * (vf + x0) - self._c_mass * self.m_dof * x0 - K_combo)
+        # CG stops at a residual small against the step's force impulses, not against the
+        # right-hand side: near equilibrium that is a small difference of large forces, and a
+        # relative test would chase round-off.
         scale = h * (np.linalg.norm(f_el.reshape(-1)[self.free]) + np.linalg.norm(f_ext.reshape(-1)[self.free]))
-        Rn = self.elasticity.node_rotations()
-        dv = self._pcg(b, self._dv[self.free], Rn, scale)
+        Rn = self.elasticity.node_rotations()[self.free_nodes]
+        dv = self._pcg(r0[self.free], x0[self.free], Rn, scale)
         self._dv[:] = 0.0
         self._dv[self.free] = dv
         v_new = v + self._dv.reshape(-1, 3)
         return x + h * v_new, v_new
 
-    def _pcg(self, b: np.ndarray, x0: np.ndarray, Rn: np.ndarray, scale: float) -> np.ndarray:
+    def _pcg(self, r: np.ndarray, x0: np.ndarray, Rn: np.ndarray, scale: float) -> np.ndarray:
+        """Solve A x = b by preconditioned CG from x0, given the initial residual r = b - A x0."""
         stats = self.stats
-        b_norm = max(scale, np.linalg.norm(b))
+        b_norm = max(scale, np.linalg.norm(r))
         if b_norm == 0.0:
             stats.iterations, stats.residual = 0, 0.0
             stats.steps += 1
-            return np.zeros_like(b)
+            return x0.copy()
         x = x0.copy()
-        r = b - self._apply(x)
+        r = r.copy()
         z = self._precondition(r, Rn)
         p = z.copy()
         rz = r @ z
@@ -176,3 +178,27 @@ class ImplicitEuler:
         if res > self.tol:
             stats.not_converged += 1
         return x
+
+
+def static_equilibrium(mass, elasticity, fixed, external, x0: np.ndarray, tol: float = 1e-10,
+                       max_steps: int = 50) -> tuple[np.ndarray, int]:
+    """Positions x with elastic + external(x) forces in balance, from x0 (N, 3).
+
+    Each iteration is a step of `ImplicitEuler` from rest with a long time
+    step H = 100 s and no damping: x <- x + (M / H^2 + K_R)^-1 f(x), a Newton
+    step on f(x) = 0 with the corotated stiffness (the mass term only
+    regularises). Stops when the update is below ``tol`` times the largest
+    displacement from x0 (or below 1e-15 m).
+
+    Returns the positions and the number of iterations; RuntimeError if it
+    does not converge within ``max_steps``.
+    """
+    solver = ImplicitEuler(mass, elasticity, fixed, dt=100.0, tol=1e-12, max_iter=500)
+    x, rest = x0.copy(), np.zeros_like(x0)
+    for k in range(1, max_steps + 1):
+        x_new, _ = solver.step(x, rest, external)
+        update = np.abs(x_new - x).max()
+        x = x_new
+        if update <= max(tol * np.abs(x - x0).max(), 1e-15):
+            return x, k
+    raise RuntimeError(f'static equilibrium not reached in {max_steps} iterations (last update {update:.3g} m)')

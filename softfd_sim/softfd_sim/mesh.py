@@ -82,13 +82,15 @@ class MeshResolution:
             raise ValueError(f'mesh sizes must be positive, got {self}')
 
 
-# Named resolutions. 'default' is the real-time mesh (>= 1000 nodes); 'paper'
-# has about the node count of the paper's SOFA model (9376 nodes, Section III-B).
+# Named resolutions. 'default' is the real-time mesh: >= 1000 nodes, its tip response within
+# 10 % of the 'paper' mesh's (BENCHMARKS.md: the lateral response converges with the
+# cross-section size h, hardly with h_z). 'paper' has about the node count of the paper's
+# SOFA model (9376 nodes, Section III-B).
 RESOLUTIONS = {
-    'coarse': MeshResolution(h=0.0060, h_z=0.0120),
-    'default': MeshResolution(h=0.0045, h_z=0.0090),
-    'fine': MeshResolution(h=0.0030, h_z=0.0060),
-    'paper': MeshResolution(h=0.0021, h_z=0.0048),
+    'default': MeshResolution(h=0.0060, h_z=0.0130),
+    'medium': MeshResolution(h=0.0045, h_z=0.0160),
+    'fine': MeshResolution(h=0.0035, h_z=0.0080),
+    'paper': MeshResolution(h=0.0026, h_z=0.0048),
 }
 
 
@@ -106,7 +108,7 @@ class TetMesh:
         (out of the solid), so pressure pushes the solid along -normal.
     fixed : (N,) bool array, nodes held at the base (z = 0).
     cap_top : (K,) int array, nodes on the top surface of the cap.
-    geometry : the `TrunkGeometry` meshed.
+    geometry : the `TrunkGeometry` meshed (None for other shapes).
     info : dict, generation parameters and quality figures.
     """
 
@@ -116,7 +118,7 @@ class TetMesh:
     chamber_faces: list
     fixed: np.ndarray
     cap_top: np.ndarray
-    geometry: TrunkGeometry
+    geometry: TrunkGeometry | None
     info: dict = field(default_factory=dict)
 
     @property
@@ -310,6 +312,71 @@ def _z_levels(geometry: TrunkGeometry, h_z: float) -> tuple[np.ndarray, int, int
     return z, k_bottom, k_top, k_cap
 
 
+def extrude_prisms(points: np.ndarray, triangles: np.ndarray, tri_key: np.ndarray, z: np.ndarray,
+                   solid: np.ndarray):
+    """Extrude a triangulation through z levels and split each prism into three tetrahedra.
+
+    Parameters
+    ----------
+    points : (P, 2) cross-section points, m; triangles : (T, 3).
+    tri_key : (T, 3) the order of each triangle's vertices for the split (two
+        triangles sharing an edge must order its two vertices alike).
+    z : (L + 1,) increasing levels, m.
+    solid : (L, T) bool, which prisms exist.
+
+    Returns
+    -------
+    nodes : (P (L + 1), 3), level-major; tets : (E, 4), positively oriented;
+    layer : (E,) the layer of each tet; tri : (T, 3) triangles in tri_key order.
+
+    Each side face (v_i, v_j) of a prism, v_i before v_j, is cut along the
+    diagonal from the top copy of v_i to the bottom copy of v_j, so the split
+    depends only on the edge and neighbouring prisms conform.
+    """
+    P, n_layers = len(points), len(z) - 1
+    nodes = np.column_stack([np.tile(points, (len(z), 1)), np.repeat(z, P)])
+    tri = np.take_along_axis(triangles, np.argsort(tri_key, axis=1), axis=1)
+    tets, layer = [], []
+    for k in range(n_layers):
+        b, t = k * P, (k + 1) * P
+        v0, v1, v2 = tri[solid[k]].T
+        layer_tets = np.concatenate([
+            np.column_stack([v0 + b, v1 + b, v2 + b, v0 + t]),
+            np.column_stack([v1 + b, v2 + b, v0 + t, v1 + t]),
+            np.column_stack([v2 + b, v0 + t, v1 + t, v2 + t]),
+        ])
+        tets.append(layer_tets)
+        layer.append(np.full(len(layer_tets), k))
+    tets, layer = np.concatenate(tets), np.concatenate(layer)
+    flip = tet_volumes(nodes, tets) < 0
+    tets[flip] = tets[flip][:, [0, 2, 1, 3]]
+    return nodes, tets, layer, tri
+
+
+def bar_mesh(width: float, length: float, n_width: int, n_length: int) -> TetMesh:
+    """A square bar (width x width x length, m) along z, base fixed at z = 0, by the trunk's extrusion.
+
+    For validation against beam theory: the cross-section is an n_width x
+    n_width grid of squares, each cut into two triangles.
+    """
+    if width <= 0 or length <= 0 or n_width < 1 or n_length < 1:
+        raise ValueError('bar dimensions and divisions must be positive')
+    g = np.linspace(-width / 2, width / 2, n_width + 1)
+    X, Y = np.meshgrid(g, g, indexing='ij')
+    points = np.column_stack([X.ravel(), Y.ravel()])
+    idx = np.arange(len(points)).reshape(n_width + 1, n_width + 1)
+    a, b, c, d = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
+    triangles = np.concatenate([np.column_stack([a, b, c]), np.column_stack([a, c, d])])
+    z = np.linspace(0.0, length, n_length + 1)
+    nodes, tets, _, _ = extrude_prisms(points, triangles, triangles, z,
+                                       np.ones((n_length, len(triangles)), bool))
+    quality = tet_quality(nodes, tets)
+    return TetMesh(nodes=nodes, tets=tets, material=np.zeros(len(tets), int), chamber_faces=[],
+                   fixed=np.isclose(nodes[:, 2], 0.0), cap_top=np.flatnonzero(np.isclose(nodes[:, 2], length)),
+                   geometry=None, info={'n_nodes': len(nodes), 'n_tets': len(tets),
+                                        'quality_min': float(quality.min())})
+
+
 def build_trunk_mesh(geometry: TrunkGeometry | None = None,
                      resolution: str | MeshResolution = 'default') -> TetMesh:
     """Mesh the trunk at a named resolution (see RESOLUTIONS) or explicit sizes.
@@ -329,36 +396,16 @@ def build_trunk_mesh(geometry: TrunkGeometry | None = None,
         name = 'custom'
     points, triangles, chamber, tri_key = cross_section(geometry, resolution.h)
     z, k_bottom, k_top, k_cap = _z_levels(geometry, resolution.h_z)
-    P, n_layers = len(points), len(z) - 1
-    nodes = np.column_stack([np.tile(points, (len(z), 1)), np.repeat(z, P)])
-
-    # prism -> 3 tets with the conforming diagonal rule (vertices in tri_key order)
-    tri = np.take_along_axis(triangles, np.argsort(tri_key, axis=1), axis=1)
-    v0, v1, v2 = tri[:, 0], tri[:, 1], tri[:, 2]
-    tets, material = [], []
-    for k in range(n_layers):
-        in_chamber_layer = k_bottom <= k < k_top
-        solid = np.ones(len(tri), bool) if not in_chamber_layer else chamber < 0
-        b, t = k * P, (k + 1) * P
-        a0, a1, a2 = v0[solid], v1[solid], v2[solid]
-        layer_tets = np.concatenate([
-            np.column_stack([a0 + b, a1 + b, a2 + b, a0 + t]),
-            np.column_stack([a1 + b, a2 + b, a0 + t, a1 + t]),
-            np.column_stack([a2 + b, a0 + t, a1 + t, a2 + t]),
-        ])
-        tets.append(layer_tets)
-        material.append(np.full(len(layer_tets), MATERIAL_CAP if k >= k_cap else MATERIAL_SILICONE))
-    tets = np.concatenate(tets)
-    material = np.concatenate(material)
-    volume = tet_volumes(nodes, tets)
-    flip = volume < 0
-    tets[flip] = tets[flip][:, [0, 2, 1, 3]]
-
+    n_layers = len(z) - 1
+    solid = np.ones((n_layers, len(triangles)), bool)
+    solid[k_bottom:k_top, chamber >= 0] = False          # the chambers
+    nodes, tets, layer, tri = extrude_prisms(points, triangles, tri_key, z, solid)
+    material = np.where(layer >= k_cap, MATERIAL_CAP, MATERIAL_SILICONE)
     # drop nodes no element uses (inside the chambers' layers)
     used = np.unique(tets)
     remap = -np.ones(len(nodes), int)
     remap[used] = np.arange(len(used))
-    chamber_faces = _chamber_faces(tri, chamber, P, k_bottom, k_top, remap, nodes, geometry)
+    chamber_faces = _chamber_faces(tri, chamber, len(points), k_bottom, k_top, remap, nodes, geometry)
     nodes, tets = nodes[used], remap[tets]
 
     quality = tet_quality(nodes, tets)
@@ -370,7 +417,7 @@ def build_trunk_mesh(geometry: TrunkGeometry | None = None,
         'resolution': name, 'h': resolution.h, 'h_z': resolution.h_z,
         'geometry': asdict(geometry),
         'n_nodes': len(nodes), 'n_tets': len(tets), 'n_layers': n_layers,
-        'cross_section_points': P,
+        'cross_section_points': len(points),
         'quality_min': float(quality.min()), 'quality_mean': float(quality.mean()),
     }
     return TetMesh(nodes=nodes, tets=tets, material=material, chamber_faces=chamber_faces,

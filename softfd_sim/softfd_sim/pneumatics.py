@@ -94,12 +94,19 @@ class ChamberSurfaces:
         Divergence theorem over the closed surface; normals point into the
         chamber, hence the sign: V = -(1/3) sum_faces a . (area vector).
         """
-        a, area = self._area_vectors(x)
-        return -np.bincount(self.owner, np.einsum('ij,ij->i', a, area), minlength=3) / 3.0
+        return self.volumes_and_areas(x)[0]
 
     def forces(self, x: np.ndarray, gauge: np.ndarray) -> np.ndarray:
         """Node forces (N, 3), N, of gauge pressures (3,) Pa on the surfaces (follower load)."""
-        _, area = self._area_vectors(x)
+        return self.forces_from_areas(self._area_vectors(x)[1], gauge)
+
+    def volumes_and_areas(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`volumes` and the face area vectors (F, 3), computed once for both uses in a step."""
+        a, area = self._area_vectors(x)
+        return -np.bincount(self.owner, np.einsum('ij,ij->i', a, area), minlength=3) / 3.0, area
+
+    def forces_from_areas(self, area: np.ndarray, gauge: np.ndarray) -> np.ndarray:
+        """`forces` from precomputed face area vectors (F, 3)."""
         # the area vector points into the chamber; the gas pushes the wall the other way
         return self._scatter @ (-np.asarray(gauge)[self.owner, None] * area)
 

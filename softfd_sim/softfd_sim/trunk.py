@@ -15,8 +15,11 @@ in the paper. The five mocap markers sit on posts on the cap; their
 positions follow the cap's rigid pose (a least-squares fit of its top nodes).
 
 Defaults (documented in softfd_sim/README.md with their sources):
-silicone E = 500 kPa, nu = 0.45, rho = 1070 kg/m^3 (SOFA soft-robot scenes
-use E 450-600 kPa, nu 0.3-0.45); the cap a stiff plastic, E = 50 MPa (100x
+silicone E = 500 kPa, nu = 0.40, rho = 1070 kg/m^3 (SOFA soft-robot scenes
+use E 450-600 kPa, nu 0.3-0.45). Linear tetrahedra lock volumetrically as
+nu approaches 0.5: at nu = 0.45 the 1k-node mesh bends 13 % less than the
+9k-node mesh, at nu = 0.40 8 % less (BENCHMARKS.md), so 0.40, inside SOFA's
+range, keeps the real-time mesh meaningful; the cap a stiff plastic, E = 50 MPa (100x
 the silicone: rigid for this model while keeping the matrix well
 conditioned), rho = 1240 kg/m^3 (PLA); Rayleigh alpha = 0.1 1/s,
 beta = 0.01 s; g = 9.81 m/s^2; dt = 10 ms.
@@ -50,7 +53,7 @@ class MaterialParams:
     """Material and damping parameters (SI)."""
 
     young: float = 5.0e5            # silicone Young's modulus, Pa
-    poisson: float = 0.45
+    poisson: float = 0.40           # see the module docstring: locking of linear tetrahedra
     density: float = 1070.0         # kg/m^3
     cap_young: float = 5.0e7        # Pa
     cap_poisson: float = 0.3
@@ -93,7 +96,7 @@ class TrunkSimulator:
 
     def __init__(self, mesh: TetMesh | str = 'default', material: MaterialParams = MaterialParams(),
                  pneumatics: PneumaticParams = PneumaticParams(), dt: float = 0.01,
-                 markers: np.ndarray = DEFAULT_MARKERS, solver_tol: float = 1e-6):
+                 markers: np.ndarray = DEFAULT_MARKERS, solver_tol: float = 1e-4):
         self.mesh = build_trunk_mesh(resolution=mesh) if isinstance(mesh, str) else mesh
         self.material, self.pneumatics, self.dt = material, pneumatics, float(dt)
         m = self.mesh
@@ -213,9 +216,10 @@ class TrunkSimulator:
         self.solver.set_restraint(k)
 
     # --- stepping ------------------------------------------------------------------------------
-    def _external(self, gauge: np.ndarray):
+    def _external(self, gauge: np.ndarray, area: np.ndarray):
+        """Non-elastic forces at the step's start configuration (the solver evaluates it there)."""
         def forces(x):
-            f = self.gravity_force + self.chambers.forces(x, gauge)
+            f = self.gravity_force + self.chambers.forces_from_areas(area, gauge)
             held = ~np.isnan(self._anchor[:, 0])
             if held.any():
                 f[held] -= self._k_restraint[held] * (x[held] - self._anchor[held])
@@ -229,9 +233,10 @@ class TrunkSimulator:
             raise ValueError(f'command must be 3 finite numbers, got {u}')
         self.u = np.clip(u, -1.0, 1.0)
         self._activate_due()
-        gauge = self.gauge_pressure()
+        volume, area = self.chambers.volumes_and_areas(self.x)
+        gauge = gauge_pressure(self.air_mass, volume, self.pneumatics)
         flow = mass_flow(self.u, gauge, self.pneumatics, self.faults.supply_factor(), self.faults.blocked())
-        x, v = self.solver.step(self.x, self.v, self._external(gauge))
+        x, v = self.solver.step(self.x, self.v, self._external(gauge, area))
         if not (np.all(np.isfinite(x)) and np.all(np.isfinite(v))):
             raise SimulationError(f'non-finite state at t = {self.time:.3f} s')
         self.x, self.v = x, v
