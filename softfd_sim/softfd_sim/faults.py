@@ -3,10 +3,10 @@
 - TUBE_BLOCKED (mode 1): segment i's air tube is blocked; its chamber no
   longer exchanges air, whatever u_i (every flow of the chamber, leak
   included, is scaled by 1 - magnitude; magnitude 1 = fully blocked).
-- SEGMENT_STUCK (mode 2): an external restraint (a hand, an obstacle) grips
-  segment i over its upper two thirds and holds it where it was at the
-  onset: springs of total stiffness magnitude * `STUCK_STIFFNESS` pull the
-  gripped nodes to their onset positions.
+- SEGMENT_STUCK (mode 2): an external restraint (a hand, a clamp) grips
+  segment i's outer surface over its upper two thirds and holds it where it
+  was at the onset: springs of total stiffness magnitude * `STUCK_STIFFNESS`
+  pull the gripped surface nodes to their onset positions.
 - SUPPLY_OVERVOLTAGE (mode 3): the pumps' supply voltage is raised by the
   factor k = magnitude (default 1.5, +50 %), every pump's flow and stall
   pressure with it (`softfd_sim.pneumatics`).
@@ -22,7 +22,7 @@ from enum import IntEnum
 import numpy as np
 
 SEGMENT_ALL = 255
-STUCK_STIFFNESS = 5.0e5      # N/m, total over the gripped nodes: ~100x the trunk's axial stiffness
+STUCK_STIFFNESS = 2.0e6      # N/m, total over the gripped nodes: ~400x the trunk's axial stiffness
 
 
 class FaultType(IntEnum):

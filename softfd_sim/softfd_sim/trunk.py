@@ -35,7 +35,8 @@ from softfd_sim.elasticity import CorotationalElasticity
 from softfd_sim.faults import STUCK_STIFFNESS, Fault, FaultSchedule, FaultType
 from softfd_sim.implicit_euler import ImplicitEuler
 from softfd_sim.mesh import MATERIAL_CAP, TetMesh, build_trunk_mesh, tet_volumes
-from softfd_sim.pneumatics import ChamberSurfaces, PneumaticParams, ambient_mass, gauge_pressure, mass_flow
+from softfd_sim.pneumatics import (R_AIR, ChamberSurfaces, PneumaticParams, ambient_mass, gauge_pressure,
+                                   mass_flow)
 
 # Marker positions in the cap frame (origin: centre of the cap's top face, z up), m: five
 # reflective balls on 12 mm posts, placed asymmetrically so a mocap system can label them.
@@ -130,7 +131,8 @@ class TrunkSimulator:
         self.x = self.mesh.nodes.copy()
         self.v = np.zeros_like(self.x)
         self.u = np.zeros(3)
-        self.air_mass = ambient_mass(self.chambers.volumes(self.x), self.pneumatics)
+        self._rest_volume = self.chambers.volumes(self.x)
+        self.air_mass = ambient_mass(self._rest_volume, self.pneumatics)
         self.faults = FaultSchedule()
         self._set_restraints()
 
@@ -164,10 +166,19 @@ class TrunkSimulator:
         return origin + self.markers_local @ R.T
 
     def energy(self) -> dict:
-        """Kinetic, elastic and gravitational potential energy, J (gravity datum z = 0)."""
+        """Energies, J: kinetic, elastic, gravitational (datum z = 0) and pneumatic.
+
+        The pneumatic term is the potential of the chamber air on the walls at
+        constant mass (valves closed), U = sum_i p_atm V_i - m_i R T ln(V_i / V_i,rest):
+        its change is minus the work of the gauge pressure, -integral p_g dV.
+        """
         kinetic = 0.5 * float(np.einsum('n,ni,ni->', self.node_mass, self.v, self.v))
+        volume = self.chamber_volume()
+        pneumatic = float(np.sum(self.pneumatics.p_atm * volume - self.air_mass * R_AIR
+                                 * self.pneumatics.temperature * np.log(volume / self._rest_volume)))
         return {'kinetic': kinetic, 'elastic': self.elasticity.energy(self.x),
-                'gravity': float(self.material.gravity * self.node_mass @ self.x[:, 2])}
+                'gravity': float(self.material.gravity * self.node_mass @ self.x[:, 2]),
+                'pneumatic': pneumatic}
 
     # --- faults ------------------------------------------------------------------------------
     def inject_fault(self, fault: Fault) -> Fault:
@@ -198,10 +209,14 @@ class TrunkSimulator:
         return seg
 
     def gripped_nodes(self, segment: int) -> np.ndarray:
-        """Nodes a SEGMENT_STUCK restraint holds: segment's nodes over its upper two thirds."""
-        length = self.mesh.geometry.segment_length
-        z = self.mesh.nodes[:, 2]
-        return np.flatnonzero((self._segment_of_node == segment) & (z >= length / 3) & (z <= length + 1e-9))
+        """Nodes a SEGMENT_STUCK restraint holds: the segment's outer surface over its upper two thirds."""
+        geometry = self.mesh.geometry
+        nodes = self.mesh.nodes
+        radial = np.linalg.norm(nodes[:, :2] - geometry.segment_centers()[segment], axis=1)
+        on_surface = radial >= geometry.segment_width / 2 * (1 - 1e-9)
+        z = nodes[:, 2]
+        return np.flatnonzero((self._segment_of_node == segment) & on_surface
+                              & (z >= geometry.segment_length / 3) & (z <= geometry.segment_length + 1e-9))
 
     def _set_restraints(self) -> None:
         k = np.zeros(3 * self.mesh.n_nodes)
