@@ -1,0 +1,152 @@
+"""Actuator input programs u(t): the shared YAML schema of ../shared/ARCHITECTURE.md.
+
+The same mapping drives ``sim_snapshots``, the excitation node and scenario
+files. Deterministic learning needs a recurrent NN input trajectory (paper
+Section IV-B); periodic programs (sine) give one.
+
+    input:
+      type: sine               # sine | constant | steps | chirp
+      amplitude: [0.6, 0.6, 0.6]   # per segment, in units of u (|u| <= 1); or one number for all
+      offset:    [0.0, 0.0, 0.0]
+      period:    [8.0, 8.0, 8.0]   # s
+      phase:     [0.0, 2.0944, 4.1888]  # rad
+      steps: [{at: 0.0, u: [0.5, 0, 0]}, ...]   # type steps only
+      # chirp only: period sweeps from period to period_end over sweep_time (s)
+      period_end: [2.0, 2.0, 2.0]
+      sweep_time: 60.0
+
+    sine:     u_i = offset_i + amplitude_i sin(2 pi t / period_i + phase_i)
+    constant: u_i = offset_i
+    steps:    u = the u of the last step with at <= t (offset before the first)
+    chirp:    u_i = offset_i + amplitude_i sin(phase_i + 2 pi (f0 t + (f1 - f0) t^2 / (2 T))),
+              f0 = 1 / period_i, f1 = 1 / period_end_i, T = sweep_time (then f1 held)
+
+The result is clipped to [-1, 1]. Unknown keys, wrong lengths, non-finite or
+out-of-range values raise ValueError naming the key.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import yaml
+
+TYPES = ('sine', 'constant', 'steps', 'chirp')
+_KEYS = {
+    'sine': {'type', 'amplitude', 'offset', 'period', 'phase'},
+    'constant': {'type', 'offset'},
+    'steps': {'type', 'offset', 'steps'},
+    'chirp': {'type', 'amplitude', 'offset', 'period', 'phase', 'period_end', 'sweep_time'},
+}
+
+
+def _vector(spec: dict, key: str, default, positive: bool = False) -> np.ndarray:
+    value = spec.get(key, default)
+    try:
+        arr = np.broadcast_to(np.asarray(value, dtype=float), (3,)).copy()
+    except (ValueError, TypeError):
+        raise ValueError(f'input.{key} must be a number or a list of 3 numbers, got {value!r}') from None
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f'input.{key} must be finite, got {value!r}')
+    if positive and np.any(arr <= 0):
+        raise ValueError(f'input.{key} must be > 0, got {value!r}')
+    return arr
+
+
+@dataclass(frozen=True)
+class InputProgram:
+    """A validated input program; call it with a time (s) to get u (3,)."""
+
+    type: str
+    amplitude: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    offset: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    period: np.ndarray = field(default_factory=lambda: np.ones(3))
+    phase: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    period_end: np.ndarray = field(default_factory=lambda: np.ones(3))
+    sweep_time: float = 1.0
+    step_times: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    step_values: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    source: dict = field(default_factory=dict)
+
+    @classmethod
+    def from_mapping(cls, spec) -> 'InputProgram':
+        """From the mapping under ``input:`` (see the module docstring)."""
+        if not isinstance(spec, dict):
+            raise ValueError(f'input must be a mapping, got {type(spec).__name__}')
+        kind = spec.get('type')
+        if kind not in TYPES:
+            raise ValueError(f'input.type must be one of {", ".join(TYPES)}, got {kind!r}')
+        unknown = sorted(set(spec) - _KEYS[kind])
+        if unknown:
+            raise ValueError(f'unknown key(s) for a {kind} input: {", ".join("input." + k for k in unknown)}')
+        kw = {'type': kind, 'offset': _vector(spec, 'offset', 0.0), 'source': dict(spec)}
+        if kind in ('sine', 'chirp'):
+            kw.update(amplitude=_vector(spec, 'amplitude', 0.0), period=_vector(spec, 'period', 1.0, True),
+                      phase=_vector(spec, 'phase', 0.0))
+        if kind == 'chirp':
+            kw['period_end'] = _vector(spec, 'period_end', None, True) if 'period_end' in spec else None
+            sweep = spec.get('sweep_time')
+            if kw['period_end'] is None or not isinstance(sweep, (int, float)) or not sweep > 0:
+                raise ValueError('a chirp input needs input.period_end and input.sweep_time > 0')
+            kw['sweep_time'] = float(sweep)
+        if kind == 'steps':
+            steps = spec.get('steps')
+            if not isinstance(steps, list) or not steps:
+                raise ValueError('a steps input needs input.steps, a list of {at, u}')
+            times, values = [], []
+            for k, step in enumerate(steps):
+                if not isinstance(step, dict) or set(step) != {'at', 'u'}:
+                    raise ValueError(f'input.steps[{k}] must be a mapping with exactly the keys at and u')
+                at = float(step['at'])
+                if not np.isfinite(at) or at < 0:
+                    raise ValueError(f'input.steps[{k}].at must be a time >= 0, got {step["at"]!r}')
+                times.append(at)
+                values.append(_vector({'u': step['u']}, 'u', None))
+            if np.any(np.diff(times) < 0):
+                raise ValueError('input.steps must be in increasing order of at')
+            kw.update(step_times=np.array(times), step_values=np.array(values))
+        program = cls(**kw)
+        for name in ('amplitude', 'offset'):
+            if np.any(np.abs(getattr(program, name)) > 1):
+                raise ValueError(f'input.{name} must lie in [-1, 1] (units of u)')
+        return program
+
+    @classmethod
+    def from_document(cls, doc) -> 'InputProgram':
+        """From a parsed YAML document holding a top-level ``input:`` mapping."""
+        if not isinstance(doc, dict) or 'input' not in doc:
+            raise ValueError('an input program needs a top-level "input:" mapping')
+        return cls.from_mapping(doc['input'])
+
+    @classmethod
+    def from_yaml(cls, path) -> 'InputProgram':
+        """From a YAML file holding a top-level ``input:`` mapping."""
+        return cls.from_document(load_yaml(path))
+
+    def __call__(self, t: float) -> np.ndarray:
+        """u(t) (3,), clipped to [-1, 1]."""
+        if self.type == 'constant':
+            u = self.offset
+        elif self.type == 'sine':
+            u = self.offset + self.amplitude * np.sin(2 * np.pi * t / self.period + self.phase)
+        elif self.type == 'chirp':
+            f0, f1, T = 1 / self.period, 1 / self.period_end, self.sweep_time
+            tt = min(t, T)
+            cycles = f0 * tt + (f1 - f0) * tt * tt / (2 * T) + f1 * max(0.0, t - T)
+            u = self.offset + self.amplitude * np.sin(self.phase + 2 * np.pi * cycles)
+        else:
+            k = np.searchsorted(self.step_times, t, side='right') - 1
+            u = self.offset if k < 0 else self.step_values[k]
+        return np.clip(u, -1.0, 1.0)
+
+
+def load_yaml(path) -> object:
+    """Parse a YAML file; ValueError (naming the file) if it is missing or not valid YAML."""
+    from pathlib import Path
+    try:
+        return yaml.safe_load(Path(path).read_text())
+    except FileNotFoundError:
+        raise ValueError(f'{path}: no such file') from None
+    except yaml.YAMLError as exc:
+        raise ValueError(f'{path} is not valid YAML: {exc}') from None
