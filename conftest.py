@@ -6,7 +6,9 @@
 - Processes: the ``processes`` fixture starts helper processes in their own
   process groups and stops every one of them (SIGINT, then SIGTERM, then
   SIGKILL) when the test ends, passed or failed.
-- ``ros_context``: an initialised rclpy context for in-process nodes.
+- ``ros_context``: an initialised rclpy context for in-process nodes;
+  ``ros_node``: a test node in it with an executor and ``spin_until``.
+- ``installed``: the path of an installed executable, as ``ros2 run`` finds it.
 """
 
 from __future__ import annotations
@@ -115,3 +117,46 @@ def ros_context():
         yield context
     finally:
         rclpy.shutdown(context=context)
+
+
+class TestNode:
+    """An rclpy node for a test, with an executor to spin it."""
+
+    def __init__(self, context, name='softfd_test'):
+        import rclpy
+        self.node = rclpy.create_node(name, context=context)
+        self.executor = rclpy.executors.SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+
+    def spin_until(self, predicate, timeout: float, poll: float = 0.02) -> bool:
+        """Spin until ``predicate()`` is true (returns True) or ``timeout`` s pass (returns False)."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if predicate():
+                return True
+            self.executor.spin_once(timeout_sec=poll)
+        return bool(predicate())
+
+    def spin_for(self, seconds: float) -> None:
+        self.spin_until(lambda: False, seconds)
+
+
+@pytest.fixture
+def ros_node(ros_context):
+    node = TestNode(ros_context)
+    try:
+        yield node
+    finally:
+        node.executor.shutdown()
+        node.node.destroy_node()
+
+
+@pytest.fixture
+def installed():
+    """installed(pkg, exe) -> the executable's path in install/<pkg>/lib/<pkg>/."""
+    def path(package: str, executable: str) -> Path:
+        exe = REPO / 'install' / package / 'lib' / package / executable
+        if not exe.is_file():
+            raise FileNotFoundError(f'{exe} is not built (run ./softfd setup)')
+        return exe
+    return path

@@ -22,6 +22,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'fem_sim = softfd_sim.fem_sim_node:main',
             'sim_snapshots = softfd_sim.sim_snapshots:main',
         ],
     },

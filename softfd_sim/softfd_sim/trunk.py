@@ -160,9 +160,9 @@ class TrunkSimulator:
         R, t = kabsch(self._cap_ref, self.x[self.mesh.cap_top])
         return R, R @ self._cap_origin + t
 
-    def markers(self) -> np.ndarray:
-        """(K, 3) marker positions in softfd_base, m."""
-        R, origin = self.cap_pose()
+    def markers(self, pose: tuple | None = None) -> np.ndarray:
+        """(K, 3) marker positions in softfd_base, m (``pose``: a `cap_pose` already computed)."""
+        R, origin = self.cap_pose() if pose is None else pose
         return origin + self.markers_local @ R.T
 
     def energy(self) -> dict:

@@ -1,0 +1,16 @@
+# fem_sim parameters (SI units). ros2 run softfd_sim fem_sim --ros-args --params-file <this file>
+fem_sim:
+  ros__parameters:
+    mesh: default            # default (1k nodes, real time) | medium | fine | paper (9.3k nodes)
+    dt: 0.01                 # s, implicit Euler step
+    real_time: false         # false: as fast as the machine allows (/clock drives everyone)
+    real_time_factor: 1.0    # with real_time: sim seconds per wall second
+    duration: 0.0            # s of sim time, then hold still; 0: run until stopped
+    command_timeout: 0.25    # s without a valid actuator_cmd: pumps off, valves closed
+    mocap_noise_std: 0.0     # m, Gaussian noise per marker coordinate
+    mocap_dropout_rate: 0.0  # probability that a marker is hidden in a frame
+    mocap_latency: 0.0       # s between capture and delivery (stamps stay capture times)
+    seed: 0                  # of the mocap noise and dropouts
+    basis_file: ""           # POD basis .npz: publish reduced_state (state feedback)
+    frame_id: softfd_base
+    mocap_frame_id: mocap

@@ -1,0 +1,223 @@
+"""``fem_sim``: the FEM soft-trunk simulator as a ROS 2 node (a thin wrapper of `SimDriver`).
+
+Subscribes ``actuator_cmd`` (softfd_msgs/ActuatorCommand). Publishes, every
+step unless noted: ``/clock`` (sim time: this node is the clock), ``mocap/markers``
+(the mocap stand-in, with its noise, dropouts and latency), ``sim/end_effector_truth``,
+``actuator_state``, ``reduced_state`` (with a ``basis_file``), ``sim/fault_truth``
+(on change, latched) and ``/diagnostics`` (1 Hz, wall clock). Services
+``sim/inject_fault`` and ``sim/clear_fault``. QoS: docs/topics.md.
+
+Parameters (config/fem_sim.yaml): mesh, dt, real_time, real_time_factor,
+duration, command_timeout, mocap_noise_std, mocap_dropout_rate, mocap_latency,
+seed, basis_file, frame_id, mocap_frame_id. A bad value stops the node at
+start with a message naming it.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+import rclpy
+import rclpy.executors
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock as ClockMsg
+from softfd_msgs.msg import ActuatorCommand, ActuatorState, EndEffectorState, Fault, FaultTruth, Markers, ReducedState
+from softfd_msgs.srv import ClearFault, InjectFault
+
+from softfd_sim.faults import Fault as SimFault
+from softfd_sim.sim_driver import MARKER_LABELS, DriverConfig, SimDriver
+
+STREAM = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+LATCHED = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+CLOCK = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+
+def stamp(seconds: float) -> Time:
+    sec = int(np.floor(seconds))
+    return Time(sec=sec, nanosec=min(int(round((seconds - sec) * 1e9)), 999_999_999))
+
+
+def seconds_of(t: Time) -> float:
+    return t.sec + t.nanosec * 1e-9
+
+
+class FemSimNode(Node):
+    def __init__(self):
+        super().__init__('fem_sim')
+        defaults = DriverConfig()
+        params = {
+            'mesh': defaults.mesh, 'dt': defaults.dt, 'command_timeout': defaults.command_timeout,
+            'mocap_noise_std': defaults.mocap_noise_std, 'mocap_dropout_rate': defaults.mocap_dropout_rate,
+            'mocap_latency': defaults.mocap_latency, 'seed': defaults.seed, 'basis_file': defaults.basis_file,
+            'real_time': False, 'real_time_factor': 1.0, 'duration': 0.0,
+            'frame_id': 'softfd_base', 'mocap_frame_id': 'mocap',
+        }
+        for name, value in params.items():
+            self.declare_parameter(name, value)
+        get = lambda name: self.get_parameter(name).value   # noqa: E731
+        config = DriverConfig(**{k: get(k) for k in DriverConfig.__dataclass_fields__})
+        self.real_time, self.rtf, self.duration = get('real_time'), get('real_time_factor'), get('duration')
+        if not self.rtf > 0 or not self.duration >= 0:
+            raise ValueError('parameters real_time_factor must be > 0 and duration >= 0')
+        self.frame_id, self.mocap_frame_id = get('frame_id'), get('mocap_frame_id')
+        self.driver = SimDriver(config)
+        sim = self.driver.sim
+
+        self.pub_clock = self.create_publisher(ClockMsg, '/clock', CLOCK)
+        self.pub_markers = self.create_publisher(Markers, 'mocap/markers', STREAM)
+        self.pub_truth = self.create_publisher(EndEffectorState, 'sim/end_effector_truth', STREAM)
+        self.pub_state = self.create_publisher(ActuatorState, 'actuator_state', STREAM)
+        self.pub_faults = self.create_publisher(FaultTruth, 'sim/fault_truth', LATCHED)
+        self.pub_reduced = (self.create_publisher(ReducedState, 'reduced_state', STREAM)
+                            if self.driver.projector else None)
+        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', STREAM)
+        self.create_subscription(ActuatorCommand, 'actuator_cmd', self.on_command, STREAM)
+        self.create_service(InjectFault, 'sim/inject_fault', self.on_inject)
+        self.create_service(ClearFault, 'sim/clear_fault', self.on_clear)
+
+        self._wall_start = time.monotonic()
+        self._step_seconds = []
+        self._failed = None
+        period = sim.dt / self.rtf if self.real_time else 1e-4
+        self.create_timer(period, self.on_step, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.create_timer(1.0, self.publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(
+            f'{sim.mesh.n_nodes} nodes, {sim.mesh.n_tets} tets, dt {sim.dt} s, '
+            f'{"real time x" + str(self.rtf) if self.real_time else "as fast as possible"}'
+            + (f', reduced state on basis {self.driver.projector.basis_id[:12]}' if self.driver.projector else ''))
+
+    # --- callbacks -----------------------------------------------------------------------------
+    def on_command(self, msg: ActuatorCommand) -> None:
+        problem = self.driver.command(msg.u)
+        if problem:
+            self.get_logger().warn(f'rejected: {problem}', throttle_duration_sec=1.0)
+
+    def on_inject(self, request, response):
+        f = request.fault
+        ok, message = self.driver.inject(SimFault(f.type, f.segment, f.magnitude, seconds_of(f.onset)))
+        response.success, response.message = ok, message
+        if ok:
+            self.get_logger().info(f'inject fault: {message}')
+            self.publish_fault_truth(stamp(self.driver.sim.time))
+        else:
+            self.get_logger().warn(f'inject fault refused: {message}')
+        return response
+
+    def on_clear(self, request, response):
+        ok, message, count = self.driver.clear(request.type, request.segment)
+        response.success, response.message, response.cleared = ok, message, count
+        self.get_logger().info(f'clear fault: {message}')
+        if count:
+            self.publish_fault_truth(stamp(self.driver.sim.time))
+        return response
+
+    def on_step(self) -> None:
+        if self.duration and self.driver.sim.time >= self.duration - 1e-9:
+            return
+        try:
+            r = self.driver.step()
+        except Exception as exc:     # the model left its valid range: stop stepping, say why
+            self.get_logger().error(f'simulation stopped: {exc}')
+            self._failed = str(exc)
+            self.duration = self.driver.sim.time or 1e-9
+            return
+        self._step_seconds.append(r.step_seconds)
+        t = stamp(r.time)
+        self.pub_clock.publish(ClockMsg(clock=t))
+        for frame in r.frames:
+            m = Markers()
+            m.header.stamp, m.header.frame_id = stamp(frame.stamp), self.mocap_frame_id
+            m.labels = list(MARKER_LABELS)
+            m.positions = [Point(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in frame.positions]
+            m.visible = [bool(v) for v in frame.visible]
+            self.pub_markers.publish(m)
+        ee = EndEffectorState()
+        ee.header.stamp, ee.header.frame_id = t, self.frame_id
+        ee.position.x, ee.position.y, ee.position.z = map(float, r.y[:3])
+        ee.velocity.x, ee.velocity.y, ee.velocity.z = map(float, r.y[3:])
+        ee.orientation.x, ee.orientation.y, ee.orientation.z, ee.orientation.w = map(float, r.orientation)
+        ee.valid = ee.velocity_valid = True
+        ee.status, ee.markers_used, ee.fit_residual = EndEffectorState.STATUS_OK, len(MARKER_LABELS), 0.0
+        self.pub_truth.publish(ee)
+        self.pub_state.publish(self.actuator_state(r, t))
+        if self.pub_reduced is not None:
+            self.pub_reduced.publish(ReducedState(header=ee.header, x_r=r.x_r.tolist(),
+                                                  r_q=self.driver.projector.r_q,
+                                                  basis_id=self.driver.projector.basis_id))
+        if r.faults_changed:
+            self.publish_fault_truth(t)
+
+    def actuator_state(self, r, t) -> ActuatorState:
+        s = ActuatorState()
+        s.header.stamp = t
+        s.source = ActuatorState.SOURCE_SIMULATOR
+        s.u_applied = r.u_applied.tolist()
+        s.inflate_duty = np.clip(r.u_applied, 0, 1).tolist()
+        s.deflate_duty = np.clip(-r.u_applied, 0, 1).tolist()
+        dead_band = self.driver.sim.pneumatics.dead_band
+        s.valve_state = [ActuatorState.VALVE_OPEN if abs(u) > dead_band else ActuatorState.VALVE_CLOSED
+                         for u in r.u_applied]
+        s.chamber_pressure, s.pressure_known = r.pressure.tolist(), True
+        s.link_ok, s.watchdog_tripped = True, r.watchdog_tripped
+        s.watchdog_trips = self.driver.counters.watchdog_trips
+        s.rejected_frames = self.driver.counters.rejected_commands
+        return s
+
+    def publish_fault_truth(self, t) -> None:
+        msg = FaultTruth()
+        msg.header.stamp = t
+        msg.active = [Fault(type=int(f.type), segment=int(f.segment), magnitude=float(f.magnitude),
+                            onset=stamp(f.onset)) for f in self.driver.active_faults]
+        self.pub_faults.publish(msg)
+
+    def publish_diagnostics(self) -> None:
+        sim, steps = self.driver.sim, self._step_seconds
+        wall = time.monotonic() - self._wall_start
+        status = DiagnosticStatus(name='fem_sim: simulation', hardware_id='softfd_sim')
+        failed = self._failed
+        status.level = DiagnosticStatus.ERROR if failed else DiagnosticStatus.OK
+        status.message = failed or ('running' if not self.duration or sim.time < self.duration else 'finished')
+        values = {
+            'sim_time_s': f'{sim.time:.3f}', 'real_time_factor': f'{sim.time / max(wall, 1e-9):.2f}',
+            'step_time_ms': f'{1e3 * np.mean(steps):.3f}' if steps else 'nan',
+            'cg_iterations_per_step': f'{sim.solver.stats.total_iterations / max(sim.solver.stats.steps, 1):.2f}',
+            'active_faults': str(len(sim.faults.active)),
+            'commands': str(self.driver.counters.commands),
+            'rejected_commands': str(self.driver.counters.rejected_commands),
+            'watchdog_trips': str(self.driver.counters.watchdog_trips),
+        }
+        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+        self._step_seconds = []
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = stamp(sim.time)
+        self.pub_diag.publish(msg)
+
+
+def main(args=None) -> int:
+    rclpy.init(args=args)
+    try:
+        node = FemSimNode()
+    except (ValueError, FileNotFoundError) as exc:
+        print(f'fem_sim: {exc}', file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,158 @@
+"""What ``fem_sim`` does each step, without ROS: commands in, outputs out.
+
+`SimDriver` owns a `TrunkSimulator` and adds what a running simulator needs
+around it: command validation and a command watchdog (no valid command for
+``command_timeout`` s: u = 0, pumps off and valves closed, as the hardware
+watchdog does), the mocap stand-in (`softfd_sim.mocap_model`), the optional
+reduced-state projection (`softfd_sim.basis_file`), fault injection with
+change reports, and timing statistics. The node converts its plain results
+to messages.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from softfd_sim import basis_file
+from softfd_sim.faults import Fault, FaultType
+from softfd_sim.mesh import RESOLUTIONS
+from softfd_sim.mocap_model import MocapModel
+from softfd_sim.trunk import TrunkSimulator
+
+MARKER_LABELS = tuple(f'cap_{i}' for i in range(5))
+
+
+@dataclass(frozen=True)
+class DriverConfig:
+    """fem_sim's parameters (SI units); `validate` names any that is wrong."""
+
+    mesh: str = 'default'
+    dt: float = 0.01
+    command_timeout: float = 0.25
+    mocap_noise_std: float = 0.0
+    mocap_dropout_rate: float = 0.0
+    mocap_latency: float = 0.0
+    seed: int = 0
+    basis_file: str = ''
+
+    def validate(self) -> None:
+        if self.mesh not in RESOLUTIONS:
+            raise ValueError(f'parameter mesh: {self.mesh!r} is not one of {", ".join(sorted(RESOLUTIONS))}')
+        if not (np.isfinite(self.dt) and 1e-4 <= self.dt <= 0.05):
+            raise ValueError(f'parameter dt: {self.dt} s is outside [0.0001, 0.05]')
+        if not (np.isfinite(self.command_timeout) and self.command_timeout > 0):
+            raise ValueError(f'parameter command_timeout: must be > 0 s, got {self.command_timeout}')
+
+
+@dataclass
+class StepResult:
+    time: float                       # sim time after the step, s
+    u_applied: np.ndarray             # (3,)
+    watchdog_tripped: bool
+    y: np.ndarray                     # (6,) end-effector position, velocity (truth)
+    orientation: np.ndarray           # (4,) cap orientation quaternion x, y, z, w
+    pressure: np.ndarray              # (3,) gauge Pa
+    frames: list                      # MocapFrame delivered this step
+    x_r: np.ndarray | None            # reduced state, if a basis is loaded
+    faults_changed: bool              # a scheduled fault became active in this step (or first step)
+    step_seconds: float = 0.0         # wall time of the step
+
+
+@dataclass
+class Counters:
+    commands: int = 0
+    rejected_commands: int = 0
+    watchdog_trips: int = 0
+
+
+def quaternion_xyzw(R: np.ndarray) -> np.ndarray:
+    """Unit quaternion (x, y, z, w) of a rotation matrix."""
+    w = np.sqrt(max(0.0, 1.0 + R[0, 0] + R[1, 1] + R[2, 2])) / 2
+    x = np.sqrt(max(0.0, 1.0 + R[0, 0] - R[1, 1] - R[2, 2])) / 2
+    y = np.sqrt(max(0.0, 1.0 - R[0, 0] + R[1, 1] - R[2, 2])) / 2
+    z = np.sqrt(max(0.0, 1.0 - R[0, 0] - R[1, 1] + R[2, 2])) / 2
+    x, y, z = np.copysign(x, R[2, 1] - R[1, 2]), np.copysign(y, R[0, 2] - R[2, 0]), np.copysign(z, R[1, 0] - R[0, 1])
+    q = np.array([x, y, z, w])
+    return q / np.linalg.norm(q)
+
+
+class SimDriver:
+    def __init__(self, config: DriverConfig):
+        config.validate()
+        self.config = config
+        self.mocap = MocapModel(config.mocap_noise_std, config.mocap_dropout_rate, config.mocap_latency,
+                                config.seed)
+        self.sim = TrunkSimulator(config.mesh, dt=config.dt)
+        self.projector = None
+        if config.basis_file:
+            arrays, _, basis_id = basis_file.load(config.basis_file)
+            self.projector = basis_file.ReducedProjector(arrays, basis_id)
+            self.projector.check_state_size(3 * self.sim.mesh.n_nodes)
+        self.counters = Counters()
+        self._u = np.zeros(3)
+        self._last_command_time = None     # sim time of the last valid command
+        self._watchdog = True              # no command yet: hold
+        self._faults_changed = True        # publish the (empty) truth at start
+
+    # --- inputs --------------------------------------------------------------------------------
+    def command(self, u) -> str | None:
+        """Take a command (3 values in [-1, 1]); returns None, or why it was rejected (nothing applied)."""
+        u = np.asarray(u, float).reshape(-1)
+        if u.shape != (3,):
+            self.counters.rejected_commands += 1
+            return f'actuator command needs 3 values, got {u.size}'
+        if not np.all(np.isfinite(u)):
+            self.counters.rejected_commands += 1
+            return f'actuator command has a non-finite value {u.tolist()}'
+        self._u = np.clip(u, -1.0, 1.0)
+        self._last_command_time = self.sim.time
+        self.counters.commands += 1
+        return None
+
+    def inject(self, fault: Fault) -> tuple[bool, str]:
+        """Schedule a fault (active at once if its onset is now or past); (accepted, message)."""
+        try:
+            fault = self.sim.inject_fault(fault)
+        except ValueError as exc:
+            return False, str(exc)
+        return True, (f'{fault.type.name.lower()} on segment {fault.segment} (magnitude {fault.magnitude:g}) '
+                      f'from t = {fault.onset:.3f} s')
+
+    def clear(self, kind, segment: int) -> tuple[bool, str, int]:
+        """Clear faults by type and segment; (valid request, message, number removed)."""
+        try:
+            removed = self.sim.clear_faults(FaultType.parse(kind), segment)
+        except ValueError as exc:
+            return False, str(exc), 0
+        return True, f'cleared {len(removed)} fault(s)', len(removed)
+
+    # --- stepping ------------------------------------------------------------------------------
+    def step(self) -> StepResult:
+        sim = self.sim
+        stale = self._last_command_time is None or sim.time - self._last_command_time > self.config.command_timeout
+        if stale and not self._watchdog:
+            self.counters.watchdog_trips += 1
+        self._watchdog = stale
+        u = np.zeros(3) if stale else self._u
+        active_before = len(sim.faults.active)
+        start = time.perf_counter()
+        sim.step(u)
+        seconds = time.perf_counter() - start
+        changed = self._faults_changed or len(sim.faults.active) != active_before
+        self._faults_changed = False
+        pose = sim.cap_pose()
+        self.mocap.capture(sim.time, sim.markers(pose))
+        return StepResult(
+            time=sim.time, u_applied=sim.u.copy(), watchdog_tripped=stale, y=sim.end_effector(),
+            orientation=quaternion_xyzw(pose[0]), pressure=sim.gauge_pressure(),
+            frames=self.mocap.deliver(sim.time),
+            x_r=self.projector(sim.x.reshape(-1), sim.v.reshape(-1)) if self.projector else None,
+            faults_changed=changed, step_seconds=seconds)
+
+    @property
+    def active_faults(self) -> list[Fault]:
+        return list(self.sim.faults.active)
+

@@ -1,0 +1,89 @@
+"""The fem_sim node over DDS: commands in, clock, markers, truth, state and faults out."""
+
+import subprocess
+
+import numpy as np
+import pytest
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from softfd_msgs.msg import ActuatorCommand, ActuatorState, EndEffectorState, Fault, FaultTruth, Markers
+from softfd_msgs.srv import InjectFault
+
+STREAM = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+LATCHED = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def last(store):
+    return lambda msg: store.append(msg)
+
+
+def test_fem_sim_runs_bends_and_takes_faults(processes, ros_node, installed):
+    sim = processes.start([str(installed('softfd_sim', 'fem_sim')), '--ros-args', '-p', 'duration:=60.0'])
+    node = ros_node.node
+    got = {name: [] for name in ('clock', 'markers', 'truth', 'state', 'faults')}
+    node.create_subscription(Clock, '/clock', last(got['clock']), 1)
+    node.create_subscription(Markers, 'mocap/markers', last(got['markers']), STREAM)
+    node.create_subscription(EndEffectorState, 'sim/end_effector_truth', last(got['truth']), STREAM)
+    node.create_subscription(ActuatorState, 'actuator_state', last(got['state']), STREAM)
+    node.create_subscription(FaultTruth, 'sim/fault_truth', last(got['faults']), LATCHED)
+    cmd = node.create_publisher(ActuatorCommand, 'actuator_cmd', STREAM)
+    node.create_timer(0.02, lambda: cmd.publish(ActuatorCommand(u=[1.0, 0.0, 0.0])))
+
+    assert ros_node.spin_until(lambda: got['state'] and got['state'][-1].u_applied[0] == 1.0, 60), \
+        processes.output(sim)
+    t0 = got['truth'][-1].header.stamp.sec
+    x0 = got['truth'][-1].position.x
+    assert ros_node.spin_until(lambda: got['truth'][-1].header.stamp.sec >= t0 + 2, 60), processes.output(sim)
+
+    # the inflated segment 0 (on +x) bends the tip towards -x
+    assert got['truth'][-1].position.x < x0 - 1e-3
+    assert got['clock'][-1].clock.sec >= t0 + 2
+    m = got['markers'][-1]
+    assert m.header.frame_id == 'mocap' and list(m.labels) == [f'cap_{i}' for i in range(5)]
+    assert all(m.visible) and np.all(np.isfinite([[p.x, p.y, p.z] for p in m.positions]))
+    s = got['state'][-1]
+    assert s.source == ActuatorState.SOURCE_SIMULATOR and list(s.u_applied) == [1.0, 0.0, 0.0]
+    assert s.pressure_known and s.chamber_pressure[0] > 1e3 and not s.watchdog_tripped
+    assert got['faults'] and list(got['faults'][0].active) == []    # healthy at start
+
+    client = node.create_client(InjectFault, 'sim/inject_fault')
+    assert client.wait_for_service(timeout_sec=10)
+    bad = client.call_async(InjectFault.Request(fault=Fault(type=9, segment=0)))
+    assert ros_node.spin_until(bad.done, 10)
+    assert not bad.result().success and 'unknown fault type' in bad.result().message
+    good = client.call_async(InjectFault.Request(fault=Fault(type=Fault.TYPE_TUBE_BLOCKED, segment=0)))
+    assert ros_node.spin_until(good.done, 10) and good.result().success, good.result().message
+    assert ros_node.spin_until(lambda: got['faults'][-1].active, 30)
+    fault = got['faults'][-1].active[0]
+    assert (fault.type, fault.segment, fault.magnitude) == (Fault.TYPE_TUBE_BLOCKED, 0, 1.0)
+
+    # a subscriber joining late still gets the current fault truth (latched)
+    late = []
+    node.create_subscription(FaultTruth, 'sim/fault_truth', last(late), LATCHED)
+    assert ros_node.spin_until(lambda: late and late[-1].active, 10)
+    assert late[-1].active[0].type == Fault.TYPE_TUBE_BLOCKED
+
+
+def test_invalid_commands_are_rejected_and_a_silent_command_stream_stops_the_pumps(processes, ros_node, installed):
+    sim = processes.start([str(installed('softfd_sim', 'fem_sim')), '--ros-args', '-p', 'duration:=60.0'])
+    node = ros_node.node
+    states = []
+    node.create_subscription(ActuatorState, 'actuator_state', last(states), STREAM)
+    cmd = node.create_publisher(ActuatorCommand, 'actuator_cmd', STREAM)
+    assert ros_node.spin_until(lambda: states and cmd.get_subscription_count() > 0, 60), processes.output(sim)
+    for _ in range(20):
+        cmd.publish(ActuatorCommand(u=[0.5, 0.0, 0.0]))
+        ros_node.spin_for(0.02)
+    cmd.publish(ActuatorCommand(u=[float('nan'), 0.0, 0.0]))
+    assert ros_node.spin_until(lambda: states[-1].rejected_frames >= 1, 10)
+    assert ros_node.spin_until(lambda: states[-1].watchdog_tripped, 10)
+    assert list(states[-1].u_applied) == [0.0, 0.0, 0.0] and states[-1].watchdog_trips >= 1
+
+
+@pytest.mark.parametrize('arg, message', [('dt:=1.0', 'parameter dt'), ('mesh:=giant', 'parameter mesh'),
+                                          ('basis_file:=/nonexistent.npz', 'no such file')])
+def test_bad_parameters_stop_the_node_at_start_with_a_clear_message(installed, arg, message):
+    result = subprocess.run([str(installed('softfd_sim', 'fem_sim')), '--ros-args', '-p', arg],
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    assert message in result.stderr
