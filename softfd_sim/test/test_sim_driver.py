@@ -1,0 +1,93 @@
+"""fem_sim's core without ROS: command handling, watchdog, mocap stand-in, reduced state."""
+
+import numpy as np
+import pytest
+
+from softfd_sim import basis_file
+from softfd_sim.faults import Fault, FaultType
+from softfd_sim.mocap_model import MocapModel
+from softfd_sim.sim_driver import DriverConfig, SimDriver, quaternion_xyzw
+
+
+def test_commands_are_validated_and_the_watchdog_holds_the_pumps():
+    d = SimDriver(DriverConfig(command_timeout=0.05))
+    r = d.step()
+    assert r.watchdog_tripped and np.all(r.u_applied == 0), 'no command yet: hold'
+    assert d.command([0.5, 2.0, -0.1]) is None
+    r = d.step()
+    np.testing.assert_array_equal(r.u_applied, [0.5, 1.0, -0.1])     # clipped to [-1, 1]
+    assert 'non-finite' in d.command([np.nan, 0, 0]) and '3 values' in d.command([1, 2])
+    assert d.counters.rejected_commands == 2
+    np.testing.assert_array_equal(d.step().u_applied, [0.5, 1.0, -0.1]), 'a rejected command changes nothing'
+    for _ in range(6):
+        r = d.step()
+    assert r.watchdog_tripped and np.all(r.u_applied == 0) and d.counters.watchdog_trips == 1
+
+
+def test_fault_injection_reports_and_refuses():
+    d = SimDriver(DriverConfig())
+    ok, msg = d.inject(Fault(FaultType.SEGMENT_STUCK, segment=7))
+    assert not ok and 'segment 0, 1 or 2' in msg
+    ok, msg = d.inject(Fault(FaultType.SUPPLY_OVERVOLTAGE, onset=0.05))
+    assert ok and 'supply_overvoltage' in msg and not d.active_faults
+    # reported at the start, then by the step that begins at the onset (t = 0.05 -> 0.06)
+    changed = [d.step().faults_changed for _ in range(7)]
+    assert changed[0] and changed[5] and not any(changed[1:5]) and not changed[6]
+    assert d.clear(FaultType.NONE, 255) == (True, 'cleared 1 fault(s)', 1)
+
+
+def test_mocap_noise_dropout_and_latency():
+    truth = np.tile([0.0, 0.0, 0.1], (5, 1))
+    model = MocapModel(noise_std=1e-3, dropout_rate=0.2, latency=0.03, seed=1)
+    frames = []
+    for k in range(2000):
+        model.capture(k * 0.01, truth)
+        frames += model.deliver(k * 0.01)
+    assert len(frames) == 1997                                   # three still in flight
+    assert frames[0].stamp == 0.0
+    hidden = np.array([~f.visible for f in frames])
+    assert hidden.mean() == pytest.approx(0.2, abs=0.02)
+    assert np.all(np.isnan(np.array([f.positions for f in frames])[hidden]))
+    errors = np.concatenate([(f.positions - truth)[f.visible] for f in frames])
+    assert errors.std() == pytest.approx(1e-3, rel=0.05)
+    with pytest.raises(ValueError, match='dropout_rate'):
+        MocapModel(dropout_rate=1.0)
+
+
+def test_reduced_state_projection_and_size_check(tmp_path):
+    d = SimDriver(DriverConfig())
+    n = 3 * d.sim.mesh.n_nodes
+    rng = np.random.default_rng(0)
+    V_rq, _ = np.linalg.qr(rng.normal(size=(n, 3)))
+    V_rv, _ = np.linalg.qr(rng.normal(size=(n, 3)))
+    arrays = {'V_rq': V_rq, 'V_rv': V_rv, 'q_ref': d.sim.q_rest, 'C_r': np.zeros((6, 6)),
+              'sigma_q': np.ones(3), 'sigma_v': np.ones(3), 'x_scale': np.ones(6), 'x_center': np.zeros(6)}
+    path = tmp_path / 'basis.npz'
+    basis_id = basis_file.save(path, arrays, {'source': 'test'})
+    d = SimDriver(DriverConfig(basis_file=str(path)))
+    d.command([1.0, 0.0, 0.0])
+    for _ in range(5):
+        r = d.step()
+    q, v = d.sim.x.reshape(-1), d.sim.v.reshape(-1)
+    np.testing.assert_allclose(r.x_r, np.r_[V_rq.T @ (q - d.sim.q_rest), V_rv.T @ v])
+    assert d.projector.basis_id == basis_id
+    arrays['q_ref'] = np.zeros(n + 3)
+    arrays['V_rq'] = np.zeros((n + 3, 3))
+    arrays['V_rv'] = np.zeros((n + 3, 3))
+    basis_file.save(path, arrays, {})
+    with pytest.raises(ValueError, match='use the mesh the basis was computed on'):
+        SimDriver(DriverConfig(basis_file=str(path)))
+
+
+def test_bad_configuration_names_the_parameter():
+    for config, name in ((DriverConfig(mesh='huge'), 'mesh'), (DriverConfig(dt=0.5), 'dt'),
+                         (DriverConfig(command_timeout=0), 'command_timeout'),
+                         (DriverConfig(mocap_noise_std=-1), 'noise_std')):
+        with pytest.raises(ValueError, match=name):
+            SimDriver(config)
+
+
+def test_quaternion_of_a_rotation():
+    a = 0.7
+    R = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+    np.testing.assert_allclose(quaternion_xyzw(R), [0, 0, np.sin(a / 2), np.cos(a / 2)], atol=1e-12)
