@@ -106,6 +106,8 @@ class ImplicitEuler:
         k_restraint = np.asarray(k_restraint, float)
         if k_restraint.shape != (3 * self.n,) or np.any(k_restraint < 0):
             raise ValueError('restraint stiffness must be a non-negative (3N,) array')
+        if np.array_equal(k_restraint, self.k_restraint):
+            return
         self.k_restraint = k_restraint.copy()
         self._factorize()
 

@@ -33,7 +33,7 @@ import numpy as np
 
 from softfd_sim.elasticity import CorotationalElasticity
 from softfd_sim.faults import STUCK_STIFFNESS, Fault, FaultSchedule, FaultType
-from softfd_sim.implicit_euler import ImplicitEuler
+from softfd_sim.implicit_euler import ImplicitEuler, static_equilibrium
 from softfd_sim.mesh import MATERIAL_CAP, TetMesh, build_trunk_mesh, tet_volumes
 from softfd_sim.pneumatics import (R_AIR, ChamberSurfaces, PneumaticParams, ambient_mass, gauge_pressure,
                                    mass_flow)
@@ -121,14 +121,18 @@ class TrunkSimulator:
         self._segment_of_node = self._assign_segments()
         self.faults = FaultSchedule()
         self._anchor = None
+        self._settled = None
         self.reset()
 
     # --- state -------------------------------------------------------------------------------
     def reset(self) -> None:
-        """Back to rest: undeformed, still, chambers at ambient pressure, no faults, t = 0."""
+        """Back to rest: at the equilibrium under gravity, still, chambers at ambient pressure, no faults, t = 0."""
         self.time = 0.0
         self.steps = 0
-        self.x = self.mesh.nodes.copy()
+        if self._settled is None:      # the rest shape under gravity, once (a few Newton steps)
+            self._settled, _ = static_equilibrium(self.node_mass, self.elasticity, self.mesh.fixed,
+                                                  lambda _x: self.gravity_force, self.mesh.nodes.copy())
+        self.x = self._settled.copy()
         self.v = np.zeros_like(self.x)
         self.u = np.zeros(3)
         self._rest_volume = self.chambers.volumes(self.x)

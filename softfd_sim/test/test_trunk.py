@@ -161,7 +161,8 @@ def test_supply_overvoltage_makes_the_pumps_stronger():
 def test_outputs_follow_the_cap():
     sim = TrunkSimulator('default')
     rest_markers = sim.markers()
-    np.testing.assert_allclose(rest_markers, sim.markers_local + sim.end_effector()[:3], atol=1e-12)
+    # at rest (settled under gravity, symmetric) the cap is level: markers = template + tip, to a micron
+    np.testing.assert_allclose(rest_markers, sim.markers_local + sim.end_effector()[:3], atol=1e-6)
     run(sim, [1.0, 0.0, 0.0], 0.5)
     y = sim.end_effector()
     top = sim.mesh.cap_top
@@ -180,5 +181,15 @@ def test_reset_returns_to_rest():
     run(sim, [1.0, 0.5, 0.0], 0.2)
     sim.reset()
     assert sim.time == 0.0 and not sim.faults.active
-    np.testing.assert_array_equal(sim.x, sim.mesh.nodes)
+    np.testing.assert_array_equal(sim.x, TrunkSimulator('default').x)
     np.testing.assert_allclose(sim.gauge_pressure(), 0.0, atol=1e-9)
+
+
+def test_the_trunk_starts_at_rest_under_gravity():
+    sim = TrunkSimulator('default', solver_tol=1e-10)
+    sag = sim.mesh.nodes[sim.mesh.cap_top, 2].mean() - sim.end_effector()[2]
+    # a silicone column under its own weight and the cap's: about rho g L^2 / (2 E) = 0.12 mm
+    assert 0.02e-3 < sag < 0.3e-3
+    start = sim.end_effector()
+    run(sim, [0.0, 0.0, 0.0], 0.2)
+    assert np.abs(sim.end_effector() - start).max() < 1e-7, 'no start-up transient'

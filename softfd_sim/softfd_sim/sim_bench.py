@@ -1,0 +1,179 @@
+"""``sim_bench``: speed, cost breakdown and mesh convergence of the FEM trunk, per mesh resolution.
+
+    sim_bench --json bench/results/sim_bench.json --plot bench/results/sim_tip_response.png
+
+For each resolution, in a fresh process (so peak memory is that case's):
+- speed: steps/s and real-time factor at dt = 10 ms under the paper-like
+  training input (three 8 s sines 120 deg apart, amplitude 0.6), after a
+  warm-up, and CG iterations per step;
+- profile: the share of step time in element forces, stiffness products,
+  preconditioner solves, node rotations and the rest;
+- step response: the tip displacement after 2 s of full inflation of chamber
+  0 (lateral) and of all chambers (axial), against the 'paper' mesh.
+Writes the benchmark JSON of ../shared/ARCHITECTURE.md and a PNG of the tip
+responses.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import subprocess
+import sys
+import time
+from datetime import datetime, timezone
+
+import numpy as np
+
+from softfd_sim.input_program import InputProgram
+from softfd_sim.mesh import RESOLUTIONS
+from softfd_sim.trunk import TrunkSimulator
+
+TRAINING = InputProgram.from_mapping({'type': 'sine', 'amplitude': 0.6, 'period': 8.0,
+                                      'phase': [0.0, 2.0944, 4.1888]})
+STEP_INPUTS = {'lateral': [1.0, 0.0, 0.0], 'axial': [1.0, 1.0, 1.0]}
+
+
+def machine() -> dict:
+    cpu = 'unknown'
+    try:
+        with open('/proc/cpuinfo') as f:
+            cpu = next(line.split(':', 1)[1].strip() for line in f if line.startswith('model name'))
+    except (OSError, StopIteration):
+        pass
+    return {'cores': os.cpu_count(), 'cpu_model': cpu, 'python': platform.python_version(),
+            'numba_threads': int(os.environ.get('NUMBA_NUM_THREADS', os.cpu_count()))}
+
+
+class _Timed:
+    """Wraps an instance's method and adds its wall time to a bucket."""
+
+    def __init__(self, totals: dict, key: str, obj, name: str):
+        self.totals, self.key, self.fn = totals, key, getattr(obj, name)
+        setattr(obj, name, self)
+
+    def __call__(self, *args, **kwargs):
+        start = time.perf_counter()
+        try:
+            return self.fn(*args, **kwargs)
+        finally:
+            self.totals[self.key] += time.perf_counter() - start
+
+
+def run_case(resolution: str, speed_steps: int, response_seconds: float) -> dict:
+    sim = TrunkSimulator(resolution)
+    for _ in range(20):                           # JIT warm-up and a moving start
+        sim.step(TRAINING(sim.time))
+    start = time.perf_counter()
+    iterations0 = sim.solver.stats.total_iterations
+    for _ in range(speed_steps):
+        sim.step(TRAINING(sim.time))
+    wall = time.perf_counter() - start
+    steps_per_s = speed_steps / wall
+    result = {
+        'mesh': resolution, 'n_nodes': sim.mesh.n_nodes, 'n_tets': sim.mesh.n_tets,
+        'state_dimension': 6 * sim.mesh.n_nodes, 'dt': sim.dt, 'steps': speed_steps,
+        'steps_per_s': steps_per_s, 'real_time_factor': steps_per_s * sim.dt,
+        'cg_iterations_per_step': (sim.solver.stats.total_iterations - iterations0) / speed_steps,
+    }
+    # cost breakdown on a second stretch, with the parts timed
+    totals = dict.fromkeys(('element_forces', 'stiffness_products', 'preconditioner_solves',
+                            'node_rotations'), 0.0)
+    _Timed(totals, 'element_forces', sim.elasticity, 'forces')
+    _Timed(totals, 'stiffness_products', sim.elasticity, 'stiffness_product')
+    _Timed(totals, 'node_rotations', sim.elasticity, 'node_rotations')
+    _Timed(totals, 'preconditioner_solves', sim.solver, '_precondition')
+    profile_steps = max(20, speed_steps // 2)
+    start = time.perf_counter()
+    for _ in range(profile_steps):
+        sim.step(TRAINING(sim.time))
+    wall = time.perf_counter() - start
+    result['profile_share'] = {k: v / wall for k, v in totals.items()}
+    result['profile_share']['other'] = 1.0 - sum(totals.values()) / wall
+    # step responses
+    for name, u in STEP_INPUTS.items():
+        sim = TrunkSimulator(resolution)
+        start_point = sim.end_effector()[:3]
+        trace = []
+        for _ in range(int(round(response_seconds / sim.dt))):
+            sim.step(u)
+            trace.append(sim.end_effector()[:3] - start_point)
+        trace = np.array(trace)
+        result[f'{name}_trace_mm'] = (1e3 * (trace[:, 0] if name == 'lateral' else trace[:, 2])).tolist()
+        result[f'tip_{name}_mm'] = result[f'{name}_trace_mm'][-1]
+    result['peak_rss_mb'] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    return result
+
+
+def plot(results: list, path: str, dt: float) -> None:
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
+    for r in results:
+        t = dt * np.arange(1, len(r['lateral_trace_mm']) + 1)
+        label = f"{r['mesh']} ({r['n_nodes']} nodes)"
+        axes[0].plot(t, r['lateral_trace_mm'], label=label)
+        axes[1].plot(t, r['axial_trace_mm'], label=label)
+    axes[0].set(title='chamber 0 inflated: tip x', xlabel='t [s]', ylabel='tip displacement [mm]')
+    axes[1].set(title='all chambers inflated: tip z', xlabel='t [s]', ylabel='tip displacement [mm]')
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend()
+    fig.savefig(path, dpi=120)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog='sim_bench', description=__doc__.splitlines()[0])
+    p.add_argument('--json', help='results file to write (required)')
+    p.add_argument('--plot', help='PNG of the tip step responses')
+    p.add_argument('--meshes', nargs='+', default=['default', 'medium', 'fine', 'paper'],
+                   choices=sorted(RESOLUTIONS))
+    p.add_argument('--steps', type=int, default=300, help='timed steps per mesh (paper mesh: a third)')
+    p.add_argument('--response-seconds', type=float, default=2.0)
+    p.add_argument('--case', help=argparse.SUPPRESS)     # internal: run one case, print its JSON
+    args = p.parse_args(argv)
+    if args.case:
+        print(json.dumps(run_case(args.case, args.steps, args.response_seconds)))
+        return 0
+    if not args.json:
+        p.error('--json PATH is required')
+    results = []
+    for mesh in args.meshes:
+        steps = args.steps if mesh != 'paper' else max(30, args.steps // 3)
+        print(f'[sim_bench] {mesh}: {steps} timed steps and two {args.response_seconds} s step responses ...',
+              file=sys.stderr, flush=True)
+        out = subprocess.run([sys.executable, '-m', 'softfd_sim.sim_bench', '--case', mesh,
+                              '--steps', str(steps), '--response-seconds', str(args.response_seconds)],
+                             capture_output=True, text=True, check=True)
+        r = json.loads(out.stdout.strip().splitlines()[-1])
+        results.append(r)
+        print(f"  {r['n_nodes']:6d} nodes  {r['steps_per_s']:7.1f} steps/s  RTF {r['real_time_factor']:5.2f}  "
+              f"CG {r['cg_iterations_per_step']:.2f}/step  {r['peak_rss_mb']:.0f} MB  "
+              f"tip lateral {r['tip_lateral_mm']:.3f} mm  axial {r['tip_axial_mm']:.3f} mm", file=sys.stderr)
+    reference = next((r for r in results if r['mesh'] == 'paper'), None)
+    if reference:
+        for r in results:
+            for name in STEP_INPUTS:
+                r[f'tip_{name}_vs_paper'] = r[f'tip_{name}_mm'] / reference[f'tip_{name}_mm'] - 1.0
+    doc = {'benchmark': 'sim_bench', 'machine': machine(),
+           'timestamp': datetime.now(timezone.utc).isoformat(timespec='seconds'), 'results': results}
+    os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
+    with open(args.json, 'w') as f:
+        json.dump(doc, f, indent=1)
+    if args.plot:
+        plot(results, args.plot, results[0]['dt'])
+    for r in results:
+        vs = (f"  vs paper: lateral {100 * r['tip_lateral_vs_paper']:+.1f} %, "
+              f"axial {100 * r['tip_axial_vs_paper']:+.1f} %") if reference else ''
+        shares = ', '.join(f'{k} {100 * v:.0f} %' for k, v in r['profile_share'].items())
+        print(f"{r['mesh']:8s} {r['n_nodes']:6d} nodes {r['steps_per_s']:7.1f} steps/s "
+              f"RTF {r['real_time_factor']:5.2f}{vs}\n         time: {shares}")
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
