@@ -20,6 +20,7 @@ from softfd_sim import basis_file
 from softfd_sim.faults import Fault, FaultType
 from softfd_sim.mesh import RESOLUTIONS
 from softfd_sim.mocap_model import MocapModel
+from softfd_sim.rigid import matrix_to_quaternion
 from softfd_sim.trunk import TrunkSimulator
 
 MARKER_LABELS = tuple(f'cap_{i}' for i in range(5))
@@ -66,17 +67,6 @@ class Counters:
     commands: int = 0
     rejected_commands: int = 0
     watchdog_trips: int = 0
-
-
-def quaternion_xyzw(R: np.ndarray) -> np.ndarray:
-    """Unit quaternion (x, y, z, w) of a rotation matrix."""
-    w = np.sqrt(max(0.0, 1.0 + R[0, 0] + R[1, 1] + R[2, 2])) / 2
-    x = np.sqrt(max(0.0, 1.0 + R[0, 0] - R[1, 1] - R[2, 2])) / 2
-    y = np.sqrt(max(0.0, 1.0 - R[0, 0] + R[1, 1] - R[2, 2])) / 2
-    z = np.sqrt(max(0.0, 1.0 - R[0, 0] - R[1, 1] + R[2, 2])) / 2
-    x, y, z = np.copysign(x, R[2, 1] - R[1, 2]), np.copysign(y, R[0, 2] - R[2, 0]), np.copysign(z, R[1, 0] - R[0, 1])
-    q = np.array([x, y, z, w])
-    return q / np.linalg.norm(q)
 
 
 class SimDriver:
@@ -147,7 +137,7 @@ class SimDriver:
         self.mocap.capture(sim.time, sim.markers(pose))
         return StepResult(
             time=sim.time, u_applied=sim.u.copy(), watchdog_tripped=stale, y=sim.end_effector(),
-            orientation=quaternion_xyzw(pose[0]), pressure=sim.gauge_pressure(),
+            orientation=matrix_to_quaternion(pose[0]), pressure=sim.gauge_pressure(),
             frames=self.mocap.deliver(sim.time),
             x_r=self.projector(sim.x.reshape(-1), sim.v.reshape(-1)) if self.projector else None,
             faults_changed=changed, step_seconds=seconds)

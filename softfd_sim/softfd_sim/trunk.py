@@ -37,6 +37,7 @@ from softfd_sim.implicit_euler import ImplicitEuler, static_equilibrium
 from softfd_sim.mesh import MATERIAL_CAP, TetMesh, build_trunk_mesh, tet_volumes
 from softfd_sim.pneumatics import (R_AIR, ChamberSurfaces, PneumaticParams, ambient_mass, gauge_pressure,
                                    mass_flow)
+from softfd_sim.rigid import kabsch
 
 # Marker positions in the cap frame (origin: centre of the cap's top face, z up), m: five
 # reflective balls on 12 mm posts, placed asymmetrically so a mocap system can label them.
@@ -72,16 +73,6 @@ class MaterialParams:
 
 class SimulationError(RuntimeError):
     """The simulation left its valid range (non-finite state, inverted elements)."""
-
-
-def kabsch(reference: np.ndarray, current: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Rigid transform (R, t) with current ~ R @ reference + t, least squares (Kabsch), for (K, 3) points."""
-    ref_c, cur_c = reference.mean(axis=0), current.mean(axis=0)
-    H = (reference - ref_c).T @ (current - cur_c)
-    U, _, Vt = np.linalg.svd(H)
-    d = np.sign(np.linalg.det(Vt.T @ U.T))
-    R = Vt.T @ np.diag([1.0, 1.0, d]) @ U.T
-    return R, cur_c - R @ ref_c
 
 
 class TrunkSimulator:

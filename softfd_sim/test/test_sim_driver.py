@@ -6,7 +6,7 @@ import pytest
 from softfd_sim import basis_file
 from softfd_sim.faults import Fault, FaultType
 from softfd_sim.mocap_model import MocapModel
-from softfd_sim.sim_driver import DriverConfig, SimDriver, quaternion_xyzw
+from softfd_sim.sim_driver import DriverConfig, SimDriver
 
 
 def test_commands_are_validated_and_the_watchdog_holds_the_pumps():
@@ -85,9 +85,3 @@ def test_bad_configuration_names_the_parameter():
                          (DriverConfig(mocap_noise_std=-1), 'noise_std')):
         with pytest.raises(ValueError, match=name):
             SimDriver(config)
-
-
-def test_quaternion_of_a_rotation():
-    a = 0.7
-    R = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
-    np.testing.assert_allclose(quaternion_xyzw(R), [0, 0, np.sin(a / 2), np.cos(a / 2)], atol=1e-12)
