@@ -22,6 +22,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'mocap_state = softfd_monitor.mocap_state_node:main',
         ],
     },
 )

@@ -23,6 +23,7 @@ ALL_PACKAGES = ['softfd_msgs', *PYTHON_PACKAGES]
 ROSDEP_KEYS = {
     'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'yaml': 'python3-yaml',
     'matplotlib': 'python3-matplotlib', 'serial': 'python3-serial', 'numba': 'python3-numba',
+    'threadpoolctl': 'python3-threadpoolctl',
 }
 # Imports with no rosdep key: they must be pinned in requirements.in instead
 # (see docs/development.md, "Dependencies").

@@ -33,6 +33,7 @@ from softfd_msgs.srv import ClearFault, InjectFault
 
 from softfd_sim.faults import Fault as SimFault
 from softfd_sim.sim_driver import MARKER_LABELS, DriverConfig, SimDriver
+from softfd_sim.threads import single_threaded_blas
 
 STREAM = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 LATCHED = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
@@ -203,6 +204,7 @@ class FemSimNode(Node):
 
 def main(args=None) -> int:
     rclpy.init(args=args)
+    single_threaded_blas()
     try:
         node = FemSimNode()
     except (ValueError, FileNotFoundError) as exc:

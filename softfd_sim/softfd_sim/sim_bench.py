@@ -31,6 +31,7 @@ import numpy as np
 from softfd_sim.input_program import InputProgram
 from softfd_sim.mesh import RESOLUTIONS
 from softfd_sim.trunk import TrunkSimulator
+from softfd_sim.threads import single_threaded_blas
 
 TRAINING = InputProgram.from_mapping({'type': 'sine', 'amplitude': 0.6, 'period': 8.0,
                                       'phase': [0.0, 2.0944, 4.1888]})
@@ -136,6 +137,7 @@ def main(argv=None) -> int:
     p.add_argument('--response-seconds', type=float, default=2.0)
     p.add_argument('--case', help=argparse.SUPPRESS)     # internal: run one case, print its JSON
     args = p.parse_args(argv)
+    single_threaded_blas()
     if args.case:
         print(json.dumps(run_case(args.case, args.steps, args.response_seconds)))
         return 0

@@ -14,6 +14,7 @@ from softfd_sim.input_program import InputProgram
 from softfd_sim.mesh import RESOLUTIONS
 from softfd_sim.progress import Progress
 from softfd_sim.trunk import TrunkSimulator
+from softfd_sim.threads import single_threaded_blas
 
 
 def parse_args(argv=None):
@@ -29,6 +30,7 @@ def parse_args(argv=None):
 
 def main(argv=None) -> int:
     args = parse_args(argv)
+    single_threaded_blas()
     try:
         program = InputProgram.from_yaml(args.program)
         sim = TrunkSimulator(args.mesh, dt=args.dt)
