@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import Point
+from geometry_msgs.msg import Point, PoseStamped
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from softfd_msgs.msg import EndEffectorState, Markers
 
@@ -66,6 +66,27 @@ def test_mocap_state_tracks_markers_and_goes_stale(processes, ros_node, installe
     # the stream stops: diagnostics report STALE
     assert ros_node.spin_until(lambda: diagnostics and diagnostics[-1].level == DiagnosticStatus.STALE, 5), \
         [(d.level, d.message) for d in diagnostics]
+
+
+def test_pose_input_from_a_rigid_body_driver(processes, ros_node, installed):
+    proc = processes.start([str(installed('softfd_monitor', 'mocap_state')), '--ros-args', '-p', 'input:=pose',
+                            '-p', 'ee_offset:=[0.0, 0.0, -0.01]', '-p', 'input_reliability:=best_effort'])
+    node = ros_node.node
+    states = []
+    node.create_subscription(EndEffectorState, 'end_effector', states.append, STREAM)
+    pub = node.create_publisher(PoseStamped, 'mocap/pose', QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+    assert ros_node.spin_until(lambda: pub.get_subscription_count() > 0, 30), processes.output(proc)
+    for k in range(20):
+        msg = PoseStamped()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = 100, 10_000_000 * k
+        msg.pose.position.x, msg.pose.position.z = 0.001 * k, 0.12
+        msg.pose.orientation.w = 1.0
+        pub.publish(msg)
+        ros_node.spin_for(0.01)
+    assert ros_node.spin_until(lambda: states and states[-1].header.stamp.nanosec == 190_000_000, 10)
+    last = states[-1]
+    np.testing.assert_allclose([last.position.x, last.position.z], [0.019, 0.11], atol=1e-12)
+    assert last.velocity_valid and abs(last.velocity.x - 0.1) < 1e-9
 
 
 @pytest.mark.parametrize('args, message', [

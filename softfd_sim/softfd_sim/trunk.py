@@ -72,7 +72,7 @@ class MaterialParams:
 
 
 class SimulationError(RuntimeError):
-    """The simulation left its valid range (non-finite state, inverted elements)."""
+    """The simulation left its valid range (a non-finite state)."""
 
 
 class TrunkSimulator:
