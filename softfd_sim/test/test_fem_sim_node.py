@@ -87,3 +87,16 @@ def test_bad_parameters_stop_the_node_at_start_with_a_clear_message(installed, a
                             capture_output=True, text=True, timeout=60)
     assert result.returncode == 2
     assert message in result.stderr
+
+
+def test_real_time_mode_paces_sim_time_to_the_wall_clock(processes, ros_node, installed):
+    import time
+    sim = processes.start([str(installed('softfd_sim', 'fem_sim')), '--ros-args', '-p', 'real_time:=true',
+                           '-p', 'real_time_factor:=0.5'])
+    clock = []
+    ros_node.node.create_subscription(Clock, '/clock', lambda m: clock.append((time.monotonic(), m.clock)), 10)
+    assert ros_node.spin_until(lambda: clock, 60), processes.output(sim)
+    ros_node.spin_for(2.0)
+    (w0, c0), (w1, c1) = clock[0], clock[-1]
+    rate = ((c1.sec + c1.nanosec * 1e-9) - (c0.sec + c0.nanosec * 1e-9)) / (w1 - w0)
+    assert rate == pytest.approx(0.5, rel=0.1), f'sim seconds per wall second: {rate:.3f}'
