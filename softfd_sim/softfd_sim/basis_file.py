@@ -9,7 +9,8 @@ without depending on softfd_identify. Layout (docs/file_formats.md):
 - ``q_ref`` (n,): the reference configuration the position modes are taken
   about (the rest shape), m;
 - ``C_r`` (p, r): the reduced output matrix C V_r (eq. 12), C the
-  end-effector selection of the state;
+  end-effector selection of the state, and ``y_ref`` (p,) = C [q_ref; 0]:
+  y ~ y_ref + C_r x_r (the positions are reduced about q_ref);
 - ``sigma_q``, ``sigma_v``: singular values; ``x_scale`` (r,), ``x_center``
   (r,): the affine map of x_r onto the NN lattice's [-1, 1]^r.
 
@@ -24,7 +25,7 @@ import numpy as np
 from softfd_sim import npz_io
 
 KIND, VERSION = 'pod_basis', 1
-ARRAYS = ('V_rq', 'V_rv', 'q_ref', 'C_r', 'sigma_q', 'sigma_v', 'x_scale', 'x_center')
+ARRAYS = ('V_rq', 'V_rv', 'q_ref', 'C_r', 'y_ref', 'sigma_q', 'sigma_v', 'x_scale', 'x_center')
 
 
 def load(path) -> tuple[dict, dict, str]:

@@ -3,7 +3,8 @@
 `record` runs an input program on a `TrunkSimulator` headless and keeps every
 ``every``-th step: t (s,), u (s, 3), y (s, 6), q and v (s, n = 3N, node
 positions m and velocities m/s, flattened xyz) and q_rest (n,). The paper
-stores 1200 snapshots. The file (kind ``snapshots``, see `softfd_sim.npz_io`
+stores 1200 snapshots. ``ee_nodes`` are the nodes whose mean is the end
+effector (the output selection C of eq. 10). The file (kind ``snapshots``, see `softfd_sim.npz_io`
 and docs/file_formats.md) is what ``sim_snapshots`` writes and the POD reads.
 """
 
@@ -17,7 +18,7 @@ from softfd_sim.progress import Progress
 from softfd_sim.trunk import TrunkSimulator
 
 KIND, VERSION = 'snapshots', 1
-ARRAYS = ('t', 'u', 'y', 'q', 'v', 'q_rest')
+ARRAYS = ('t', 'u', 'y', 'q', 'v', 'q_rest', 'ee_nodes')
 
 
 def record(sim: TrunkSimulator, program: InputProgram, duration: float, every: int = 1,
@@ -29,7 +30,8 @@ def record(sim: TrunkSimulator, program: InputProgram, duration: float, every: i
     count = n_steps // every
     n = 3 * sim.mesh.n_nodes
     out = {'t': np.empty(count), 'u': np.empty((count, 3)), 'y': np.empty((count, 6)),
-           'q': np.empty((count, n)), 'v': np.empty((count, n)), 'q_rest': sim.q_rest.copy()}
+           'q': np.empty((count, n)), 'v': np.empty((count, n)), 'q_rest': sim.q_rest.copy(),
+           'ee_nodes': sim.mesh.cap_top.copy()}
     k = 0
     for step in range(1, n_steps + 1):
         u = program(sim.time)

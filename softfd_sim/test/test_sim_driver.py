@@ -60,7 +60,7 @@ def test_reduced_state_projection_and_size_check(tmp_path):
     rng = np.random.default_rng(0)
     V_rq, _ = np.linalg.qr(rng.normal(size=(n, 3)))
     V_rv, _ = np.linalg.qr(rng.normal(size=(n, 3)))
-    arrays = {'V_rq': V_rq, 'V_rv': V_rv, 'q_ref': d.sim.q_rest, 'C_r': np.zeros((6, 6)),
+    arrays = {'V_rq': V_rq, 'V_rv': V_rv, 'q_ref': d.sim.q_rest, 'C_r': np.zeros((6, 6)), 'y_ref': np.zeros(6),
               'sigma_q': np.ones(3), 'sigma_v': np.ones(3), 'x_scale': np.ones(6), 'x_center': np.zeros(6)}
     path = tmp_path / 'basis.npz'
     basis_id = basis_file.save(path, arrays, {'source': 'test'})
