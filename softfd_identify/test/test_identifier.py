@@ -1,0 +1,92 @@
+"""Identifiers (eqs. 15-18): the lazy fast path against the dense equations, learning, the observer."""
+
+import numpy as np
+import pytest
+
+from softfd_identify.identifier import HighGainObserver, IdentifierParams, RBFIdentifier
+from softfd_identify.rbf_lattice import LatticeSpec, RBFLattice
+
+
+def dense_reference(lattice, params, xs, us, average_from):
+    """Eq. (15) step by step on the full weight arrays (sigma term explicit), and eq. (16)."""
+    N, r, m = lattice.spec.n_nodes, lattice.spec.dim, us.shape[1]
+    W1, W2, x_hat = np.zeros((N, r)), np.zeros((N, r, m)), xs[0].copy()
+    decay = np.exp(-params.gamma * params.sigma * params.dt)
+    lam = params.gamma * params.sigma
+    I1, I2, T = np.zeros_like(W1), np.zeros_like(W2), 0.0
+    for k, (x, u) in enumerate(zip(xs, us)):
+        S = lattice.dense(x)
+        S[S < lattice.spec.cutoff] = 0.0
+        e = x_hat - x
+        x_hat = x_hat + params.dt * (params.K * e + W1.T @ S + np.einsum('nrm,n,m->r', W2, S, u))
+        W1 = W1 - params.gamma * params.dt * params.P * np.outer(S, e)
+        W2 = W2 - params.gamma * params.dt * params.P * np.einsum('n,r,m->nrm', S, e, u)
+        if k >= average_from:     # exact integral of the decaying weights over the step
+            I1 += W1 * (1 - decay) / lam
+            I2 += W2 * (1 - decay) / lam
+            T += params.dt
+        W1, W2 = W1 * decay, W2 * decay
+    return x_hat, W1, W2, I1 / T, I2 / T
+
+
+def test_fast_identifier_equals_the_dense_equations():
+    lattice = RBFLattice(LatticeSpec(dim=2, n_per_dim=7, eta=0.35, cutoff=1e-6))
+    params = IdentifierParams(sigma=0.05)               # a strong sigma term, so that it matters
+    rng = np.random.default_rng(0)
+    t = 0.01 * np.arange(800)
+    xs = np.column_stack([0.8 * np.sin(t), 0.7 * np.cos(1.3 * t)])
+    us = rng.uniform(-1, 1, size=(len(t), 2))
+    ident = RBFIdentifier(lattice, 2, params)
+    ident.reset(xs[0])
+    for k, (x, u) in enumerate(zip(xs, us)):
+        if k == 500:
+            ident.start_averaging()
+        ident.step(x, u)
+    x_hat, W1, W2, W1_bar, W2_bar = dense_reference(lattice, params, xs, us, average_from=500)
+    np.testing.assert_allclose(ident.x_hat, x_hat, rtol=1e-10, atol=1e-13)
+    np.testing.assert_allclose(ident.W1, W1, rtol=1e-9, atol=1e-13)
+    np.testing.assert_allclose(ident.W2, W2, rtol=1e-9, atol=1e-13)
+    W1_fast, W2_fast = ident.constant_weights()
+    np.testing.assert_allclose(W1_fast, W1_bar, rtol=1e-9, atol=1e-13)
+    np.testing.assert_allclose(W2_fast, W2_bar, rtol=1e-9, atol=1e-13)
+
+
+def test_learns_f_and_g_of_a_scalar_system_on_its_recurrent_trajectory():
+    """x' = -x + u, u = sin t + 0.5 sin(sqrt 3 t): f(x) = -x, g = 1 learnt where the orbit dwells."""
+    lattice = RBFLattice(LatticeSpec(dim=1, n_per_dim=9, eta=0.25, cutoff=1e-10))
+    ident = RBFIdentifier(lattice, 1, IdentifierParams(gamma=5.0, K=-2.0))
+    dt, x, t = 0.01, 0.0, 0.0
+    for k in range(120_000):
+        if k == 100_000:
+            ident.start_averaging()
+        u = np.array([np.sin(t) + 0.5 * np.sin(np.sqrt(3) * t)])
+        ident.step(np.array([x]), u)
+        x, t = x + dt * (-x + u[0]), t + dt
+    W1_bar, W2_bar = ident.constant_weights()
+    for xv in (-0.4, -0.2, 0.0, 0.2, 0.4):
+        S = lattice.dense(np.array([xv]))
+        assert W1_bar[:, 0] @ S == pytest.approx(-xv, abs=0.02)
+        assert W2_bar[:, 0, 0] @ S == pytest.approx(1.0, abs=0.02)
+
+
+def test_high_gain_observer_converges_at_its_gain():
+    C_r = np.array([[2.0, 0.5], [0.0, 1.0]])
+    obs = HighGainObserver(C_r, y_ref=np.array([1.0, 0.0]), gain=20.0, dt=0.01)
+    x_true = np.array([0.3, -0.2])
+    y = C_r @ x_true + [1.0, 0.0]
+    obs.step(y + [0.1, 0.0])                      # a wrong first measurement
+    for _ in range(10):
+        x_check = obs.step(y)
+    # error decays as exp(-gain t): after 0.1 s, e^-2 of the initial
+    initial = np.linalg.solve(C_r, [0.1, 0.0])
+    np.testing.assert_allclose(x_check - x_true, initial * np.exp(-20 * 0.1), rtol=1e-10)
+    with pytest.raises(ValueError, match='full-rank C_r'):
+        HighGainObserver(np.array([[1.0, 2.0], [2.0, 4.0]]), np.zeros(2))
+
+
+def test_invalid_parameters_are_refused():
+    with pytest.raises(ValueError, match='K < 0'):
+        IdentifierParams(K=1.5)
+    ident = RBFIdentifier(RBFLattice(LatticeSpec(dim=1, n_per_dim=5)), 1)
+    with pytest.raises(RuntimeError, match='start_averaging'):
+        ident.constant_weights()
