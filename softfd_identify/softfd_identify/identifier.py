@@ -46,28 +46,13 @@ class IdentifierParams:
 
 
 @numba.njit(cache=True, nogil=True)
-def _network(idx, s, W1s, W2s, u, alpha, f, gu):
-    """f = alpha sum_a s_a W1s[i_a], gu = alpha sum_a s_a W2s[i_a] u."""
+def _step_weights(idx, s, W1s, W2s, e, u, c, averaging, I1, I2, A_at, A_now, f, gu):
+    """One pass over the active nodes: the network output with the current weights,
+    f = sum s_i W1s[i], gu = sum s_i W2s[i] u (unscaled), then the S-terms of eq. (15),
+    W_s[i] -= c s_i e (u), with a node's weight integral brought up to date first."""
     r, m = W1s.shape[1], W2s.shape[2]
     f[:] = 0.0
     gu[:] = 0.0
-    for a in range(idx.shape[0]):
-        i, si = idx[a], s[a]
-        for k in range(r):
-            f[k] += si * W1s[i, k]
-            acc = 0.0
-            for j in range(m):
-                acc += W2s[i, k, j] * u[j]
-            gu[k] += si * acc
-    for k in range(r):
-        f[k] *= alpha
-        gu[k] *= alpha
-
-
-@numba.njit(cache=True, nogil=True)
-def _update(idx, s, W1s, W2s, e, u, c, averaging, I1, I2, A_at, A_now):
-    """W_s[i] -= c s_i e (u): the S-terms of eq. (15) for the active nodes, integrals flushed first."""
-    r, m = W1s.shape[1], W2s.shape[2]
     for a in range(idx.shape[0]):
         i, si = idx[a], s[a]
         if averaging:
@@ -78,10 +63,14 @@ def _update(idx, s, W1s, W2s, e, u, c, averaging, I1, I2, A_at, A_now):
                     I2[i, k, j] += W2s[i, k, j] * dA
             A_at[i] = A_now
         for k in range(r):
+            f[k] += si * W1s[i, k]
             step = c * si * e[k]
             W1s[i, k] -= step
+            acc = 0.0
             for j in range(m):
+                acc += W2s[i, k, j] * u[j]
                 W2s[i, k, j] -= step * u[j]
+            gu[k] += si * acc
 
 
 class RBFIdentifier:
@@ -109,6 +98,7 @@ class RBFIdentifier:
         self.t_avg = 0.0
         self.x_hat = np.zeros(self.r)
         self._f, self._gu = np.zeros(self.r), np.zeros(self.r)
+        self._no_A = np.zeros(1)
         self._decay = np.exp(-params.gamma * params.sigma * params.dt)
         lam = params.gamma * params.sigma
         self._alpha_integral = (1 - self._decay) / lam if lam > 0 else params.dt   # int of alpha / alpha over dt
@@ -130,12 +120,11 @@ class RBFIdentifier:
         p = self.params
         x, u = np.asarray(x, float), np.ascontiguousarray(u, float)
         idx, s = self.lattice.active(self.to_lattice(x))
-        _network(idx, s, self.W1s, self.W2s, u, self.alpha, self._f, self._gu)
         e = self.x_hat - x
-        x_hat = self.x_hat + p.dt * (p.K * e + self._f + self._gu)
-        _update(idx, s, self.W1s, self.W2s, e, u, p.gamma * p.dt * p.P / self.alpha, self.averaging,
-                self._I1 if self.averaging else self.W1s, self._I2 if self.averaging else self.W2s,
-                self._A_at if self.averaging else np.zeros(1), self.A)
+        _step_weights(idx, s, self.W1s, self.W2s, e, u, p.gamma * p.dt * p.P / self.alpha, self.averaging,
+                      self._I1 if self.averaging else self.W1s, self._I2 if self.averaging else self.W2s,
+                      self._A_at if self.averaging else self._no_A, self.A, self._f, self._gu)
+        x_hat = self.x_hat + p.dt * (p.K * e + self.alpha * (self._f + self._gu))
         self.reached[idx] = True
         self.x_hat = x_hat
         if self.averaging:

@@ -31,25 +31,33 @@ import numpy as np
 
 @numba.njit(cache=True, nogil=True)
 def _active(z, n, lo, spacing, inv_eta2, a_max, idx_out, s_out):
-    """Enumerate nodes with exponent <= a_max; fills idx_out, s_out; returns their count (-1: overflow)."""
+    """Enumerate nodes with exponent <= a_max; fills idx_out, s_out; returns their count (-1: overflow).
+
+    Depth-first over dimensions; the exponent's partial sum over the dimensions
+    fixed so far bounds the rest (each term is >= 0), and the Gaussian is the
+    product of the per-dimension factors, so no exp is taken per node.
+    """
     dim = z.shape[0]
     a = np.empty((dim, n))
+    g = np.empty((dim, n))
     for d in range(dim):
         for k in range(n):
             delta = z[d] - (lo + k * spacing)
             a[d, k] = delta * delta * inv_eta2
-    # depth-first over dimensions: k[d] is the index in dimension d, partial[d] the sum over dims < d
-    k = np.zeros(dim, np.int64)
-    partial = np.zeros(dim + 1)
+            g[d, k] = np.exp(-a[d, k])
     strides = np.empty(dim, np.int64)
     stride = 1
     for d in range(dim - 1, -1, -1):
         strides[d] = stride
         stride *= n
+    k = np.zeros(dim, np.int64)
+    partial = np.zeros(dim + 1)        # exponent sum over dimensions < d
+    product = np.ones(dim + 1)         # Gaussian factor product over dimensions < d
+    offset = np.zeros(dim + 1, np.int64)
     count = 0
+    capacity = idx_out.shape[0]
     d = 0
     k[0] = -1
-    capacity = idx_out.shape[0]
     while d >= 0:
         k[d] += 1
         if k[d] >= n:
@@ -61,14 +69,13 @@ def _active(z, n, lo, spacing, inv_eta2, a_max, idx_out, s_out):
         if d == dim - 1:
             if count >= capacity:
                 return -1
-            flat = 0
-            for e in range(dim):
-                flat += k[e] * strides[e]
-            idx_out[count] = flat
-            s_out[count] = np.exp(-total)
+            idx_out[count] = offset[d] + k[d] * strides[d]
+            s_out[count] = product[d] * g[d, k[d]]
             count += 1
         else:
             partial[d + 1] = total
+            product[d + 1] = product[d] * g[d, k[d]]
+            offset[d + 1] = offset[d] + k[d] * strides[d]
             d += 1
             k[d] = -1
     return count
