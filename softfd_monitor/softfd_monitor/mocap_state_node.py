@@ -18,8 +18,6 @@ from __future__ import annotations
 import sys
 
 import numpy as np
-import rclpy
-import rclpy.executors
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from rclpy.exceptions import ParameterUninitializedException
@@ -29,12 +27,10 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from softfd_msgs.msg import EndEffectorState, Markers
 
 from softfd_monitor.end_effector import EndEffectorEstimator, Estimate, EstimatorConfig
+from softfd_sim.ros_time import to_seconds
+from softfd_sim.spin_node import run
 
 STREAM = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-
-
-def seconds(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
 
 
 class MocapStateNode(Node):
@@ -97,12 +93,12 @@ class MocapStateNode(Node):
     def on_markers(self, msg: Markers) -> None:
         positions = np.array([[p.x, p.y, p.z] for p in msg.positions], float).reshape(-1, 3)
         visible = list(msg.visible) if len(msg.visible) else None
-        self.publish_result(self.estimator.update_markers(seconds(msg.header.stamp), list(msg.labels), positions, visible),
+        self.publish_result(self.estimator.update_markers(to_seconds(msg.header.stamp), list(msg.labels), positions, visible),
                     msg.header.stamp)
 
     def on_pose(self, msg: PoseStamped) -> None:
         p, q = msg.pose.position, msg.pose.orientation
-        self.publish_result(self.estimator.update_pose(seconds(msg.header.stamp), [p.x, p.y, p.z], [q.x, q.y, q.z, q.w]),
+        self.publish_result(self.estimator.update_pose(to_seconds(msg.header.stamp), [p.x, p.y, p.z], [q.x, q.y, q.z, q.w]),
                     msg.header.stamp)
 
     def publish_result(self, result: Estimate | str, stamp) -> None:
@@ -151,21 +147,7 @@ class MocapStateNode(Node):
 
 
 def main(args=None) -> int:
-    rclpy.init(args=args)
-    try:
-        node = MocapStateNode()
-    except ValueError as exc:
-        print(f'mocap_state: {exc}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run(MocapStateNode, 'mocap_state', args)
 
 
 if __name__ == '__main__':

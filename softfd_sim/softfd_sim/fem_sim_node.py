@@ -19,9 +19,6 @@ import sys
 import time
 
 import numpy as np
-import rclpy
-import rclpy.executors
-from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point
 from rclpy.clock import Clock, ClockType
@@ -32,22 +29,15 @@ from softfd_msgs.msg import ActuatorCommand, ActuatorState, EndEffectorState, Fa
 from softfd_msgs.srv import ClearFault, InjectFault
 
 from softfd_sim.faults import Fault as SimFault
+from softfd_sim.ros_time import to_seconds, to_stamp
 from softfd_sim.sim_driver import MARKER_LABELS, DriverConfig, SimDriver
+from softfd_sim.spin_node import run
 from softfd_sim.threads import single_threaded_blas
 
 STREAM = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 LATCHED = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 CLOCK = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-
-
-def stamp(seconds: float) -> Time:
-    sec = int(np.floor(seconds))
-    return Time(sec=sec, nanosec=min(int(round((seconds - sec) * 1e9)), 999_999_999))
-
-
-def seconds_of(t: Time) -> float:
-    return t.sec + t.nanosec * 1e-9
 
 
 class FemSimNode(Node):
@@ -103,11 +93,11 @@ class FemSimNode(Node):
 
     def on_inject(self, request, response):
         f = request.fault
-        ok, message = self.driver.inject(SimFault(f.type, f.segment, f.magnitude, seconds_of(f.onset)))
+        ok, message = self.driver.inject(SimFault(f.type, f.segment, f.magnitude, to_seconds(f.onset)))
         response.success, response.message = ok, message
         if ok:
             self.get_logger().info(f'inject fault: {message}')
-            self.publish_fault_truth(stamp(self.driver.sim.time))
+            self.publish_fault_truth(to_stamp(self.driver.sim.time))
         else:
             self.get_logger().warn(f'inject fault refused: {message}')
         return response
@@ -117,7 +107,7 @@ class FemSimNode(Node):
         response.success, response.message, response.cleared = ok, message, count
         self.get_logger().info(f'clear fault: {message}')
         if count:
-            self.publish_fault_truth(stamp(self.driver.sim.time))
+            self.publish_fault_truth(to_stamp(self.driver.sim.time))
         return response
 
     def on_step(self) -> None:
@@ -131,11 +121,11 @@ class FemSimNode(Node):
             self.duration = self.driver.sim.time or 1e-9
             return
         self._step_seconds.append(r.step_seconds)
-        t = stamp(r.time)
+        t = to_stamp(r.time)
         self.pub_clock.publish(ClockMsg(clock=t))
         for frame in r.frames:
             m = Markers()
-            m.header.stamp, m.header.frame_id = stamp(frame.stamp), self.mocap_frame_id
+            m.header.stamp, m.header.frame_id = to_stamp(frame.stamp), self.mocap_frame_id
             m.labels = list(MARKER_LABELS)
             m.positions = [Point(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in frame.positions]
             m.visible = [bool(v) for v in frame.visible]
@@ -176,7 +166,7 @@ class FemSimNode(Node):
         msg = FaultTruth()
         msg.header.stamp = t
         msg.active = [Fault(type=int(f.type), segment=int(f.segment), magnitude=float(f.magnitude),
-                            onset=stamp(f.onset)) for f in self.driver.active_faults]
+                            onset=to_stamp(f.onset)) for f in self.driver.active_faults]
         self.pub_faults.publish(msg)
 
     def publish_diagnostics(self) -> None:
@@ -198,27 +188,13 @@ class FemSimNode(Node):
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         self._step_seconds = []
         msg = DiagnosticArray(status=[status])
-        msg.header.stamp = stamp(sim.time)
+        msg.header.stamp = to_stamp(sim.time)
         self.pub_diag.publish(msg)
 
 
 def main(args=None) -> int:
-    rclpy.init(args=args)
     single_threaded_blas()
-    try:
-        node = FemSimNode()
-    except (ValueError, FileNotFoundError) as exc:
-        print(f'fem_sim: {exc}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run(FemSimNode, 'fem_sim', args)
 
 
 if __name__ == '__main__':

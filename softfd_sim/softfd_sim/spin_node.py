@@ -1,0 +1,31 @@
+"""Run a softfd node as an executable: init, build, spin, and a clean exit code.
+
+A node whose constructor rejects its parameters (ValueError, FileNotFoundError)
+is reported on stderr with the reason and the process exits with code 2;
+Ctrl-C and an external shutdown end it with code 0.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import rclpy
+import rclpy.executors
+
+
+def run(node_class, name: str, args=None) -> int:
+    rclpy.init(args=args)
+    try:
+        node = node_class()
+    except (ValueError, FileNotFoundError) as exc:
+        print(f'{name}: {exc}', file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
