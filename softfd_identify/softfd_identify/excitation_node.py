@@ -1,0 +1,70 @@
+"""``excitation``: publishes the recurrent training input u(t) on ``actuator_cmd``.
+
+The program is an input-program YAML file (the shared schema,
+`softfd_sim.input_program`; default: softfd_sim's
+``config/training_program.yaml``, three 8 s sines 120 deg apart). u(t) is
+evaluated at t = node clock - start (sim time under ``use_sim_time``, so it
+follows ``fem_sim``'s /clock) at ``rate`` Hz. After ``duration`` s (0: never)
+it sends one zero command and stops, so the pumps go idle.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from softfd_msgs.msg import ActuatorCommand
+
+from softfd_sim.input_program import InputProgram
+from softfd_sim.spin_node import run
+
+STREAM = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+
+def default_program() -> str:
+    from ament_index_python.packages import get_package_share_directory
+    return str(Path(get_package_share_directory('softfd_sim')) / 'config' / 'training_program.yaml')
+
+
+class ExcitationNode(Node):
+    def __init__(self):
+        super().__init__('excitation')
+        self.declare_parameter('program', '')
+        self.declare_parameter('rate', 100.0)
+        self.declare_parameter('duration', 0.0)
+        path = self.get_parameter('program').value or default_program()
+        self.program = InputProgram.from_yaml(path)
+        rate, self.duration = self.get_parameter('rate').value, self.get_parameter('duration').value
+        if not (0 < rate <= 1000):
+            raise ValueError(f'parameter rate: must be in (0, 1000] Hz, got {rate}')
+        if not self.duration >= 0:
+            raise ValueError(f'parameter duration: must be >= 0 s, got {self.duration}')
+        self.pub = self.create_publisher(ActuatorCommand, 'actuator_cmd', STREAM)
+        self.start = None
+        self.timer = self.create_timer(1.0 / rate, self.on_tick)
+        self.get_logger().info(f'{self.program.type} program from {path} at {rate:g} Hz'
+                               + (f' for {self.duration:g} s' if self.duration else ''))
+
+    def on_tick(self) -> None:
+        now = self.get_clock().now()
+        if self.start is None:
+            self.start = now
+        t = (now - self.start).nanoseconds * 1e-9
+        done = self.duration and t >= self.duration
+        msg = ActuatorCommand()
+        msg.header.stamp = now.to_msg()
+        msg.u = [0.0, 0.0, 0.0] if done else self.program(t).tolist()
+        self.pub.publish(msg)
+        if done:
+            self.get_logger().info(f'program finished after {t:.2f} s; pumps idle')
+            self.timer.cancel()
+
+
+def main(args=None) -> int:
+    return run(ExcitationNode, 'excitation', args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
