@@ -23,6 +23,7 @@ setup(
     entry_points={
         'console_scripts': [
             'excitation = softfd_identify.excitation_node:main',
+            'id_bench = softfd_identify.id_bench:main',
         ],
     },
 )

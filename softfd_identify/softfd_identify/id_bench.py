@@ -1,0 +1,104 @@
+"""``id_bench``: identifier steps/s at the paper's scale (N = 9^6, r = 6, m = 3), fast path against dense.
+
+    id_bench --json bench/results/id_bench.json [--steps 3000]
+
+Fast: `RBFIdentifier` (active nodes only, lazy sigma-modification). Dense:
+eq. (15) on every node with numpy, in the same run and on the same
+trajectory (a recurrent six-dimensional Lissajous curve with three
+inputs), over fewer steps. Also: active nodes per step, peak memory, and the
+size of the model file of the reached nodes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import sys
+import tempfile
+import time
+from datetime import datetime, timezone
+from types import SimpleNamespace
+
+import numpy as np
+
+from softfd_identify.identifier import IdentifierParams, RBFIdentifier
+from softfd_identify.model import ConstantModel
+from softfd_identify.rbf_lattice import LatticeSpec, RBFLattice
+from softfd_sim.sim_bench import machine
+
+
+def trajectory(steps: int, dt: float = 0.01):
+    t = dt * np.arange(steps)
+    x = 0.6 * np.sin(np.outer(t, [1.0, 1.1, 1.2, 1.3, 1.4, 1.5]) + np.arange(6))
+    u = 0.5 * np.sin(np.outer(t, [0.7, 0.9, 1.1]))
+    return x, u
+
+
+def dense_steps_per_s(lattice: RBFLattice, params: IdentifierParams, x, u) -> float:
+    N, r, m = lattice.spec.n_nodes, 6, 3
+    W1, W2, x_hat = np.zeros((N, r)), np.zeros((N, r, m)), x[0].copy()
+    centers = lattice.spec.centers()
+    decay = np.exp(-params.gamma * params.sigma * params.dt)
+    start = time.perf_counter()
+    for xk, uk in zip(x, u):
+        d = centers - xk
+        S = np.exp(-np.einsum('nd,nd->n', d, d) / lattice.spec.eta ** 2)
+        e = x_hat - xk
+        x_hat = x_hat + params.dt * (params.K * e + W1.T @ S + np.einsum('nrm,n,m->r', W2, S, uk))
+        W1 -= params.gamma * params.dt * params.P * np.outer(S, e)
+        W2 -= params.gamma * params.dt * params.P * np.einsum('n,r,m->nrm', S, e, uk)
+        W1 *= decay
+        W2 *= decay
+    return len(x) / (time.perf_counter() - start)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog='id_bench', description=__doc__.splitlines()[0])
+    p.add_argument('--json', required=True)
+    p.add_argument('--steps', type=int, default=3000)
+    p.add_argument('--dense-steps', type=int, default=20)
+    p.add_argument('--cutoffs', type=float, nargs='+', default=[1e-5, 1e-4, 1e-3])
+    args = p.parse_args(argv)
+    params = IdentifierParams()
+    x, u = trajectory(args.steps)
+    results = []
+    for cutoff in args.cutoffs:
+        lattice = RBFLattice(LatticeSpec(cutoff=cutoff))
+        ident = RBFIdentifier(lattice, 3, params)
+        ident.reset(x[0])
+        for k in range(20):                       # JIT warm-up
+            ident.step(x[k], u[k])
+        active = [len(lattice.active(xk)[0]) for xk in x[::50]]
+        ident.start_averaging()
+        start = time.perf_counter()
+        for k in range(20, args.steps):
+            ident.step(x[k], u[k])
+        fast = (args.steps - 20) / (time.perf_counter() - start)
+        dense = dense_steps_per_s(lattice, params, x[:args.dense_steps], u[:args.dense_steps])
+        W1_bar, W2_bar = ident.constant_weights()
+        basis = SimpleNamespace(C_r=np.eye(6), y_ref=np.zeros(6), x_center=np.zeros(6), x_scale=np.ones(6),
+                                basis_id='')
+        with tempfile.TemporaryDirectory() as tmp:
+            path = os.path.join(tmp, 'model.npz')
+            ConstantModel.from_weights(lattice.spec, W1_bar, W2_bar, ident.reached, basis).save(path)
+            size_mb = os.path.getsize(path) / 1e6
+        r = {'cutoff': cutoff, 'n_nodes': lattice.spec.n_nodes, 'r': 6, 'm': 3,
+             'active_nodes_mean': float(np.mean(active)), 'steps_per_s': fast, 'dense_steps_per_s': dense,
+             'speedup_vs_dense': fast / dense, 'reached_nodes': int(ident.reached.sum()),
+             'model_file_mb': size_mb, 'real_time_factor_at_100_hz': fast / 100.0,
+             'peak_rss_mb': resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
+        results.append(r)
+        print(f"cutoff {cutoff:g}: {r['active_nodes_mean']:.0f} active nodes, {fast:.0f} steps/s "
+              f"(dense {dense:.1f}, x{fast / dense:.0f}), model {size_mb:.1f} MB of {r['reached_nodes']} nodes")
+    os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
+    with open(args.json, 'w') as f:
+        json.dump({'benchmark': 'id_bench', 'machine': machine(),
+                   'timestamp': datetime.now(timezone.utc).isoformat(timespec='seconds'), 'results': results},
+                  f, indent=1)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
