@@ -164,14 +164,14 @@ def test_lock_pins_every_top_level_requirement_at_the_same_version():
 
 
 def test_core_modules_do_not_import_rclpy():
-    """Cores are plain numpy/scipy; only node modules (``*_node.py``) touch rclpy."""
+    """Cores are plain numpy/scipy; only nodes (``*_node.py``) and ROS glue (``ros_*.py``) touch rclpy."""
     for package in PYTHON_PACKAGES:
         for path in (REPO / package / package).rglob('*.py'):
-            if path.name.endswith('_node.py'):
+            if path.name.endswith('_node.py') or path.name.startswith('ros_'):
                 continue
             tree = ast.parse(path.read_text())
             for node in ast.walk(tree):
                 names = ([a.name for a in node.names] if isinstance(node, ast.Import)
                          else [node.module or ''] if isinstance(node, ast.ImportFrom) else [])
                 assert not any(n.split('.')[0] == 'rclpy' for n in names), \
-                    f'{path.relative_to(REPO)} imports rclpy but is not a *_node.py module'
+                    f'{path.relative_to(REPO)} imports rclpy but is neither a *_node.py nor a ros_*.py module'

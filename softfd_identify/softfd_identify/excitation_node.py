@@ -14,13 +14,11 @@ import sys
 from pathlib import Path
 
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from softfd_msgs.msg import ActuatorCommand
 
 from softfd_sim.input_program import InputProgram
-from softfd_sim.spin_node import run
-
-STREAM = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+from softfd_sim.ros_qos import STREAM
+from softfd_sim.ros_spin import run
 
 
 def default_program() -> str:

@@ -23,14 +23,13 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from softfd_msgs.msg import EndEffectorState, Markers
 
 from softfd_monitor.end_effector import EndEffectorEstimator, Estimate, EstimatorConfig
 from softfd_sim.ros_time import to_seconds
-from softfd_sim.spin_node import run
-
-STREAM = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+from softfd_sim.ros_qos import STREAM
+from softfd_sim.ros_spin import run
 
 
 class MocapStateNode(Node):

@@ -23,7 +23,6 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from softfd_msgs.msg import ActuatorCommand, ActuatorState, EndEffectorState, Fault, FaultTruth, Markers, ReducedState
 from softfd_msgs.srv import ClearFault, InjectFault
@@ -31,13 +30,9 @@ from softfd_msgs.srv import ClearFault, InjectFault
 from softfd_sim.faults import Fault as SimFault
 from softfd_sim.ros_time import to_seconds, to_stamp
 from softfd_sim.sim_driver import MARKER_LABELS, DriverConfig, SimDriver
-from softfd_sim.spin_node import run
+from softfd_sim.ros_qos import CLOCK, LATCHED, STREAM
+from softfd_sim.ros_spin import run
 from softfd_sim.threads import single_threaded_blas
-
-STREAM = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-LATCHED = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
-CLOCK = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 
 class FemSimNode(Node):

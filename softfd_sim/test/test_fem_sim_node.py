@@ -96,7 +96,9 @@ def test_real_time_mode_paces_sim_time_to_the_wall_clock(processes, ros_node, in
     clock = []
     ros_node.node.create_subscription(Clock, '/clock', lambda m: clock.append((time.monotonic(), m.clock)), 10)
     assert ros_node.spin_until(lambda: clock, 60), processes.output(sim)
+    ros_node.spin_for(1.0)                       # past start-up
+    first = len(clock) - 1
     ros_node.spin_for(2.0)
-    (w0, c0), (w1, c1) = clock[0], clock[-1]
+    (w0, c0), (w1, c1) = clock[first], clock[-1]
     rate = ((c1.sec + c1.nanosec * 1e-9) - (c0.sec + c0.nanosec * 1e-9)) / (w1 - w0)
     assert rate == pytest.approx(0.5, rel=0.1), f'sim seconds per wall second: {rate:.3f}'
