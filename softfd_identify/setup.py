@@ -24,6 +24,7 @@ setup(
         'console_scripts': [
             'excitation = softfd_identify.excitation_node:main',
             'id_bench = softfd_identify.id_bench:main',
+            'record = softfd_identify.record_node:main',
         ],
     },
 )

@@ -1,0 +1,99 @@
+"""``record``: record topics to a rosbag2 bag (there is no ``ros2 bag`` here).
+
+    record --ros-args -p topics:="[actuator_cmd, end_effector]" -p output:=bags/run1
+
+Subscribes to each topic in serialized (raw) form, once its type is known
+from the graph, and writes the CDR bytes unchanged with ``rosbags`` (bag
+format 9, mcap by default, or sqlite3), stamped with the receive time on the
+node clock (sim time under ``use_sim_time``), as ``ros2 bag record`` does.
+Types are registered from the softfd .msg files and the Jazzy standard set
+(`bag_types.make_typestore`). The bag is closed (metadata.yaml written) on
+Ctrl-C or after ``duration`` s; an existing output folder is refused, nothing
+is overwritten.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosbags.rosbag2 import StoragePlugin, Writer
+
+from softfd_identify.bag_types import make_typestore
+from softfd_sim.ros_spin import run
+
+STORAGE = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
+
+
+def message_class(type_name: str):
+    """The rclpy class of 'pkg/msg/Name'."""
+    import importlib
+    package, kind, name = type_name.split('/')
+    return getattr(importlib.import_module(f'{package}.{kind}'), name)
+
+
+class RecordNode(Node):
+    def __init__(self):
+        super().__init__('record')
+        self.declare_parameter('topics', ['actuator_cmd'])
+        self.declare_parameter('output', '')
+        self.declare_parameter('storage', 'mcap')
+        self.declare_parameter('duration', 0.0)
+        output, storage = self.get_parameter('output').value, self.get_parameter('storage').value
+        if not output:
+            raise ValueError('parameter output: the bag folder to create is required')
+        if Path(output).exists():
+            raise ValueError(f'parameter output: {output} exists; refusing to overwrite a bag')
+        if storage not in STORAGE:
+            raise ValueError(f'parameter storage: mcap or sqlite3, got {storage!r}')
+        self.duration = self.get_parameter('duration').value
+        self.topics = [self.resolve_topic_name(t) for t in self.get_parameter('topics').value]
+        self.store = make_typestore()
+        self.writer = Writer(output, version=9, storage_plugin=STORAGE[storage])
+        self.writer.open()
+        self.connections, self.counts = {}, {}
+        self.start = self.get_clock().now()
+        self.create_timer(0.2, self.discover)
+        self.get_logger().info(f'recording {", ".join(self.topics)} to {output} ({storage})')
+
+    def discover(self) -> None:
+        """Subscribe to the topics whose types have appeared; stop after the duration."""
+        if self.duration and (self.get_clock().now() - self.start).nanoseconds * 1e-9 >= self.duration:
+            raise SystemExit(0)
+        types = dict(self.get_topic_names_and_types())
+        for topic in self.topics:
+            if topic in self.connections or topic not in types:
+                continue
+            type_name = types[topic][0]
+            if type_name not in self.store.fielddefs:
+                self.get_logger().error(f'{topic}: type {type_name} unknown to the bag type store; not recorded',
+                                        once=True)
+                continue
+            self.connections[topic] = self.writer.add_connection(topic, type_name, typestore=self.store)
+            self.counts[topic] = 0
+            self.create_subscription(message_class(type_name), topic,
+                                     lambda data, topic=topic: self.on_message(topic, data),
+                                     QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE), raw=True)
+            self.get_logger().info(f'{topic}: {type_name}')
+
+    def on_message(self, topic: str, data: bytes) -> None:
+        self.writer.write(self.connections[topic], self.get_clock().now().nanoseconds, data)
+        self.counts[topic] += 1
+
+    def destroy_node(self):
+        self.writer.close()
+        self.get_logger().info('bag closed: ' + ', '.join(f'{t} {n}' for t, n in self.counts.items()))
+        return super().destroy_node()
+
+
+def main(args=None) -> int:
+    try:
+        return run(RecordNode, 'record', args)
+    except SystemExit as done:
+        return int(done.code or 0)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
