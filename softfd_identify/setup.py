@@ -25,6 +25,7 @@ setup(
             'excitation = softfd_identify.excitation_node:main',
             'id_bench = softfd_identify.id_bench:main',
             'record = softfd_identify.record_node:main',
+            'replay = softfd_identify.replay_node:main',
         ],
     },
 )

@@ -73,3 +73,10 @@ def make_typestore(directory: str | Path | None = None) -> Typestore:
             raise ValueError(f'cannot parse message definition {name}: {exc}') from exc
     store.register(types)
     return store
+
+
+def message_class(type_name: str):
+    """The generated ROS Python class of a bag type name 'pkg/msg/Name' (ImportError/AttributeError if none)."""
+    import importlib
+    package, kind, name = type_name.split('/')
+    return getattr(importlib.import_module(f'{package}.{kind}'), name)

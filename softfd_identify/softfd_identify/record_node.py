@@ -21,17 +21,10 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosbags.rosbag2 import StoragePlugin, Writer
 
-from softfd_identify.bag_types import make_typestore
+from softfd_identify.bag_types import make_typestore, message_class
 from softfd_sim.ros_spin import run
 
 STORAGE = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
-
-
-def message_class(type_name: str):
-    """The rclpy class of 'pkg/msg/Name'."""
-    import importlib
-    package, kind, name = type_name.split('/')
-    return getattr(importlib.import_module(f'{package}.{kind}'), name)
 
 
 class RecordNode(Node):
