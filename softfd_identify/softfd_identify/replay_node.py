@@ -6,7 +6,9 @@ Messages go out in serialized form, unchanged, when wall time since the start
 times ``rate`` reaches their offset in the bag; with ``clock`` (default on),
 ``/clock`` carries the bag time of each message, so nodes with
 ``use_sim_time`` follow the recording. ``topics`` (empty: all) selects
-topics. A missing or unreadable bag stops the node at start with the reason.
+topics. Playback starts after ``delay`` s, and with ``wait_for_subscribers``
+only once every replayed topic has a subscriber (so nothing is lost to
+discovery). A missing or unreadable bag stops the node at start with the reason.
 """
 
 from __future__ import annotations
@@ -31,6 +33,8 @@ class ReplayNode(Node):
         self.declare_parameter('rate', 1.0)
         self.declare_parameter('clock', True)
         self.declare_parameter('topics', [''])
+        self.declare_parameter('delay', 0.0)
+        self.declare_parameter('wait_for_subscribers', False)
         path, self.rate = self.get_parameter('bag').value, self.get_parameter('rate').value
         if not path:
             raise ValueError('parameter bag: the bag folder to play is required')
@@ -55,14 +59,27 @@ class ReplayNode(Node):
         self.messages = self.reader.messages(connections=[c for c in connections if c.id in self.publishers_by_id])
         self.pending = next(self.messages, None)
         self.t0_bag = self.pending[1] if self.pending else 0
-        self.t0_wall = time.monotonic()
+        self.t0_wall = None                    # set when playback starts
+        self._created = time.monotonic()
+        self.delay = self.get_parameter('delay').value
+        self.wait_for_subscribers = self.get_parameter('wait_for_subscribers').value
         self.sent = 0
         self._finished_at = None
         self.create_timer(0.001, self.on_tick)
         self.get_logger().info(f'playing {path}: {sum(c.msgcount for c in connections)} messages on '
                                f'{len(self.publishers_by_id)} topics at rate {self.rate:g}')
 
+    def _ready(self) -> bool:
+        if time.monotonic() - self._created < self.delay:
+            return False
+        return not self.wait_for_subscribers or all(
+            p.get_subscription_count() > 0 for p in self.publishers_by_id.values())
+
     def on_tick(self) -> None:
+        if self.t0_wall is None:
+            if not self._ready():
+                return
+            self.t0_wall = time.monotonic()
         now = self.t0_bag + (time.monotonic() - self.t0_wall) * self.rate * 1e9
         while self.pending is not None and self.pending[1] <= now:
             connection, stamp, raw = self.pending

@@ -35,15 +35,13 @@ def test_replays_in_order_at_the_rate_with_clock(processes, ros_node, installed,
     ros_node.node.create_subscription(ActuatorCommand, 'actuator_cmd',
                                       lambda m: (got.append(list(m.u)), arrivals.append(time.monotonic())), qos)
     ros_node.node.create_subscription(Clock, '/clock', clock.append, qos)
-    ros_node.spin_for(1.0)                                  # subscriptions up before the publisher starts
     proc = processes.start([str(installed('softfd_identify', 'replay')), '--ros-args',
-                            '-p', f'bag:={tmp_path / "bag"}', '-p', 'rate:=0.5'])
+                            '-p', f'bag:={tmp_path / "bag"}', '-p', 'rate:=0.5', '-p', 'wait_for_subscribers:=true'])
     assert ros_node.spin_until(lambda: proc.poll() is not None, 30), processes.output(proc)
     ros_node.spin_for(0.3)
     assert proc.returncode == 0, processes.output(proc)
-    # discovery may lose the very first messages of a fresh publisher; every one after is in order
-    assert len(got) >= 25
-    np.testing.assert_allclose(got, sent[-len(got):])
+    # playback waited for the subscriber: every message, in order
+    np.testing.assert_allclose(got, sent)
     # at rate 0.5, 20 ms of bag time take 40 ms of wall time
     spacing = np.median(np.diff(arrivals))
     assert 0.025 < spacing < 0.06
