@@ -82,10 +82,7 @@ class RecordNode(Node):
 
 
 def main(args=None) -> int:
-    try:
-        return run(RecordNode, 'record', args)
-    except SystemExit as done:
-        return int(done.code or 0)
+    return run(RecordNode, 'record', args)
 
 
 if __name__ == '__main__':

@@ -101,10 +101,7 @@ class ReplayNode(Node):
 
 
 def main(args=None) -> int:
-    try:
-        return run(ReplayNode, 'replay', args)
-    except SystemExit as done:
-        return int(done.code or 0)
+    return run(ReplayNode, 'replay', args)
 
 
 if __name__ == '__main__':

@@ -2,7 +2,9 @@
 
 A node whose constructor rejects its parameters (ValueError, FileNotFoundError)
 is reported on stderr with the reason and the process exits with code 2;
-Ctrl-C and an external shutdown end it with code 0.
+Ctrl-C and an external shutdown end it with code 0; a node that is done
+raises SystemExit(code) from a callback and the process exits with that code
+(the node is destroyed first, so it can close its files).
 """
 
 from __future__ import annotations
@@ -21,11 +23,14 @@ def run(node_class, name: str, args=None) -> int:
         print(f'{name}: {exc}', file=sys.stderr)
         rclpy.try_shutdown()
         return 2
+    code = 0
     try:
         rclpy.spin(node)
     except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
         pass
+    except SystemExit as done:
+        code = int(done.code or 0)
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return code
