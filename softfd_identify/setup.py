@@ -22,10 +22,13 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'evaluate = softfd_identify.evaluate:main',
             'excitation = softfd_identify.excitation_node:main',
             'id_bench = softfd_identify.id_bench:main',
+            'pod_basis = softfd_identify.pod_basis:main',
             'record = softfd_identify.record_node:main',
             'replay = softfd_identify.replay_node:main',
+            'train = softfd_identify.train:main',
         ],
     },
 )

@@ -1,0 +1,114 @@
+"""``evaluate``: a model's prediction error on held-out data, per output, as JSON.
+
+    evaluate model.npz bags/heldout [more bags or snapshot .npz] --json eval.json [--plot eval.png]
+
+Two measures, on every output channel (x, y, z in m; vx, vy, vz in m/s):
+
+- observer-driven: the FD observer of eq. (19) (`fd_observer`, K_y = -gain C_r^-1)
+  run along the data; the error y_bar - y at each sample before it is used;
+- open-loop: from a start every ``horizon`` s, x_bar = C_r^-1 (y - y_ref) and
+  the model alone (gain 0) predicts the next ``horizon`` s from u.
+
+Reported: RMS and maximum of the error, and the RMS normalised by the
+channel's standard deviation in the data (NRMSE; 1 = no better than the mean).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+import numpy as np
+
+from softfd_identify import training_data
+from softfd_identify.fd_observer import FDObserver
+from softfd_identify.model import ConstantModel
+from softfd_sim.npz_io import FileFormatError
+
+
+def observer_errors(model, series, gain: float) -> tuple[np.ndarray, np.ndarray]:
+    """(y_bar (k, p), error y_bar - y (k, p)) of eq. (19) along one series."""
+    observer = FDObserver(model, gain)
+    observer.reset(series.y[0])
+    y_bar = np.empty_like(series.y)
+    for k in range(len(series.t)):
+        y_bar[k] = observer.y_bar
+        if k + 1 < len(series.t):
+            observer.step(series.y[k], series.u[k], series.t[k + 1] - series.t[k])
+    return y_bar, y_bar - series.y
+
+
+def open_loop_errors(model, series, horizon: float) -> np.ndarray:
+    """Errors (j, p) of open-loop predictions over windows of ``horizon`` s (all steps of every window)."""
+    observer = FDObserver(model, gain=0.0)
+    errors = []
+    start = 0
+    while start < len(series.t) - 1:
+        stop = int(np.searchsorted(series.t, series.t[start] + horizon + 1e-9, side='right'))
+        observer.reset(series.y[start])
+        for k in range(start, min(stop, len(series.t)) - 1):
+            observer.step(series.y[k], series.u[k], series.t[k + 1] - series.t[k])
+            errors.append(observer.y_bar - series.y[k + 1])
+        start = stop - 1 if stop - 1 > start else start + 1
+    return np.asarray(errors)
+
+
+def _stats(errors: np.ndarray, spread: np.ndarray) -> dict:
+    rms = np.sqrt(np.mean(errors ** 2, axis=0))
+    return {'rms': rms.tolist(), 'max': np.abs(errors).max(axis=0).tolist(),
+            'nrmse': (rms / np.maximum(spread, 1e-12)).tolist()}
+
+
+def evaluate(model: ConstantModel, series: list, gain: float = 2.0, horizon: float = 1.0,
+             skip: float = 0.0) -> dict:
+    """The measures of the module docstring over all ``series`` (a list of `training_data.Series`)."""
+    series = [s.after(skip) for s in series]
+    p = model.C_r.shape[0]
+    for s in series:
+        if s.y.shape[1] != p or s.u.shape[1] != model.m:
+            raise ValueError(f'{s.source}: data has {s.y.shape[1]} outputs and {s.u.shape[1]} inputs; the model '
+                             f'{p} and {model.m}')
+    y = np.vstack([s.y for s in series])
+    spread = y.std(axis=0)
+    observed = np.vstack([observer_errors(model, s, gain)[1] for s in series])
+    open_loop = np.vstack([open_loop_errors(model, s, horizon) for s in series])
+    return {'model_id': model.model_id, 'basis_id': model.basis_id, 'data': [s.source for s in series],
+            'samples': int(len(y)), 'channels': ['x', 'y', 'z', 'vx', 'vy', 'vz'][:p],
+            'observer': {'gain': gain, **_stats(observed, spread)},
+            'open_loop': {'horizon': horizon, **_stats(open_loop, spread)}}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog='evaluate', description=__doc__.splitlines()[0])
+    ap.add_argument('model')
+    ap.add_argument('data', nargs='+', help='bag folders or snapshot .npz files')
+    ap.add_argument('--json', required=True, help='result file to write')
+    ap.add_argument('--gain', type=float, default=2.0, help='FD observer gain: K_y = -gain C_r^-1 (1/s)')
+    ap.add_argument('--horizon', type=float, default=1.0, help='open-loop prediction horizon, s')
+    ap.add_argument('--skip', type=float, default=0.0, help='s dropped at the start of each record')
+    ap.add_argument('--plot', help='PNG of y against the observer output y_bar (first record)')
+    args = ap.parse_args(argv)
+    try:
+        model = ConstantModel.load(args.model)
+        series = training_data.load(args.data, dt=model.metadata.get('training', {}).get('identifier', {})
+                                    .get('dt', 0.01), use_state=False)
+        result = evaluate(model, series, args.gain, args.horizon, args.skip)
+    except (ValueError, FileNotFoundError, FileFormatError) as exc:
+        print(f'evaluate: {exc}', file=sys.stderr)
+        return 2
+    with open(args.json, 'w') as f:
+        json.dump(result, f, indent=1)
+    if args.plot:
+        from softfd_identify import figures
+        s = series[0].after(args.skip)
+        figures.outputs(s.t, s.y, observer_errors(model, s, args.gain)[0], args.plot,
+                        f'FD observer (19), gain {args.gain:g}: {s.source}')
+    names = result['channels']
+    for kind in ('observer', 'open_loop'):
+        print(f'{kind:10s} NRMSE ' + '  '.join(f'{n} {v:.3f}' for n, v in zip(names, result[kind]['nrmse'])))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

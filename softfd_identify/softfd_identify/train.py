@@ -1,0 +1,107 @@
+"""``train``: recorded runs -> constant RBF model file (deterministic learning, paper Section IV).
+
+    train bags/training --basis basis.npz --output model.npz --passes 20 --plots plots/
+
+Reads bags (``actuator_cmd``, ``end_effector``, and ``reduced_state`` for
+state feedback) or snapshot files, runs the identifier over them for
+``--passes`` passes (`trainer.Trainer`), writes the model (kind ``model``,
+docs/file_formats.md) and, with ``--plots``, PNGs: x_hat against its NN
+input over the last pass (Fig. 5), x_check against x_r when x_r was recorded
+(Fig. 6), and the weight norms. Nothing is written if anything fails.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from softfd_identify import training_data
+from softfd_identify.identifier import IdentifierParams
+from softfd_identify.pod import PODBasis
+from softfd_identify.rbf_lattice import LatticeSpec
+from softfd_identify.trainer import TrainConfig, Trainer
+from softfd_sim.npz_io import FileFormatError
+from softfd_sim.progress import Progress
+
+
+def parse_args(argv=None):
+    d, di, dl = TrainConfig(), IdentifierParams(), LatticeSpec()
+    p = argparse.ArgumentParser(prog='train', description=__doc__.splitlines()[0])
+    p.add_argument('data', nargs='+', help='bag folders or snapshot .npz files')
+    p.add_argument('--basis', required=True, help='POD basis .npz (pod_basis)')
+    p.add_argument('--output', required=True, help='model .npz to write')
+    p.add_argument('--feedback', choices=('output', 'state'), default=d.feedback,
+                   help='output: high-gain observer on y (eqs. 17-18); state: x_r (eq. 15)')
+    p.add_argument('--passes', type=int, default=d.passes, help='passes over the data')
+    p.add_argument('--average-passes', type=int, default=d.average_passes,
+                   help='last passes averaged into W_bar (eq. 16)')
+    p.add_argument('--skip', type=float, default=d.skip, help='s dropped at the start of each record')
+    p.add_argument('--observer-gain', type=float, default=d.observer_gain, help='K_h = -gain C_r^-1')
+    p.add_argument('--n-per-dim', type=int, default=dl.n_per_dim)
+    p.add_argument('--eta', type=float, default=dl.eta)
+    p.add_argument('--cutoff', type=float, default=dl.cutoff, help='Gaussians below this are skipped')
+    p.add_argument('--K', type=float, default=di.K)
+    p.add_argument('--gamma', type=float, default=di.gamma)
+    p.add_argument('--sigma', type=float, default=di.sigma)
+    p.add_argument('--dt', type=float, default=di.dt, help='identifier step = resampling step, s')
+    p.add_argument('--plots', help='folder for the PNG figures')
+    return p.parse_args(argv)
+
+
+def write_plots(trainer: Trainer, folder: Path) -> list[Path]:
+    from softfd_identify import figures
+    folder.mkdir(parents=True, exist_ok=True)
+    h, cfg = trainer.history.arrays(), trainer.config
+    fb = cfg.feedback
+    written = [folder / 'identifier_tracking.png', folder / 'weight_norms.png']
+    figures.tracking(h['t'], h['x'], h['x_hat'], written[0],
+                     f'identifier ({"15" if fb == "state" else "18"}): ' + r'$\hat x$ against its NN input, last pass',
+                     '$x_r$' if fb == 'state' else r'$\check x$', r'$\hat x$')
+    t_avg = h['t_norm'][-1] * (cfg.passes - cfg.average_passes) / cfg.passes if len(h['t_norm']) else 0.0
+    figures.weight_norms(h['t_norm'], h['W1_norm'], h['W2_norm'], t_avg, written[1])
+    if fb == 'output' and h['x_r'] is not None:
+        written.append(folder / 'observer_tracking.png')
+        figures.tracking(h['t'], h['x_r'], h['x'], written[-1], r'high-gain observer (17): $\check x$ against $x_r$',
+                         '$x_r$', r'$\check x$')
+    return written
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    try:
+        basis = PODBasis.load(args.basis)
+        config = TrainConfig(passes=args.passes, average_passes=args.average_passes, skip=args.skip,
+                             feedback=args.feedback, observer_gain=args.observer_gain,
+                             lattice=LatticeSpec(basis.r, args.n_per_dim, args.eta, args.cutoff),
+                             identifier=IdentifierParams(args.K, 1.0, args.gamma, args.sigma, args.dt))
+        series = training_data.load(args.data, args.dt, use_state=True, basis=basis)
+        trainer = Trainer(basis, config)
+        progress = Progress('train', trainer.total_steps(series))
+        start = time.monotonic()
+        trainer.fit(series, progress)
+        progress.close()
+        wall = time.monotonic() - start
+        model = trainer.model({'sources': [str(p) for p in args.data], 'basis_file': str(args.basis),
+                               'wall_time': wall, 'steps_per_s': progress.done / max(wall, 1e-9)})
+    except (ValueError, FileNotFoundError, FileFormatError) as exc:
+        print(f'train: {exc}', file=sys.stderr)
+        return 2
+    model_id = model.save(args.output)
+    error = np.asarray(trainer.history.pass_error)
+    print(f'train: {len(series)} record(s), {sum(s.duration for s in series):.1f} s x {config.passes} passes '
+          f'in {wall:.1f} s ({progress.done / max(wall, 1e-9):.0f} steps/s); |x_hat - x| / x_scale first pass '
+          f'{np.mean(error[0] / basis.x_scale):.4f}, last {np.mean(error[-1] / basis.x_scale):.4f}; '
+          f'{len(model.nodes)} nodes stored')
+    print(f'wrote {args.output} (model {model_id[:12]})')
+    if args.plots:
+        for path in write_plots(trainer, Path(args.plots)):
+            print(f'wrote {path}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,176 @@
+"""Offline deterministic learning: training series -> constant RBF model (paper Section IV, eqs. 15-18, 16).
+
+`Trainer.fit` runs the identifier over the training series for several
+passes (deterministic learning needs the NN input to be recurrent; repeating
+a recorded run whose input is periodic makes it so, [15]), fed either the
+reduced state x_r (state feedback, eq. 15) or the high-gain observer's
+estimate x_check of it from y (output feedback, eqs. 17-18). The constant
+weights W1_bar, W2_bar of eq. (16) are the time averages over the last
+``average_passes`` passes (the window [t1, t2] after the transient; the
+paper: 1100-1200 s). At the start of every series the observer and x_hat
+restart from the data (the weights carry over).
+
+The result keeps what Figs. 5 and 6 of the paper show: x_hat against x (the
+NN input) over the last pass, x_check against x_r when x_r is known, and the
+weight norms over training time, plus the identification error per pass.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from softfd_identify.identifier import HighGainObserver, IdentifierParams, RBFIdentifier
+from softfd_identify.model import ConstantModel
+from softfd_identify.rbf_lattice import LatticeSpec, RBFLattice
+from softfd_identify.training_data import Series
+
+FEEDBACK = ('output', 'state')
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Training parameters; the paper's values by default (Section IV-D2)."""
+
+    passes: int = 20
+    average_passes: int = 2
+    skip: float = 0.0                 # s dropped at the start of every series (start-up transient)
+    feedback: str = 'output'          # output: eqs. 17-18 on y; state: eq. 15 on x_r
+    observer_gain: float = 20.0       # K_h = -gain C_r^-1
+    lattice: LatticeSpec = LatticeSpec()
+    identifier: IdentifierParams = IdentifierParams()
+    norm_every: float = 1.0           # s of training time between weight-norm samples
+
+    def __post_init__(self):
+        if self.feedback not in FEEDBACK:
+            raise ValueError(f'feedback must be one of {FEEDBACK}, got {self.feedback!r}')
+        if not (self.passes >= 1 and 1 <= self.average_passes <= self.passes):
+            raise ValueError(f'need passes >= 1 and 1 <= average_passes <= passes, got {self.passes}, '
+                             f'{self.average_passes}')
+        if not (self.skip >= 0 and self.observer_gain > 0 and self.norm_every > 0):
+            raise ValueError('skip must be >= 0, observer_gain and norm_every > 0')
+
+    def as_metadata(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class TrainHistory:
+    """What the figures show. Last pass: t (k,), x (k, r) NN input, x_hat (k, r), x_r (k, r) or None;
+    norms: t_norm (j,), W1_norm (j,), W2_norm (j,) over all passes; pass_error (passes, r) mean |x_hat - x|."""
+
+    t: list = field(default_factory=list)
+    x: list = field(default_factory=list)
+    x_hat: list = field(default_factory=list)
+    x_r: list = field(default_factory=list)
+    t_norm: list = field(default_factory=list)
+    W1_norm: list = field(default_factory=list)
+    W2_norm: list = field(default_factory=list)
+    pass_error: list = field(default_factory=list)
+
+    def arrays(self) -> dict:
+        out = {name: np.asarray(value) for name, value in self.__dict__.items() if name != 'x_r'}
+        out['x_r'] = np.asarray(self.x_r) if self.x_r and self.x_r[0] is not None else None
+        return out
+
+
+class Trainer:
+    """Deterministic learning over recorded series, sklearn style: ``Trainer(basis, config).fit(series)``.
+
+    Parameters
+    ----------
+    basis : the `PODBasis` (C_r, y_ref and the lattice normalisation of x_r).
+    config : `TrainConfig`.
+    """
+
+    def __init__(self, basis, config: TrainConfig = TrainConfig()):
+        if config.lattice.dim != basis.r:
+            raise ValueError(f'lattice dimension {config.lattice.dim} != basis r = {basis.r}')
+        self.basis, self.config = basis, config
+        self.identifier = None
+        self.history = TrainHistory()
+
+    def total_steps(self, series: list[Series]) -> int:
+        return self.config.passes * sum(len(s.after(self.config.skip).t) for s in series)
+
+    def fit(self, series: list[Series], progress=None) -> 'Trainer':
+        """Train on ``series`` (each with u (s, m) and y (s, p), and x_r for state feedback)."""
+        cfg, basis = self.config, self.basis
+        series = [s.after(cfg.skip) for s in series]
+        self._check(series)
+        m = series[0].u.shape[1]
+        ident = RBFIdentifier(RBFLattice(cfg.lattice), m, cfg.identifier, basis.to_lattice)
+        self.identifier, self.history = ident, TrainHistory()
+        dt, done, t_train = cfg.identifier.dt, 0, 0.0
+        next_norm = 0.0
+        for p in range(cfg.passes):
+            if p == cfg.passes - cfg.average_passes:
+                ident.start_averaging()
+            last = p == cfg.passes - 1
+            error, count = np.zeros(basis.r), 0
+            for s in series:
+                x_in = self._nn_input(s)
+                ident.reset(x_in[0])
+                for k in range(len(s.t)):
+                    x_hat = ident.step(x_in[k], s.u[k])
+                    error += np.abs(x_hat - x_in[k])
+                    if last:
+                        self._record_last_pass(s, k, x_in[k], x_hat)
+                    t_train += dt
+                    if t_train >= next_norm:
+                        self._record_norms(t_train)
+                        next_norm += cfg.norm_every
+                done += len(s.t)
+                count += len(s.t)
+                if progress is not None:
+                    progress.update(done)
+            self.history.pass_error.append(error / count)
+        return self
+
+    def _check(self, series: list[Series]) -> None:
+        if not series:
+            raise ValueError('no training data')
+        p = self.basis.C_r.shape[0]
+        for s in series:
+            if len(s.t) < 2:
+                raise ValueError(f'{s.source}: shorter than skip = {self.config.skip} s plus one step')
+            if s.y.shape[1] != p:
+                raise ValueError(f'{s.source}: y has {s.y.shape[1]} outputs, the basis C_r {p}')
+            if self.config.feedback == 'state' and (s.x_r is None or s.x_r.shape[1] != self.basis.r):
+                raise ValueError(f'{s.source}: state feedback needs x_r of size {self.basis.r} (reduced_state)')
+            spacing = np.diff(s.t)
+            if not np.allclose(spacing, self.config.identifier.dt, rtol=1e-3, atol=1e-9):
+                raise ValueError(f'{s.source}: samples must be {self.config.identifier.dt} s apart '
+                                 f'(resample first); got {spacing.min():g}..{spacing.max():g} s')
+
+    def _nn_input(self, s: Series) -> np.ndarray:
+        """x_r (state feedback) or x_check of eq. (17) along the series (output feedback)."""
+        if self.config.feedback == 'state':
+            return s.x_r
+        observer = HighGainObserver(self.basis.C_r, self.basis.y_ref, self.config.observer_gain,
+                                    self.config.identifier.dt)
+        return np.array([observer.step(yk) for yk in s.y])
+
+    def _record_last_pass(self, s: Series, k: int, x, x_hat) -> None:
+        h = self.history
+        h.t.append(s.t[k])
+        h.x.append(x)
+        h.x_hat.append(x_hat)
+        h.x_r.append(None if s.x_r is None else s.x_r[k])
+
+    def _record_norms(self, t: float) -> None:
+        ident = self.identifier
+        self.history.t_norm.append(t)
+        self.history.W1_norm.append(ident.alpha * float(np.linalg.norm(ident.W1s)))
+        self.history.W2_norm.append(ident.alpha * float(np.linalg.norm(ident.W2s)))
+
+    def model(self, metadata: dict | None = None) -> ConstantModel:
+        """The constant model of eq. (16) from the averaging window."""
+        if self.identifier is None:
+            raise RuntimeError('fit() first')
+        W1_bar, W2_bar = self.identifier.constant_weights()
+        meta = {'training': self.config.as_metadata(),
+                'final_pass_error': np.asarray(self.history.pass_error[-1]).tolist(), **(metadata or {})}
+        return ConstantModel.from_weights(self.config.lattice, W1_bar, W2_bar, self.identifier.reached,
+                                          self.basis, meta)

@@ -1,0 +1,184 @@
+"""Training and evaluation data: (t, u, y[, x_r]) series from rosbag2 bags or snapshot files.
+
+The identifier needs u and y (output feedback, eqs. 17-18) or u and x_r
+(state feedback, eq. 15) on a uniform time grid. `from_bag` reads
+``actuator_cmd`` (u), ``end_effector`` (y) and, when present,
+``reduced_state`` (x_r) by their header stamps, keeps only valid samples, and
+`Series.resample` puts them on a grid of step dt: y and x_r linearly
+interpolated, u held from its last message (zero-order hold, as the pumps
+do), and the data split where samples are missing for more than
+``max_gap`` s, so a mocap dropout never becomes an interpolated straight line.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from softfd_sim import snapshots
+
+TOPICS = {'u': 'actuator_cmd', 'y': 'end_effector', 'x_r': 'reduced_state'}
+
+
+@dataclass
+class Series:
+    """One contiguous record: t (s,) s, u (s, m), y (s, p) m and m/s, x_r (s, r) or None."""
+
+    t: np.ndarray
+    u: np.ndarray
+    y: np.ndarray
+    x_r: np.ndarray | None = None
+    source: str = ''
+
+    def __post_init__(self):
+        n = len(self.t)
+        if n < 2 or self.u.shape[0] != n or self.y.shape[0] != n or (self.x_r is not None and len(self.x_r) != n):
+            raise ValueError(f'{self.source}: a series needs >= 2 samples and equal lengths '
+                             f'(t {len(self.t)}, u {self.u.shape}, y {self.y.shape})')
+        if np.any(np.diff(self.t) <= 0):
+            raise ValueError(f'{self.source}: time stamps must increase')
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1] - self.t[0])
+
+    def after(self, skip: float) -> 'Series':
+        """The part from t[0] + skip on (drops a start-up transient)."""
+        keep = self.t >= self.t[0] + skip - 1e-9
+        return Series(self.t[keep], self.u[keep], self.y[keep],
+                      None if self.x_r is None else self.x_r[keep], self.source)
+
+
+@dataclass
+class Samples:
+    """Irregular, time-ordered samples of one signal: t (k,), values (k, d)."""
+
+    t: np.ndarray
+    values: np.ndarray
+    rejected: int = 0
+
+    @classmethod
+    def of(cls, pairs: list, width: int, name: str) -> 'Samples':
+        t = np.array([p[0] for p in pairs], float)
+        values = np.array([p[1] for p in pairs], float).reshape(len(pairs), width)
+        order = np.argsort(t, kind='stable')
+        t, values = t[order], values[order]
+        ok = np.all(np.isfinite(values), axis=1) & np.isfinite(t)
+        ok[1:] &= np.diff(t) > 0                        # duplicates: keep the first
+        return cls(t[ok], values[ok], int(np.count_nonzero(~ok)))
+
+
+def _covered(s: Samples, grid: np.ndarray, max_gap: float) -> np.ndarray:
+    """Grid points that lie between two samples of ``s`` at most ``max_gap`` apart (or on a sample)."""
+    right = np.clip(np.searchsorted(s.t, grid), 1, len(s.t) - 1)
+    on_sample = np.isclose(s.t[right], grid, rtol=0, atol=1e-9) | np.isclose(s.t[right - 1], grid, rtol=0, atol=1e-9)
+    return on_sample | ((s.t[right] - s.t[right - 1] <= max_gap) & (s.t[right - 1] <= grid) & (grid <= s.t[right]))
+
+
+def resample(u: Samples, y: Samples, x_r: Samples | None, dt: float, max_gap: float,
+             source: str = '') -> list[Series]:
+    """Uniform-grid series over the common span, split where y (or x_r) has a gap longer than ``max_gap``."""
+    if len(u.t) == 0 or len(y.t) < 2 or (x_r is not None and len(x_r.t) < 2):
+        raise ValueError(f'{source}: too few valid samples (u {len(u.t)}, y {len(y.t)}'
+                         + (f', x_r {len(x_r.t)})' if x_r is not None else ')'))
+    signals = [y] if x_r is None else [y, x_r]
+    start, stop = max(s.t[0] for s in signals + [u]), min(s.t[-1] for s in signals)
+    grid = start + dt * np.arange(max(int(np.floor((stop - start) / dt + 1e-9)) + 1, 0))
+    ok = np.logical_and.reduce([_covered(s, grid, max_gap) for s in signals]) if len(grid) else grid > 0
+    held = u.values[np.maximum(np.searchsorted(u.t, grid + 1e-9, side='right') - 1, 0)]
+
+    def interp(s: Samples, sel: np.ndarray) -> np.ndarray:
+        return np.column_stack([np.interp(grid[sel], s.t, s.values[:, k]) for k in range(s.values.shape[1])])
+
+    series = []
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], ok.astype(np.int8), [0]])))
+    for a, b in zip(edges[::2], edges[1::2]):
+        if b - a >= 2:
+            sel = slice(a, b)
+            series.append(Series(grid[sel], held[sel], interp(y, sel),
+                                 interp(x_r, sel) if x_r is not None else None, source))
+    if not series:
+        raise ValueError(f'{source}: no stretch of valid data longer than one step of {dt} s')
+    return series
+
+
+def _stamp(header) -> float:
+    return header.stamp.sec + 1e-9 * header.stamp.nanosec
+
+
+def read_bag(path, store=None, basis_id: str | None = None) -> dict[str, Samples]:
+    """The softfd training topics of a bag as Samples: 'u', 'y', and 'x_r' if recorded.
+
+    Only valid end_effector samples (valid and velocity_valid) are kept; x_r
+    only if its messages name ``basis_id`` (when given: else ValueError). Raises
+    ValueError (naming the bag and what is wrong) for a missing, unreadable or
+    incomplete bag.
+    """
+    from rosbags.rosbag2 import Reader
+
+    from softfd_identify.bag_types import make_typestore
+    store = store or make_typestore()
+    pairs = {'u': [], 'y': [], 'x_r': []}
+    invalid_y = 0
+    try:
+        with Reader(path) as reader:
+            by_topic = {c.topic.lstrip('/'): c for c in reader.connections}
+            missing = [TOPICS[k] for k in ('u', 'y') if TOPICS[k] not in by_topic]
+            if missing:
+                raise ValueError(f'bag {path} has no {", ".join(missing)} topic (it has: '
+                                 f'{", ".join(sorted(by_topic)) or "none"})')
+            wanted = [by_topic[TOPICS[k]] for k in TOPICS if TOPICS[k] in by_topic]
+            for connection, _, raw in reader.messages(connections=wanted):
+                msg = store.deserialize_cdr(raw, connection.msgtype)
+                topic = connection.topic.lstrip('/')
+                if topic == TOPICS['u']:
+                    pairs['u'].append((_stamp(msg.header), msg.u))
+                elif topic == TOPICS['y']:
+                    if msg.valid and msg.velocity_valid:
+                        p, v = msg.position, msg.velocity
+                        pairs['y'].append((_stamp(msg.header), (p.x, p.y, p.z, v.x, v.y, v.z)))
+                    else:
+                        invalid_y += 1
+                else:
+                    if basis_id is not None and msg.basis_id != basis_id:
+                        raise ValueError(f'bag {path}: reduced_state is in basis {msg.basis_id[:12]!r}, '
+                                         f'not the given basis {basis_id[:12]!r}')
+                    pairs['x_r'].append((_stamp(msg.header), msg.x_r))
+    except ValueError:
+        raise
+    except Exception as exc:     # rosbags raises several error types for damaged bags
+        raise ValueError(f'cannot read bag {path}: {exc}') from None
+    out = {'u': Samples.of(pairs['u'], 3, 'u'), 'y': Samples.of(pairs['y'], 6, 'y')}
+    out['y'].rejected += invalid_y
+    if pairs['x_r']:
+        out['x_r'] = Samples.of(pairs['x_r'], len(pairs['x_r'][0][1]), 'x_r')
+    return out
+
+
+def from_bag(path, dt: float = 0.01, max_gap: float = 0.1, use_state: bool = True, basis_id: str | None = None,
+             store=None) -> list[Series]:
+    """Series of a bag (see the module docstring); x_r only if ``use_state`` and recorded (in ``basis_id``)."""
+    samples = read_bag(path, store, basis_id if use_state else None)
+    return resample(samples['u'], samples['y'], samples.get('x_r') if use_state else None, dt, max_gap,
+                    str(path))
+
+
+def from_snapshots(path, basis=None) -> Series:
+    """The series of a snapshot file (already on a uniform grid); x_r projected with ``basis`` if given."""
+    arrays, _ = snapshots.load(path)
+    x_r = basis.project(arrays['q'], arrays['v']) if basis is not None else None
+    return Series(arrays['t'], arrays['u'], arrays['y'], x_r, str(path))
+
+
+def load(paths, dt: float = 0.01, use_state: bool = True, basis=None) -> list[Series]:
+    """Series from bag folders and snapshot files (``.npz``), in order."""
+    out = []
+    for path in paths:
+        if Path(path).suffix == '.npz':
+            out.append(from_snapshots(path, basis if use_state else None))
+        else:
+            out.extend(from_bag(path, dt, use_state=use_state and basis is not None,
+                                basis_id=basis.basis_id if basis is not None else None))
+    return out
