@@ -25,6 +25,7 @@ setup(
             'evaluate = softfd_identify.evaluate:main',
             'excitation = softfd_identify.excitation_node:main',
             'id_bench = softfd_identify.id_bench:main',
+            'identifier = softfd_identify.identifier_node:main',
             'pod_basis = softfd_identify.pod_basis:main',
             'record = softfd_identify.record_node:main',
             'replay = softfd_identify.replay_node:main',

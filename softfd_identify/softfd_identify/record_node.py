@@ -5,7 +5,9 @@
 Subscribes to each topic in serialized (raw) form, once its type is known
 from the graph, and writes the CDR bytes unchanged with ``rosbags`` (bag
 format 9, mcap by default, or sqlite3), stamped with the receive time on the
-node clock (sim time under ``use_sim_time``), as ``ros2 bag record`` does.
+node clock (sim time under ``use_sim_time``), as ``ros2 bag record`` does;
+the publishers' QoS go into metadata.yaml (offered_qos_profiles), and the
+subscription is reliable / transient local only if every publisher offers it.
 Types are registered from the softfd .msg files and the Jazzy standard set
 (`bag_types.make_typestore`). The bag is closed (metadata.yaml written) on
 Ctrl-C or after ``duration`` s; an existing output folder is refused, nothing
@@ -18,13 +20,35 @@ import sys
 from pathlib import Path
 
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import StoragePlugin, Writer
 
 from softfd_identify.bag_types import make_typestore, message_class
 from softfd_sim.ros_spin import run
 
 STORAGE = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
+
+
+def _bag_time(duration) -> QosTime:
+    ns = duration.nanoseconds
+    return QosTime(ns // 1_000_000_000, ns % 1_000_000_000)
+
+
+def bag_qos(profile: QoSProfile) -> Qos:
+    """A publisher's QoS as the bag's offered_qos_profiles entry (the enum values are rmw's in both)."""
+    return Qos(QosHistory(profile.history.value), profile.depth, QosReliability(profile.reliability.value),
+               QosDurability(profile.durability.value), _bag_time(profile.deadline), _bag_time(profile.lifespan),
+               QosLiveliness(profile.liveliness.value), _bag_time(profile.liveliness_lease_duration),
+               profile.avoid_ros_namespace_conventions)
+
+
+def subscription_qos(offered: list[QoSProfile]) -> QoSProfile:
+    """What ``ros2 bag record`` subscribes with: reliable (transient local) only if every publisher offers it."""
+    reliable = all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
+    latched = bool(offered) and all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
+    return QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
 
 
 class RecordNode(Node):
@@ -64,11 +88,13 @@ class RecordNode(Node):
                 self.get_logger().error(f'{topic}: type {type_name} unknown to the bag type store; not recorded',
                                         once=True)
                 continue
-            self.connections[topic] = self.writer.add_connection(topic, type_name, typestore=self.store)
+            offered = [info.qos_profile for info in self.get_publishers_info_by_topic(topic)]
+            self.connections[topic] = self.writer.add_connection(
+                topic, type_name, typestore=self.store, offered_qos_profiles=[bag_qos(q) for q in offered])
             self.counts[topic] = 0
             self.create_subscription(message_class(type_name), topic,
                                      lambda data, topic=topic: self.on_message(topic, data),
-                                     QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE), raw=True)
+                                     subscription_qos(offered), raw=True)
             self.get_logger().info(f'{topic}: {type_name}')
 
     def on_message(self, topic: str, data: bytes) -> None:
