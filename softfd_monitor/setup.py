@@ -22,6 +22,8 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'calibrate_thresholds = softfd_monitor.calibrate:main',
+            'fd_monitor = softfd_monitor.fd_monitor_node:main',
             'mocap_state = softfd_monitor.mocap_state_node:main',
         ],
     },

@@ -15,6 +15,13 @@ selection: y = [mean of q over the cap's top nodes; mean of v over them].
 
 `PODBasis.fit` also records the affine map of x_r onto the RBF lattice's
 [-1, 1]^r, x_center and x_scale, from the training range with a margin.
+The scale is shared within each group (one for the position modes, one for
+the velocity modes: ``scaling='group'``, the default), so the Gaussians stay
+round in the physical metric (the modes are orthonormal: |dx_rq| = |dq|)
+and a mode of small amplitude is not stretched over the whole lattice
+together with its measurement noise. (Per mode, ``scaling='mode'``, the
+axial modes' noise reached 0.4 lattice units with 0.2 mm/s of velocity
+noise and training failed: BENCHMARKS.md.)
 """
 
 from __future__ import annotations
@@ -74,7 +81,7 @@ class PODBasis:
     @classmethod
     def fit(cls, q: np.ndarray, v: np.ndarray, q_ref: np.ndarray, ee_nodes: np.ndarray,
             r_q: int | None = 3, r_v: int | None = 3, energy: float | None = None,
-            margin: float = 0.1) -> 'PODBasis':
+            margin: float = 0.1, scaling: str = 'group') -> 'PODBasis':
         """From snapshots q, v (s, n) (rows are snapshots, as in the snapshot file)."""
         q, v = np.asarray(q, float), np.asarray(v, float)
         if q.ndim != 2 or q.shape != v.shape or q.shape[1] != len(q_ref):
@@ -88,6 +95,11 @@ class PODBasis:
         x = np.hstack([(q - q_ref) @ V_rq, v @ V_rv])
         lo, hi = x.min(axis=0), x.max(axis=0)
         half = np.maximum((hi - lo) / 2, 1e-12) * (1 + margin)
+        if scaling == 'group':
+            r_q = V_rq.shape[1]
+            half = np.concatenate([np.full(r_q, half[:r_q].max()), np.full(len(half) - r_q, half[r_q:].max())])
+        elif scaling != 'mode':
+            raise ValueError(f"scaling must be 'group' or 'mode', got {scaling!r}")
         return cls(V_rq, V_rv, np.asarray(q_ref, float), C_r, y_ref, sigma_q, sigma_v, (hi + lo) / 2, half,
                    e_q, e_v)
 

@@ -63,6 +63,10 @@ def test_trunk_basis_reconstructs_output_and_round_trips_its_file(trunk_snapshot
     assert basis.energy_q > 0.99
     z = basis.to_lattice(x)
     assert np.all(np.abs(z) <= 1.0 / 1.1 + 1e-12)          # training range inside the 10 % margin
+    # one scale per group: the widest position mode and the widest velocity mode fill the lattice
+    assert np.ptp(basis.x_scale[:3]) == 0 and np.ptp(basis.x_scale[3:]) == 0
+    span = (z.max(axis=0) - z.min(axis=0)) / 2
+    assert span[:3].max() == pytest.approx(1 / 1.1) and span[3:].max() == pytest.approx(1 / 1.1)
     path = tmp_path / 'basis.npz'
     basis_id = basis.save(path, {'source': 'test'})
     again = PODBasis.load(path)

@@ -1,0 +1,13 @@
+# fd_monitor parameters (SI units). ros2 run softfd_monitor fd_monitor --ros-args --params-file <this file>
+# Thresholds are per output channel [x, y, z (m), vx, vy, vz (m/s)]; calibrate_thresholds writes them
+# from healthy runs (a second --params-file after this one overrides these).
+fd_monitor:
+  ros__parameters:
+    model_file: ""              # model .npz written by train (required)
+    thresholds: [.inf, .inf, .inf, .inf, .inf, .inf]   # rho_bar_i; inf: channel not used
+    window_length: 1.5          # s, T of the L1 norm (paper: 1.5 s)
+    observer_gain: 2.0          # K_y = -gain C_r^-1 (paper: 2)
+    warmup: 10.0                # s after start without decisions (observer, window, robot start-up)
+    resume_warmup: 3.0          # s after a data gap or a re-arm
+    stale_timeout: 0.2          # s without a valid end_effector sample: STALE
+    frame_id: softfd_base       # end_effector samples in another frame are refused

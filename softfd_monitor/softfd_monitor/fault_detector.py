@@ -1,0 +1,186 @@
+"""Fault detection and decision (paper Section V): FD observer, L1 residuals, thresholds, latched alarms.
+
+Per `end_effector` sample y(t_k) (the measured output), with u held from the
+last `actuator_cmd`:
+
+1. the FD observer of eq. (19) (`softfd_identify.fd_observer`) is advanced
+   from t_{k-1} to t_k on y(t_{k-1}) and u, and y_bar(t_k) = y_ref + C_r x_bar;
+2. the FD signal ||y_bar_i - y_i||_1 over the window T (`l1_window`);
+3. the decision: once monitoring, the first sample whose FD signal exceeds
+   its threshold rho_bar_i on any channel i gives the detection time t_d =
+   its stamp, and the fault is latched until `rearm`.
+
+States (softfd_msgs/FaultStatus): WARMUP for ``warmup`` s after the start
+(``resume_warmup`` s after a gap or a re-arm): the observer converges and the
+window fills, residuals computed, no decision; MONITORING; FAULT (latched);
+STALE when no valid sample came for ``stale_timeout`` s: no decision, and the
+observer restarts from the measurement when data resumes (a dropout is never
+an alarm). Non-finite samples, stamps out of order and commands that are not
+finite are rejected and counted, and change nothing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from softfd_identify.fd_observer import FDObserver
+from softfd_monitor.l1_window import SlidingL1Norm
+
+WARMUP, MONITORING, FAULT, STALE = 0, 1, 2, 3
+STATE_NAMES = {WARMUP: 'warm-up', MONITORING: 'monitoring', FAULT: 'fault', STALE: 'stale'}
+
+
+@dataclass(frozen=True)
+class DetectorConfig:
+    """The decision's parameters (SI units); `validate` names any that is wrong."""
+
+    thresholds: tuple = (np.inf,) * 6      # rho_bar_i, m and m/s
+    window_length: float = 1.5             # T, s (the paper: 1.5 s)
+    observer_gain: float = 2.0             # K_y = -gain C_r^-1 (the paper: 2)
+    warmup: float = 10.0                   # s after start: observer transient + window fill + robot start-up
+    resume_warmup: float = 3.0             # s after a gap or a re-arm
+    stale_timeout: float = 0.2             # s without a valid sample -> STALE
+
+    def validate(self, p: int = 6) -> None:
+        th = np.asarray(self.thresholds, float)
+        if th.shape != (p,) or np.any(np.isnan(th)) or np.any(th <= 0):
+            raise ValueError(f'thresholds: need {p} numbers > 0 (inf: channel not used), got {list(self.thresholds)}')
+        for name in ('window_length', 'observer_gain', 'stale_timeout'):
+            if not (np.isfinite(getattr(self, name)) and getattr(self, name) > 0):
+                raise ValueError(f'{name}: must be > 0, got {getattr(self, name)}')
+        for name in ('warmup', 'resume_warmup'):
+            if not (np.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
+                raise ValueError(f'{name}: must be >= 0 s, got {getattr(self, name)}')
+
+
+@dataclass
+class Status:
+    """The result of one sample (the content of a FaultStatus message)."""
+
+    t: float
+    state: int
+    y: np.ndarray
+    y_bar: np.ndarray
+    residual: np.ndarray
+    exceeded: np.ndarray
+
+
+@dataclass
+class Alarm:
+    """One detection: t_d, the channels over threshold, residuals and thresholds at t_d."""
+
+    alarm_id: int
+    t_d: float
+    channels: list
+    residual: np.ndarray
+    threshold: np.ndarray
+
+    @property
+    def message(self) -> str:
+        ratios = ', '.join(f'{self.residual[i] / self.threshold[i]:.2f}' for i in self.channels)
+        names = ', '.join(f'y{i + 1}' for i in self.channels)
+        return f'fault detected at t = {self.t_d:.3f} s on {names} (residual/threshold {ratios})'
+
+
+@dataclass
+class Counters:
+    samples: int = 0
+    rejected_samples: int = 0
+    rejected_commands: int = 0
+    gaps: int = 0
+
+
+class FaultDetector:
+    """Eq. (19) + L1 residuals + thresholds on a `ConstantModel` (its C_r, y_ref, W1_bar, W2_bar)."""
+
+    def __init__(self, model, config: DetectorConfig = DetectorConfig()):
+        p = model.C_r.shape[0]
+        config.validate(p)
+        self.model, self.config = model, config
+        self.thresholds = np.asarray(config.thresholds, float)
+        self.observer = FDObserver(model, config.observer_gain)
+        self.window = SlidingL1Norm(config.window_length, p)
+        self.counters = Counters()
+        self.alarms: list[Alarm] = []
+        self.u = np.zeros(model.m)
+        self.state = WARMUP
+        self._last = None                      # (t, y) of the last accepted sample
+        self._decide_from = None               # stamp from which decisions are made
+        self._warmup_next = config.warmup
+
+    def command(self, u) -> bool:
+        """Hold a new actuator command u (m,); False (rejected, counted) if it is not finite."""
+        u = np.asarray(u, float)
+        if u.shape != self.u.shape or not np.all(np.isfinite(u)):
+            self.counters.rejected_commands += 1
+            return False
+        self.u = np.clip(u, -1.0, 1.0)
+        return True
+
+    def sample(self, t: float, y) -> Status | None:
+        """Process one measurement y (p,) stamped t (s); None if rejected (non-finite, out of order)."""
+        y = np.asarray(y, float)
+        if y.shape != self.thresholds.shape or not np.all(np.isfinite(y)) or not np.isfinite(t) or (
+                self._last is not None and t <= self._last[0]):
+            self.counters.rejected_samples += 1
+            return None
+        self.counters.samples += 1
+        if self._last is None or self.state == STALE or t - self._last[0] > self.config.stale_timeout:
+            if self._last is not None:
+                self.counters.gaps += 1
+            self._restart(t, y)
+        else:
+            self.observer.step(self._last[1], self.u, t - self._last[0])
+        self._last = (t, y)
+        y_bar = self.observer.y_bar
+        residual = self.window.update(t, y_bar - y)
+        exceeded = residual > self.thresholds
+        if self.state == WARMUP and t >= self._decide_from:
+            self.state = MONITORING
+        if self.state == MONITORING and exceeded.any():
+            self.state = FAULT
+            self.alarms.append(Alarm(len(self.alarms) + 1, t, np.flatnonzero(exceeded).tolist(), residual.copy(),
+                                     self.thresholds.copy()))
+        return Status(t, self.state, y, y_bar, residual, exceeded)
+
+    def _restart(self, t: float, y: np.ndarray) -> None:
+        """Observer from the measurement, window emptied, warm-up; a latched fault stays latched."""
+        self.observer.reset(y)
+        self.window.reset()
+        self._decide_from = t + self._warmup_next
+        self._warmup_next = self.config.resume_warmup
+        if self.state != FAULT:
+            self.state = WARMUP
+
+    def check_stale(self, now: float) -> bool:
+        """Mark STALE if no valid sample came within the timeout before ``now`` (s, same clock as stamps)."""
+        stale = self._last is None or now - self._last[0] > self.config.stale_timeout
+        if stale and self.state in (WARMUP, MONITORING):
+            self.state = STALE
+        return stale
+
+    def rearm(self) -> None:
+        """Release the latch; the observer restarts from the next sample with a warm-up."""
+        self.state = WARMUP
+        self._last = None
+        self._warmup_next = self.config.resume_warmup
+
+    @property
+    def latest_alarm(self) -> Alarm | None:
+        return self.alarms[-1] if self.alarms else None
+
+    def run(self, u: 'Samples', y: 'Samples') -> list[Status]:
+        """Replay recorded commands and measurements (`softfd_identify.training_data.Samples`) in stamp
+        order, a command before a measurement with the same stamp; the statuses of the accepted samples."""
+        events = sorted([(t, 0, k) for k, t in enumerate(u.t)] + [(t, 1, k) for k, t in enumerate(y.t)])
+        out = []
+        for t, kind, k in events:
+            if kind == 0:
+                self.command(u.values[k])
+            else:
+                status = self.sample(t, y.values[k])
+                if status is not None:
+                    out.append(status)
+        return out

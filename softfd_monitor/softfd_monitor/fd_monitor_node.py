@@ -1,0 +1,133 @@
+"""``fd_monitor``: the fault detector of paper Section V on live topics (a thin wrapper of `FaultDetector`).
+
+    fd_monitor --ros-args -p model_file:=model.npz --params-file thresholds.yaml
+
+Subscribes ``actuator_cmd`` (held between messages) and ``end_effector``;
+publishes ``fd_status`` (FaultStatus) for every sample processed,
+``fault_alarm`` (FaultAlarm, reliable + transient local: a late subscriber
+still gets it) once per detection, and ``/diagnostics`` at 1 Hz: OK while
+warming up or monitoring, ERROR with a latched fault, STALE when no valid
+sample came within ``stale_timeout`` (judged on the node clock) or none yet.
+Service ``fd_monitor/rearm`` (Rearm) releases the latch. A model that does
+not fit the topics (not 6 outputs and 3 inputs) or a bad parameter stops the
+node at start with the reason. Parameters: config/fd_monitor.yaml.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.node import Node
+from softfd_msgs.msg import ActuatorCommand, EndEffectorState, FaultAlarm, FaultStatus
+from softfd_msgs.srv import Rearm
+
+from softfd_identify.model import ConstantModel
+from softfd_monitor.fault_detector import FAULT, STALE, STATE_NAMES, DetectorConfig, FaultDetector
+from softfd_sim.ros_qos import LATCHED, STREAM
+from softfd_sim.ros_spin import run
+from softfd_sim.ros_time import to_seconds, to_stamp
+
+
+class FDMonitorNode(Node):
+    def __init__(self):
+        super().__init__('fd_monitor')
+        d = DetectorConfig()
+        declared = {'model_file': '', 'thresholds': [float('inf')] * 6, 'window_length': d.window_length,
+                    'observer_gain': d.observer_gain, 'warmup': d.warmup, 'resume_warmup': d.resume_warmup,
+                    'stale_timeout': d.stale_timeout, 'frame_id': 'softfd_base'}
+        p = {name: self.declare_parameter(name, value).value for name, value in declared.items()}
+        if not p['model_file']:
+            raise ValueError('parameter model_file: the model .npz (train) is required')
+        model = ConstantModel.load(p['model_file'])
+        if model.C_r.shape[0] != 6 or model.m != 3:
+            raise ValueError(f'model {p["model_file"]} has {model.C_r.shape[0]} outputs and {model.m} inputs; '
+                             'end_effector carries 6 and actuator_cmd 3')
+        try:
+            config = DetectorConfig(tuple(p['thresholds']), p['window_length'], p['observer_gain'], p['warmup'],
+                                    p['resume_warmup'], p['stale_timeout'])
+            self.detector = FaultDetector(model, config)
+        except ValueError as exc:
+            raise ValueError(f'parameter {exc}') from None
+        if np.all(np.isinf(config.thresholds)):
+            self.get_logger().warn('no thresholds set: residuals are published, no fault can be detected '
+                                   '(calibrate_thresholds writes them)')
+        self.model_id, self.frame_id = model.model_id, p['frame_id']
+        self.create_subscription(ActuatorCommand, 'actuator_cmd', self.on_command, STREAM)
+        self.create_subscription(EndEffectorState, 'end_effector', self.on_end_effector, STREAM)
+        self.status_pub = self.create_publisher(FaultStatus, 'fd_status', STREAM)
+        self.alarm_pub = self.create_publisher(FaultAlarm, 'fault_alarm', LATCHED)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', STREAM)
+        self.create_service(Rearm, 'fd_monitor/rearm', self.on_rearm)
+        self.create_timer(1.0, self.publish_diagnostics)
+        self.invalid = 0
+        self.get_logger().info(f'model {model.model_id[:12]} ({len(model.nodes)} nodes), T = {config.window_length:g} s, '
+                               f'warm-up {config.warmup:g} s, thresholds {list(config.thresholds)}')
+
+    def on_command(self, msg: ActuatorCommand) -> None:
+        if not self.detector.command(msg.u):
+            self.get_logger().warn('actuator_cmd with a non-finite entry rejected', throttle_duration_sec=5.0)
+
+    def on_end_effector(self, msg: EndEffectorState) -> None:
+        if not (msg.valid and msg.velocity_valid) or msg.header.frame_id not in ('', self.frame_id):
+            self.invalid += 1                  # a gap: STALE after stale_timeout, never a residual
+            return
+        p, v = msg.position, msg.velocity
+        status = self.detector.sample(to_seconds(msg.header.stamp), [p.x, p.y, p.z, v.x, v.y, v.z])
+        if status is None:
+            self.get_logger().warn('end_effector sample rejected (non-finite or out of order)',
+                                   throttle_duration_sec=5.0)
+            return
+        out = FaultStatus(state=status.state, y_bar=status.y_bar.tolist(), y=status.y.tolist(),
+                          residual=status.residual.tolist(), threshold=self.detector.thresholds.tolist(),
+                          exceeded=status.exceeded.tolist(), fault=status.state == FAULT,
+                          window_length=self.detector.config.window_length, model_id=self.model_id)
+        out.header.stamp, out.header.frame_id = msg.header.stamp, self.frame_id
+        alarm = self.detector.latest_alarm
+        if alarm is not None and alarm.t_d == status.t and status.state == FAULT:
+            self.publish_alarm(alarm)
+        self.status_pub.publish(out)
+
+    def publish_alarm(self, alarm) -> None:
+        msg = FaultAlarm(detection_time=to_stamp(alarm.t_d), alarm_id=alarm.alarm_id, channels=alarm.channels,
+                         residual=alarm.residual.tolist(), threshold=alarm.threshold.tolist(),
+                         model_id=self.model_id, message=alarm.message)
+        msg.header.stamp, msg.header.frame_id = self.get_clock().now().to_msg(), self.frame_id
+        self.alarm_pub.publish(msg)
+        self.get_logger().error(alarm.message)
+
+    def on_rearm(self, request, response):
+        was = STATE_NAMES[self.detector.state]
+        self.detector.rearm()
+        response.success, response.message = True, f're-armed (was {was}): {request.reason or "no reason given"}'
+        self.get_logger().info(response.message)
+        return response
+
+    def publish_diagnostics(self) -> None:
+        det = self.detector
+        det.check_stale(self.get_clock().now().nanoseconds * 1e-9)
+        status = DiagnosticStatus(name='fd_monitor: fault detection', hardware_id='softfd')
+        if det.state == FAULT:
+            status.level, status.message = DiagnosticStatus.ERROR, det.latest_alarm.message
+        elif det.state == STALE:
+            status.level, status.message = DiagnosticStatus.STALE, 'no valid end_effector sample within ' \
+                f'{det.config.stale_timeout:g} s'
+        else:
+            status.level, status.message = DiagnosticStatus.OK, STATE_NAMES[det.state]
+        c = det.counters
+        values = {'samples': c.samples, 'rejected_samples': c.rejected_samples, 'invalid_samples': self.invalid,
+                  'rejected_commands': c.rejected_commands, 'gaps': c.gaps, 'alarms': len(det.alarms),
+                  'model_id': self.model_id}
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.diag_pub.publish(msg)
+
+
+def main(args=None) -> int:
+    return run(FDMonitorNode, 'fd_monitor', args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

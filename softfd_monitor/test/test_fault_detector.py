@@ -1,0 +1,104 @@
+"""The decision logic on a model whose answer is known: with zero weights eq. (19) is x_bar' = -gain (x_bar - x),
+so after a step of the output by D the residual decays as D (1 - gain dt)^k (forward Euler)."""
+
+import numpy as np
+import pytest
+
+from softfd_identify.model import ConstantModel
+from softfd_identify.rbf_lattice import LatticeSpec
+from softfd_monitor.fault_detector import FAULT, MONITORING, STALE, WARMUP, DetectorConfig, FaultDetector
+from softfd_identify.training_data import Samples
+
+DT, GAIN = 0.01, 2.0
+
+
+def zero_model():
+    return ConstantModel(LatticeSpec(6, 9, 0.25, 1e-5), np.array([0]), np.zeros((1, 6), np.float32),
+                         np.zeros((1, 6, 3), np.float32), np.eye(6), np.zeros(6), np.zeros(6), np.ones(6))
+
+
+def detector(threshold=1e-3, **kw):
+    cfg = dict(thresholds=(threshold,) * 6, window_length=1.0, observer_gain=GAIN, warmup=2.0, resume_warmup=1.0,
+               stale_timeout=0.2)
+    cfg.update(kw)
+    return FaultDetector(zero_model(), DetectorConfig(**cfg))
+
+
+def feed(det, t0, t1, y):
+    out = []
+    for t in np.arange(t0, t1 - 1e-9, DT):
+        out.append(det.sample(t, y(t)))
+    return out
+
+
+def test_residual_of_an_output_step_is_the_observer_decay():
+    det = detector(threshold=np.inf)
+    D = np.array([1e-3, 0, 0, 0, 0, 0])
+    feed(det, 0.0, 3.0, lambda t: np.zeros(6))
+    statuses = feed(det, 3.0, 6.0, lambda t: D)                  # the output jumps by D at t = 3
+    errors = np.array([s.y_bar - s.y for s in statuses])[:, 0]
+    expected = -1e-3 * (1 - GAIN * DT) ** np.arange(len(errors))
+    np.testing.assert_allclose(errors, expected, rtol=1e-9, atol=1e-15)
+    # the L1 norm 1 s after the step: (1/T) sum of the trapezoids of |e|
+    k = 100
+    trap = np.sum(0.5 * (np.abs(expected[1:k + 1]) + np.abs(expected[:k])) * DT)
+    assert statuses[k].residual[0] == pytest.approx(trap, rel=1e-9)   # (the step itself is inside the window)
+
+
+def test_warmup_then_detection_at_the_first_exceeding_stamp_and_latched():
+    det = detector(threshold=1e-4, warmup=5.0)
+    statuses = feed(det, 0.0, 1.0, lambda t: np.array([1e-2 * t, 0, 0, 0, 0, 0]))   # large residuals, warming up
+    assert all(s.state == WARMUP for s in statuses) and statuses[-1].exceeded[0]
+    assert not det.alarms
+    statuses = feed(det, 1.0, 6.0, lambda t: np.array([0.01, 0, 0, 0, 0, 0]))     # settles: monitoring
+    assert statuses[-1].state == MONITORING and not det.alarms
+    statuses = feed(det, 6.0, 8.0, lambda t: np.array([0.01, 0.005, 0, 0, 0, 0]))  # y2 steps: a fault
+    first = next(s for s in statuses if s.exceeded.any())
+    (alarm,) = det.alarms                                          # one alarm, latched
+    assert alarm.t_d == first.t and alarm.channels == [1] and alarm.alarm_id == 1
+    assert all(s.state == FAULT for s in statuses if s.t >= first.t)
+    assert 'on y2' in alarm.message
+    det.rearm()
+    statuses = feed(det, 8.0, 9.5, lambda t: np.array([0.01, 0.005, 0, 0, 0, 0]))
+    assert statuses[0].state == WARMUP and statuses[-1].state == MONITORING and len(det.alarms) == 1
+    feed(det, 9.5, 11.0, lambda t: np.array([0.01, 0.0, 0, 0, 0, 0]))
+    assert len(det.alarms) == 2 and det.alarms[-1].alarm_id == 2
+
+
+def test_a_dropout_is_stale_not_a_fault():
+    det = detector(threshold=1e-4)
+    feed(det, 0.0, 5.0, lambda t: np.zeros(6))
+    assert det.state == MONITORING
+    assert det.check_stale(5.5) and det.state == STALE
+    statuses = feed(det, 5.5, 8.0, lambda t: np.array([0.05, 0, 0, 0, 0, 0]))     # resumes somewhere else
+    assert statuses[0].state == WARMUP and statuses[0].residual[0] == 0.0          # observer restarted on y
+    assert not det.alarms and det.counters.gaps == 1 and statuses[-1].state == MONITORING
+
+
+def test_bad_samples_are_rejected_counted_and_change_nothing():
+    det = detector()
+    feed(det, 0.0, 3.0, lambda t: np.zeros(6))
+    before = (det.observer.x_bar.copy(), det.state, det._last)
+    assert det.sample(3.0, [np.nan, 0, 0, 0, 0, 0]) is None
+    assert det.sample(1.0, np.zeros(6)) is None                  # out of order
+    assert det.sample(2.99, np.zeros(6)) is None                  # the last stamp again
+    assert det.sample(3.5, np.zeros(5)) is None                   # wrong size
+    assert not det.command([np.inf, 0, 0]) and det.counters.rejected_commands == 1
+    assert det.counters.rejected_samples == 4
+    np.testing.assert_array_equal(det.observer.x_bar, before[0])
+    assert (det.state, det._last) == before[1:]
+
+
+def test_commands_are_held_between_messages_in_stamp_order():
+    det = detector(threshold=np.inf)
+    u = Samples(np.array([0.0, 0.5]), np.array([[0.2, 0, 0], [-0.4, 0, 0]]))
+    y = Samples(np.arange(0, 1, DT), np.zeros((100, 6)))
+    det.run(u, y)
+    np.testing.assert_array_equal(det.u, [-0.4, 0, 0])
+
+
+def test_wrong_thresholds_are_refused():
+    with pytest.raises(ValueError, match='thresholds: need 6 numbers'):
+        FaultDetector(zero_model(), DetectorConfig(thresholds=(1.0,) * 5))
+    with pytest.raises(ValueError, match='window_length'):
+        FaultDetector(zero_model(), DetectorConfig(window_length=-1.0))
