@@ -157,6 +157,39 @@ def read_bag(path, store=None, basis_id: str | None = None) -> dict[str, Samples
     return out
 
 
+def write_bag(path, t_u, u, t_y, y, valid=None, store=None) -> None:
+    """Write commands u (k, 3) at stamps t_u and outputs y (j, 6) at t_y as an ``actuator_cmd`` +
+    ``end_effector`` bag (mcap, format 9; receive time = stamp), e.g. to turn a simulated or logged run
+    into what `record` would have written. ``valid`` (j,) marks samples valid (default all)."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    from softfd_identify.bag_types import make_typestore
+    store = store or make_typestore()
+    T = store.types
+
+    def header(t):
+        sec = int(np.floor(t))
+        stamp = T['builtin_interfaces/msg/Time'](sec=sec, nanosec=min(int(round((t - sec) * 1e9)), 999_999_999))
+        return T['std_msgs/msg/Header'](stamp=stamp, frame_id='softfd_base')
+
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        if len(t_u):
+            c = writer.add_connection('/' + TOPICS['u'], 'softfd_msgs/msg/ActuatorCommand', typestore=store)
+            for tk, uk in zip(t_u, u):
+                msg = T[c.msgtype](header=header(tk), u=np.asarray(uk, float))
+                writer.write(c, int(round(tk * 1e9)), store.serialize_cdr(msg, c.msgtype))
+        if len(t_y):
+            c = writer.add_connection('/' + TOPICS['y'], 'softfd_msgs/msg/EndEffectorState', typestore=store)
+            for k, (tk, yk) in enumerate(zip(t_y, y)):
+                ok = True if valid is None else bool(valid[k])
+                msg = T[c.msgtype](
+                    header=header(tk), position=T['geometry_msgs/msg/Point'](x=yk[0], y=yk[1], z=yk[2]),
+                    velocity=T['geometry_msgs/msg/Vector3'](x=yk[3], y=yk[4], z=yk[5]),
+                    orientation=T['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.0, w=1.0), valid=ok,
+                    velocity_valid=ok, status=0 if ok else 2, markers_used=5, fit_residual=0.0)
+                writer.write(c, int(round(tk * 1e9)), store.serialize_cdr(msg, c.msgtype))
+
+
 def from_bag(path, dt: float = 0.01, max_gap: float = 0.1, use_state: bool = True, basis_id: str | None = None,
              store=None) -> list[Series]:
     """Series of a bag (see the module docstring); x_r only if ``use_state`` and recorded (in ``basis_id``)."""

@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from softfd_identify import evaluate, pod_basis, train
+from softfd_identify import evaluate, pod_basis, train, training_data
 from softfd_identify.model import ConstantModel
 from softfd_identify.pod import PODBasis
 from softfd_sim import snapshots
@@ -60,9 +60,8 @@ def test_corrupt_basis_exits_2_and_leaves_the_old_model(sim_files, tmp_path, cap
 def test_state_feedback_without_reduced_state_is_refused(sim_files, tmp_path, capsys):
     folder, snaps = sim_files
     # snapshot files carry the full state, so state feedback works from them; a bag without reduced_state does not
-    from test_training_data import ramp, write_bag
     t = np.arange(0, 2, 0.01)
-    write_bag(tmp_path / 'bag', t, ramp(t), [0.0], [[0, 0, 0]])
+    training_data.write_bag(tmp_path / 'bag', [0.0], [[0, 0, 0]], t, np.zeros((len(t), 6)))
     assert train.main([str(tmp_path / 'bag'), '--basis', str(folder / 'basis.npz'), '--output',
                        str(tmp_path / 'm.npz'), '--feedback', 'state']) == 2
     assert 'state feedback needs x_r' in capsys.readouterr().err

@@ -2,35 +2,13 @@
 
 import numpy as np
 import pytest
-from rosbags.rosbag2 import StoragePlugin, Writer
 
 from softfd_identify import training_data
-from softfd_identify.bag_types import make_typestore
 from softfd_identify.training_data import Samples, resample
 
 
-def write_bag(path, t_y, y, t_u, u, valid=None, topics=('actuator_cmd', 'end_effector')):
-    """A bag of actuator_cmd and end_effector messages stamped t_u, t_y (receive time = stamp)."""
-    store = make_typestore()
-    T = store.types
-    stamp = lambda t: T['builtin_interfaces/msg/Time'](sec=int(t), nanosec=int(round((t - int(t)) * 1e9)))
-    header = lambda t: T['std_msgs/msg/Header'](stamp=stamp(t), frame_id='softfd_base')
-    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
-        if 'actuator_cmd' in topics:
-            c = w.add_connection('/actuator_cmd', 'softfd_msgs/msg/ActuatorCommand', typestore=store)
-            for tk, uk in zip(t_u, u):
-                msg = T['softfd_msgs/msg/ActuatorCommand'](header=header(tk), u=np.asarray(uk, float))
-                w.write(c, int(tk * 1e9), store.serialize_cdr(msg, c.msgtype))
-        if 'end_effector' in topics:
-            c = w.add_connection('/end_effector', 'softfd_msgs/msg/EndEffectorState', typestore=store)
-            for k, (tk, yk) in enumerate(zip(t_y, y)):
-                ok = True if valid is None else bool(valid[k])
-                msg = T['softfd_msgs/msg/EndEffectorState'](
-                    header=header(tk), position=T['geometry_msgs/msg/Point'](x=yk[0], y=yk[1], z=yk[2]),
-                    velocity=T['geometry_msgs/msg/Vector3'](x=yk[3], y=yk[4], z=yk[5]),
-                    orientation=T['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.0, w=1.0), valid=ok,
-                    velocity_valid=ok, status=0 if ok else 2, markers_used=5, fit_residual=0.0)
-                w.write(c, int(tk * 1e9), store.serialize_cdr(msg, c.msgtype))
+def write_bag(path, t_y, y, t_u, u, valid=None):
+    training_data.write_bag(path, t_u, u, t_y, y, valid)
 
 
 def ramp(t):
@@ -78,7 +56,7 @@ def test_bag_round_trip_skips_invalid_samples(tmp_path):
 
 def test_bag_without_the_needed_topic_is_refused_by_name(tmp_path):
     t = np.arange(0, 1, 0.01)
-    write_bag(tmp_path / 'bag', t, ramp(t), [], [], topics=('end_effector',))
+    write_bag(tmp_path / 'bag', t, ramp(t), [], [])
     with pytest.raises(ValueError, match=r'has no actuator_cmd topic \(it has: end_effector\)'):
         training_data.from_bag(tmp_path / 'bag')
 

@@ -46,14 +46,16 @@ def calibrate(model, runs: list, config: DetectorConfig, margin: float = 1.5) ->
         raise ValueError(f'margin must be > 1, got {margin}')
     peaks = healthy_peaks(model, runs, config)
     worst = peaks.max(axis=0)
-    thresholds = margin * np.maximum(worst, np.finfo(float).tiny)
+    # a channel whose healthy FD signal is exactly 0 (it never moved) cannot be thresholded: not used
+    thresholds = np.where(worst > 0, margin * worst, np.inf)
     result = {'thresholds': thresholds.tolist(), 'healthy_peak': worst.tolist(), 'margin': margin,
               'runs': len(runs), 'model_id': model.model_id, 'window_length': config.window_length,
               'warmup': config.warmup, 'observer_gain': config.observer_gain}
     if len(runs) >= 2:
-        held_out = [margin * np.delete(peaks, k, axis=0).max(axis=0) / np.maximum(peaks[k], 1e-300)
-                    for k in range(len(runs))]
-        result['leave_one_out_margin'] = np.min(held_out, axis=0).tolist()   # < 1 would be a false alarm
+        with np.errstate(divide='ignore', invalid='ignore'):
+            held_out = [margin * np.delete(peaks, k, axis=0).max(axis=0) / peaks[k] for k in range(len(runs))]
+        loo = np.nanmin(np.where(np.isnan(held_out), np.inf, held_out), axis=0)
+        result['leave_one_out_margin'] = loo.tolist()       # < 1 would have been a false alarm
     return result
 
 
@@ -82,7 +84,7 @@ def main(argv=None) -> int:
         return 2
     report['bags'] = [str(b) for b in args.bags]
     params = {'fd_monitor': {'ros__parameters': {
-        'thresholds': report['thresholds'], 'window_length': config.window_length,
+        'thresholds': [float(x) for x in report['thresholds']], 'window_length': config.window_length,
         'observer_gain': config.observer_gain, 'warmup': config.warmup}}}
     header = (f'# fd_monitor thresholds from {len(args.bags)} healthy run(s), margin {args.margin:g} over the largest\n'
               f'# healthy FD signal, model {model.model_id[:12]}; written by calibrate_thresholds\n')
@@ -96,6 +98,9 @@ def main(argv=None) -> int:
         loo = report.get('leave_one_out_margin')
         print(f'{name:7s} {report["healthy_peak"][i]:13.4g} {report["thresholds"][i]:13.4g}'
               + (f' {loo[i]:12.2f}' if loo else '            -'))
+    unused = [i for i, x in enumerate(report['thresholds']) if np.isinf(x)]
+    if unused:
+        print(f'warning: channel(s) {unused} had no healthy residual at all: not used for detection')
     print(f'wrote {args.output}')
     return 0
 

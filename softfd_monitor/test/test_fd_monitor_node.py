@@ -1,0 +1,96 @@
+"""fd_monitor over DDS: status per sample, a latched alarm a late subscriber still gets, re-arm, STALE, bad start."""
+
+import subprocess
+import time
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from softfd_msgs.msg import ActuatorCommand, EndEffectorState, FaultAlarm, FaultStatus
+from softfd_msgs.srv import Rearm
+
+from softfd_sim.ros_qos import LATCHED, STREAM
+from softfd_sim.ros_time import to_seconds
+from test_fault_detector import zero_model
+
+
+def start(processes, installed, tmp_path, *extra):
+    path = tmp_path / 'model.npz'
+    zero_model().save(path)
+    return processes.start([str(installed('softfd_monitor', 'fd_monitor')), '--ros-args', '-p', f'model_file:={path}',
+                            '-p', 'thresholds:=[1e-4, 1e-4, 1e-4, 1e-4, 1e-4, 1e-4]', '-p', 'warmup:=1.0',
+                            '-p', 'resume_warmup:=0.5', *extra])
+
+
+def publish_samples(ros_node, pub, duration, y):
+    """Samples at about 100 Hz, stamped with the clock now (staleness is judged on the node clock)."""
+    end = time.monotonic() + duration
+    while time.monotonic() < end:
+        msg = EndEffectorState(valid=True, velocity_valid=True)
+        msg.header.stamp, msg.header.frame_id = ros_node.node.get_clock().now().to_msg(), 'softfd_base'
+        msg.position.x, msg.position.y, msg.position.z = y
+        pub.publish(msg)
+        ros_node.spin_for(0.01)
+
+
+def test_alarm_is_latched_for_late_subscribers_and_rearm_restarts(processes, ros_node, installed, tmp_path):
+    proc = start(processes, installed, tmp_path)
+    node = ros_node.node
+    ee = node.create_publisher(EndEffectorState, 'end_effector', STREAM)
+    cmd = node.create_publisher(ActuatorCommand, 'actuator_cmd', STREAM)
+    status = []
+    node.create_subscription(FaultStatus, 'fd_status', status.append, STREAM)
+    assert ros_node.spin_until(lambda: ee.get_subscription_count() and cmd.get_subscription_count(), 30), \
+        processes.output(proc)
+    cmd.publish(ActuatorCommand(u=[0.1, 0.0, 0.0]))
+    publish_samples(ros_node, ee, 1.5, (0.0, 0.0, 0.1))            # warm-up, then monitoring
+    publish_samples(ros_node, ee, 0.5, (0.002, 0.0, 0.1))          # a jump of 2 mm in x: fault
+    assert ros_node.spin_until(lambda: status and status[-1].state == FaultStatus.STATE_FAULT, 10), \
+        processes.output(proc)
+    states = [s.state for s in status]
+    assert states[0] == FaultStatus.STATE_WARMUP and FaultStatus.STATE_MONITORING in states
+    first = next(s for s in status if s.fault)
+    assert first.exceeded[0] and first.residual[0] > first.threshold[0] == 1e-4 and first.window_length == 1.5
+
+    late = []                                                               # joins after the alarm
+    node.create_subscription(FaultAlarm, 'fault_alarm', late.append, LATCHED)
+    assert ros_node.spin_until(lambda: late, 10)
+    (alarm,) = late
+    assert alarm.alarm_id == 1 and list(alarm.channels) == [0]
+    assert abs(to_seconds(alarm.detection_time) - to_seconds(first.header.stamp)) < 1e-6
+    assert 'fault detected' in alarm.message and alarm.model_id == first.model_id
+
+    client = node.create_client(Rearm, 'fd_monitor/rearm')
+    assert client.wait_for_service(timeout_sec=10)
+    future = client.call_async(Rearm.Request(reason='tube replaced'))
+    assert ros_node.spin_until(future.done, 10) and future.result().success
+    assert 'tube replaced' in future.result().message
+    status.clear()
+    publish_samples(ros_node, ee, 1.0, (0.002, 0.0, 0.1))
+    assert ros_node.spin_until(lambda: status and status[-1].state == FaultStatus.STATE_MONITORING, 10)
+    assert status[0].state == FaultStatus.STATE_WARMUP and not any(s.fault for s in status)
+
+
+def test_no_data_is_stale_in_diagnostics(processes, ros_node, installed, tmp_path):
+    proc = start(processes, installed, tmp_path)
+    diags = []
+    ros_node.node.create_subscription(DiagnosticArray, '/diagnostics',
+                                      lambda m: diags.extend(s for s in m.status if s.name.startswith('fd_monitor')),
+                                      STREAM)
+    assert ros_node.spin_until(lambda: diags, 30), processes.output(proc)
+    assert diags[-1].level == DiagnosticStatus.STALE
+
+
+def test_a_model_that_does_not_fit_or_bad_thresholds_stop_it(installed, tmp_path):
+    exe = str(installed('softfd_monitor', 'fd_monitor'))
+    model = zero_model()
+    model.C_r, model.y_ref = np.eye(6)[:, :6], np.zeros(6)
+    model.save(tmp_path / 'ok.npz')
+    result = subprocess.run([exe, '--ros-args', '-p', f'model_file:={tmp_path / "ok.npz"}', '-p',
+                             'thresholds:=[1.0, 1.0]'], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2 and 'thresholds: need 6 numbers' in result.stderr
+    result = subprocess.run([exe], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2 and 'parameter model_file' in result.stderr
+    (tmp_path / 'bad.npz').write_bytes(b'PK\x03\x04 truncated')
+    result = subprocess.run([exe, '--ros-args', '-p', f'model_file:={tmp_path / "bad.npz"}'],
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2 and 'bad.npz' in result.stderr
