@@ -14,3 +14,5 @@ fem_sim:
     basis_file: ""           # POD basis .npz: publish reduced_state (state feedback)
     frame_id: softfd_base
     mocap_frame_id: mocap
+    fault_schedule: ""       # YAML file with a scenario-style "faults:" list, scheduled at start
+    start_when_connected: false  # hold at t = 0 until actuator_cmd has a publisher and mocap/markers a subscriber

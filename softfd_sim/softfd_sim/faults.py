@@ -75,6 +75,42 @@ class Fault:
         return replace(self, type=kind, magnitude=magnitude)
 
 
+FAULT_KEYS = {'type', 'segment', 'magnitude', 'at'}
+
+
+def parse_faults(entries, where: str = 'faults') -> list[Fault]:
+    """Validated faults from the scenario-file list ``[{type, segment, magnitude, at}, ...]``.
+
+    ``type`` a name (tube_blocked, segment_stuck, supply_overvoltage) or code;
+    ``segment`` 0-2 or ``all`` (default all); ``magnitude`` (default: the
+    mode's, `DEFAULT_MAGNITUDE`); ``at`` the onset, s of sim time (required).
+    ValueError names the entry and key that is wrong.
+    """
+    if entries is None:
+        return []
+    if not isinstance(entries, list):
+        raise ValueError(f'{where} must be a list, got {type(entries).__name__}')
+    faults = []
+    for k, entry in enumerate(entries):
+        here = f'{where}[{k}]'
+        if not isinstance(entry, dict):
+            raise ValueError(f'{here} must be a mapping with keys {sorted(FAULT_KEYS)}')
+        unknown = sorted(set(entry) - FAULT_KEYS)
+        if unknown:
+            raise ValueError(f'{here}: unknown key(s) {", ".join(unknown)} (allowed: {", ".join(sorted(FAULT_KEYS))})')
+        if 'type' not in entry or 'at' not in entry:
+            raise ValueError(f'{here}: needs type and at')
+        segment = entry.get('segment', 'all')
+        segment = SEGMENT_ALL if segment == 'all' else segment
+        try:
+            fault = Fault(FaultType.parse(entry['type']), int(segment), float(entry.get('magnitude', 0.0)),
+                          float(entry['at'])).validated()
+        except (ValueError, TypeError) as exc:
+            raise ValueError(f'{here}: {exc}') from None
+        faults.append(fault)
+    return faults
+
+
 class FaultSchedule:
     """Scheduled and active faults; `advance` activates those whose onset has come."""
 

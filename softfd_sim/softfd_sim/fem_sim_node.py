@@ -9,7 +9,10 @@ step unless noted: ``/clock`` (sim time: this node is the clock), ``mocap/marker
 
 Parameters (config/fem_sim.yaml): mesh, dt, real_time, real_time_factor,
 duration, command_timeout, mocap_noise_std, mocap_dropout_rate, mocap_latency,
-seed, basis_file, frame_id, mocap_frame_id. A bad value stops the node at
+seed, basis_file, frame_id, mocap_frame_id; fault_schedule (a YAML file with a
+scenario-style ``faults:`` list, scheduled at start); start_when_connected
+(hold still at t = 0 until actuator_cmd has a publisher and mocap/markers a
+subscriber, so nothing is lost to discovery). A bad value stops the node at
 start with a message naming it.
 """
 
@@ -19,6 +22,7 @@ import sys
 import time
 
 import numpy as np
+import yaml
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point
 from rclpy.clock import Clock, ClockType
@@ -28,6 +32,7 @@ from softfd_msgs.msg import ActuatorCommand, ActuatorState, EndEffectorState, Fa
 from softfd_msgs.srv import ClearFault, InjectFault
 
 from softfd_sim.faults import Fault as SimFault
+from softfd_sim.faults import parse_faults
 from softfd_sim.ros_time import to_seconds, to_stamp
 from softfd_sim.sim_driver import MARKER_LABELS, DriverConfig, SimDriver
 from softfd_sim.ros_qos import CLOCK, LATCHED, STREAM
@@ -44,7 +49,8 @@ class FemSimNode(Node):
             'mocap_noise_std': defaults.mocap_noise_std, 'mocap_dropout_rate': defaults.mocap_dropout_rate,
             'mocap_latency': defaults.mocap_latency, 'seed': defaults.seed, 'basis_file': defaults.basis_file,
             'real_time': False, 'real_time_factor': 1.0, 'duration': 0.0,
-            'frame_id': 'softfd_base', 'mocap_frame_id': 'mocap',
+            'frame_id': 'softfd_base', 'mocap_frame_id': 'mocap', 'fault_schedule': '',
+            'start_when_connected': False,
         }
         for name, value in params.items():
             self.declare_parameter(name, value)
@@ -56,6 +62,16 @@ class FemSimNode(Node):
         self.frame_id, self.mocap_frame_id = get('frame_id'), get('mocap_frame_id')
         self.driver = SimDriver(config)
         sim = self.driver.sim
+        if get('fault_schedule'):
+            try:
+                with open(get('fault_schedule'), encoding='utf-8') as f:
+                    entries = (yaml.safe_load(f) or {}).get('faults')
+                scheduled = parse_faults(entries, f'{get("fault_schedule")}: faults')
+            except (OSError, yaml.YAMLError, AttributeError) as exc:
+                raise ValueError(f'parameter fault_schedule: cannot read {get("fault_schedule")}: {exc}') from None
+            for fault in scheduled:
+                self.driver.inject(fault)
+        self.start_when_connected = get('start_when_connected')
 
         self.pub_clock = self.create_publisher(ClockMsg, '/clock', CLOCK)
         self.pub_markers = self.create_publisher(Markers, 'mocap/markers', STREAM)
@@ -75,6 +91,7 @@ class FemSimNode(Node):
         period = sim.dt / self.rtf if self.real_time else 1e-4
         self.create_timer(period, self.on_step, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.create_timer(1.0, self.publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.publish_fault_truth(to_stamp(sim.time))        # latched: the (healthy) start, before any step
         self.get_logger().info(
             f'{sim.mesh.n_nodes} nodes, {sim.mesh.n_tets} tets, dt {sim.dt} s, '
             f'{"real time x" + str(self.rtf) if self.real_time else "as fast as possible"}'
@@ -105,9 +122,19 @@ class FemSimNode(Node):
             self.publish_fault_truth(to_stamp(self.driver.sim.time))
         return response
 
+    def connected(self) -> bool:
+        """Someone commands the trunk and someone watches the markers (start_when_connected)."""
+        return self.count_publishers('actuator_cmd') > 0 and self.pub_markers.get_subscription_count() > 0
+
     def on_step(self) -> None:
         if self.duration and self.driver.sim.time >= self.duration - 1e-9:
             return
+        if self.start_when_connected:
+            if not self.connected():
+                return
+            self.start_when_connected = False
+            self._wall_start = time.monotonic()
+            self.get_logger().info('peers connected: stepping')
         try:
             r = self.driver.step()
         except Exception as exc:     # the model left its valid range: stop stepping, say why

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from softfd_sim.faults import SEGMENT_ALL, Fault, FaultSchedule, FaultType
+from softfd_sim.faults import SEGMENT_ALL, Fault, FaultSchedule, FaultType, parse_faults
 
 
 def test_defaults_fill_in_and_overvoltage_acts_on_all_segments():
@@ -45,3 +45,26 @@ def test_fault_with_past_onset_starts_now():
     f = s.inject(Fault(FaultType.SEGMENT_STUCK, segment=1, onset=0.0), now=3.25)
     assert f.onset == 3.25
     assert list(s.stuck()) == [] and s.advance(3.25) and list(s.stuck()) == [1]
+
+
+def test_scenario_fault_lists_parse_with_defaults():
+    faults = parse_faults([{'type': 'tube_blocked', 'segment': 1, 'at': 12.5},
+                           {'type': 'supply_overvoltage', 'at': 3.0},
+                           {'type': 2, 'segment': 0, 'magnitude': 0.5, 'at': 0.0}])
+    assert [(f.type, f.segment, f.magnitude, f.onset) for f in faults] == [
+        (FaultType.TUBE_BLOCKED, 1, 1.0, 12.5), (FaultType.SUPPLY_OVERVOLTAGE, SEGMENT_ALL, 1.5, 3.0),
+        (FaultType.SEGMENT_STUCK, 0, 0.5, 0.0)]
+    assert parse_faults(None) == []
+
+
+@pytest.mark.parametrize('entries, message', [
+    ([{'type': 'tube_blocked', 'segment': 0, 'at': 1.0, 'when': 2}], r'faults\[0\]: unknown key\(s\) when'),
+    ([{'type': 'tube_blocked', 'segment': 0}], r'faults\[0\]: needs type and at'),
+    ([{'type': 'leak', 'segment': 0, 'at': 1.0}], r'faults\[0\]: unknown fault type'),
+    ([{'type': 'segment_stuck', 'at': 1.0}], r'faults\[0\]: segment_stuck needs segment 0, 1 or 2'),
+    ([{'type': 'tube_blocked', 'segment': 0, 'at': -1.0}], r'onset >= 0'),
+    ({'type': 'tube_blocked'}, 'faults must be a list'),
+])
+def test_bad_fault_lists_name_the_entry_and_key(entries, message):
+    with pytest.raises(ValueError, match=message):
+        parse_faults(entries)

@@ -102,3 +102,34 @@ def test_real_time_mode_paces_sim_time_to_the_wall_clock(processes, ros_node, in
     (w0, c0), (w1, c1) = clock[first], clock[-1]
     rate = ((c1.sec + c1.nanosec * 1e-9) - (c0.sec + c0.nanosec * 1e-9)) / (w1 - w0)
     assert rate == pytest.approx(0.5, rel=0.1), f'sim seconds per wall second: {rate:.3f}'
+
+
+def test_scheduled_faults_and_start_when_connected(processes, ros_node, installed, tmp_path):
+    schedule = tmp_path / 'faults.yaml'
+    schedule.write_text('faults:\n  - {type: tube_blocked, segment: 2, at: 0.5}\n')
+    proc = processes.start([str(installed('softfd_sim', 'fem_sim')), '--ros-args', '-p', f'fault_schedule:={schedule}',
+                            '-p', 'start_when_connected:=true'])
+    node = ros_node.node
+    clock, faults = [], []
+    node.create_subscription(Clock, '/clock', clock.append, STREAM)
+    node.create_subscription(FaultTruth, 'sim/fault_truth', faults.append, LATCHED)
+    assert ros_node.spin_until(lambda: faults, 30), processes.output(proc)      # latched, before stepping
+    ros_node.spin_for(1.0)
+    assert not clock, 'no step before a commander and a marker subscriber are there'
+    cmd = node.create_publisher(ActuatorCommand, 'actuator_cmd', STREAM)
+    node.create_subscription(Markers, 'mocap/markers', lambda m: None, STREAM)
+    assert ros_node.spin_until(lambda: clock, 30), processes.output(proc)
+    cmd.publish(ActuatorCommand(u=[0.0, 0.0, 0.0]))
+    assert ros_node.spin_until(lambda: faults[-1].active, 30), processes.output(proc)
+    (fault,) = faults[-1].active
+    assert (fault.type, fault.segment, fault.onset.sec, fault.onset.nanosec) == (Fault.TYPE_TUBE_BLOCKED, 2, 0, 500_000_000)
+    first = clock[0].clock
+    assert first.sec == 0 and first.nanosec == 10_000_000                        # from t = 0: nothing was lost
+
+
+def test_a_bad_fault_schedule_names_the_entry(installed, tmp_path):
+    schedule = tmp_path / 'faults.yaml'
+    schedule.write_text('faults:\n  - {type: tube_blocked, at: 1.0}\n')
+    result = subprocess.run([str(installed('softfd_sim', 'fem_sim')), '--ros-args', '-p', f'fault_schedule:={schedule}'],
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2 and 'faults[0]: tube_blocked needs segment 0, 1 or 2' in result.stderr
