@@ -25,6 +25,7 @@ setup(
             'calibrate_thresholds = softfd_monitor.calibrate:main',
             'fd_monitor = softfd_monitor.fd_monitor_node:main',
             'mocap_state = softfd_monitor.mocap_state_node:main',
+            'scenario = softfd_monitor.ros_scenario:main',
         ],
     },
 )

@@ -1,0 +1,226 @@
+"""``scenario``: run one scenario file through the real nodes over DDS and write its result.
+
+    scenario scenarios/tube_blocked.yaml --output runs/tube_blocked
+
+Starts, as separate processes with ``use_sim_time``: ``mocap_state`` (fed by
+the simulated markers), ``fd_monitor`` (if the scenario has a model),
+``record`` (if it lists topics), ``excitation`` (the input program), and last
+``fem_sim`` (which holds still until its peers are connected, then runs as
+fast as the machine allows, with the scenario's faults scheduled). It
+watches ``/clock``, ``fault_alarm`` and ``fd_status`` until the sim time
+reaches the duration, stops every process it started (also on error or
+Ctrl-C), and writes into the output folder: ``result.json`` (the scenario
+result, `scenario.result`), ``status.npz`` (the fd_status series),
+``residuals.png`` (residuals against thresholds, onsets and detections
+marked), the processes' logs, and the bag if recording.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import rclpy
+import yaml
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from softfd_msgs.msg import FaultAlarm, FaultStatus
+
+from softfd_monitor import scenario as scenario_core
+from softfd_monitor.scenario import Scenario
+from softfd_sim.progress import Progress
+from softfd_sim.ros_qos import CLOCK, LATCHED, STREAM
+from softfd_sim.ros_time import to_seconds
+
+
+def executable(package: str, name: str) -> str:
+    from ament_index_python.packages import get_package_prefix
+    path = Path(get_package_prefix(package)) / 'lib' / package / name
+    if not path.exists():
+        raise FileNotFoundError(f'{package} has no executable {name} ({path}): build the workspace')
+    return str(path)
+
+
+def share(package: str, *parts: str) -> str:
+    from ament_index_python.packages import get_package_share_directory
+    return str(Path(get_package_share_directory(package), *parts))
+
+
+def ros_list(values) -> str:
+    return '[' + ', '.join(repr(float(v)) if not isinstance(v, str) else v for v in values) + ']'
+
+
+class Processes:
+    """Child processes with their logs; `stop_all` ends them all (SIGINT, then SIGKILL)."""
+
+    def __init__(self, folder: Path):
+        self.folder, self.running = folder, {}
+
+    def start(self, name: str, argv: list[str]) -> subprocess.Popen:
+        log = open(self.folder / f'{name}.log', 'wb')
+        proc = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        self.running[name] = (proc, log)
+        return proc
+
+    def check(self) -> None:
+        """RuntimeError with the log tail if a process has exited with an error."""
+        for name, (proc, _) in self.running.items():
+            code = proc.poll()
+            if code not in (None, 0):
+                tail = (self.folder / f'{name}.log').read_text(errors='replace').splitlines()[-15:]
+                raise RuntimeError(f'{name} exited with code {code}:\n  ' + '\n  '.join(tail))
+
+    def stop_all(self, grace: float = 10.0) -> None:
+        for proc, _ in self.running.values():
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+        deadline = time.monotonic() + grace
+        for proc, log in self.running.values():
+            try:
+                proc.wait(timeout=max(deadline - time.monotonic(), 0.1))
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+            log.close()
+        self.running = {}
+
+
+class Watcher(Node):
+    """The runner's own node: sim time, alarms and the monitor's status."""
+
+    def __init__(self):
+        super().__init__('scenario_runner')
+        self.sim_time, self.alarms, self.status = 0.0, [], []
+        self.create_subscription(Clock, '/clock', self.on_clock, CLOCK)
+        self.create_subscription(FaultAlarm, 'fault_alarm', self.alarms.append, LATCHED)
+        self.create_subscription(FaultStatus, 'fd_status', self.on_status, STREAM)
+
+    def on_clock(self, msg: Clock) -> None:
+        self.sim_time = max(self.sim_time, to_seconds(msg.clock))
+
+    def on_status(self, msg: FaultStatus) -> None:
+        self.status.append((to_seconds(msg.header.stamp), msg.state, *msg.residual, *msg.threshold, *msg.y_bar, *msg.y))
+
+    def status_arrays(self) -> dict:
+        a = np.array(self.status, float).reshape(-1, 26)
+        return {'t': a[:, 0], 'state': a[:, 1], 'residual': a[:, 2:8], 'threshold': a[:, 8:14],
+                'y_bar': a[:, 14:20], 'y': a[:, 20:26]}
+
+    def wait_for_nodes(self, names: list[str], timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if set(names) <= set(self.get_node_names()):
+                return True
+            rclpy.spin_once(self, timeout_sec=0.1)
+        return False
+
+
+def commands(sc: Scenario, folder: Path) -> dict[str, list[str]]:
+    """The argv of each node the scenario needs, in start order (fem_sim last)."""
+    sim = ['--ros-args', '-p', 'use_sim_time:=true']
+    (folder / 'program.yaml').write_text(yaml.safe_dump({'input': sc.program.source}))
+    (folder / 'faults.yaml').write_text(yaml.safe_dump(sc.fault_document()))
+    out = {'mocap_state': [executable('softfd_monitor', 'mocap_state'), *sim, '--params-file',
+                           share('softfd_monitor', 'config', 'mocap_state.yaml'),
+                           *[a for k, v in sc.mocap_state.items() for a in ('-p', f'{k}:={v}')]]}
+    if sc.model is not None:
+        argv = [executable('softfd_monitor', 'fd_monitor'), *sim, '-p', f'model_file:={sc.model}']
+        if isinstance(sc.thresholds, Path):
+            argv += ['--params-file', str(sc.thresholds)]
+        elif sc.thresholds is not None:
+            argv += ['-p', f'thresholds:={ros_list(sc.thresholds)}']
+        argv += [a for k, v in sc.monitor.items() for a in ('-p', f'{k}:={float(v)}')]
+        out['fd_monitor'] = argv
+    if sc.record:
+        out['record'] = [executable('softfd_identify', 'record'), *sim, '-p', f'topics:={ros_list(sc.record)}',
+                         '-p', f'output:={folder / "bag"}']
+    out['excitation'] = [executable('softfd_identify', 'excitation'), *sim, '-p', f'program:={folder / "program.yaml"}',
+                         '-p', f'duration:={sc.duration}']
+    m = sc.mocap
+    out['fem_sim'] = [executable('softfd_sim', 'fem_sim'), '--ros-args', '-p', f'mesh:={sc.mesh}',
+                      '-p', f'duration:={sc.duration}', '-p', f'seed:={sc.seed}',
+                      '-p', f'mocap_noise_std:={float(m["noise_std"])}', '-p', f'mocap_dropout_rate:={float(m["dropout_rate"])}',
+                      '-p', f'mocap_latency:={float(m["latency"])}', '-p', f'fault_schedule:={folder / "faults.yaml"}',
+                      '-p', 'start_when_connected:=true']
+    return out
+
+
+def run_scenario(sc: Scenario, folder: Path, timeout: float | None = None, quiet: bool = False) -> dict:
+    """Run ``sc`` with its outputs in ``folder``; returns the result (also written to result.json)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    if (folder / 'bag').exists() and sc.record:
+        raise ValueError(f'{folder / "bag"} exists; refusing to overwrite a bag')
+    argv = commands(sc, folder)
+    timeout = timeout or 120.0 + 10.0 * sc.duration
+    processes = Processes(folder)
+    rclpy.init(args=['--ros-args', '-p', 'use_sim_time:=false'])
+    watcher = Watcher()
+    start = time.monotonic()
+    try:
+        for name, args in argv.items():
+            if name == 'fem_sim' and not watcher.wait_for_nodes([n for n in argv if n != 'fem_sim'], 60.0):
+                processes.check()
+                raise RuntimeError('nodes did not come up within 60 s: ' + ', '.join(argv))
+            processes.start(name, args)
+        progress = None if quiet else Progress('scenario', sc.duration, unit='sim s',
+                                               extra=lambda: f'alarms {len(watcher.alarms)}')
+        while watcher.sim_time < sc.duration - 1e-6:
+            rclpy.spin_once(watcher, timeout_sec=0.05)
+            processes.check()
+            if progress:
+                progress.update(watcher.sim_time)
+            if time.monotonic() - start > timeout:
+                raise RuntimeError(f'scenario did not finish within {timeout:.0f} s (sim time {watcher.sim_time:.2f} s)')
+        linger = time.monotonic() + 1.0                 # the last samples and alarms still in flight
+        while time.monotonic() < linger:
+            rclpy.spin_once(watcher, timeout_sec=0.05)
+        if progress:
+            progress.close()
+    finally:
+        processes.stop_all()
+        watcher.destroy_node()
+        rclpy.try_shutdown()
+    wall = time.monotonic() - start
+    out = scenario_core.result(sc.faults, [to_seconds(a.detection_time) for a in watcher.alarms], sc.duration, wall)
+    out['alarms'] = [{'detection_time': to_seconds(a.detection_time), 'channels': list(a.channels),
+                      'message': a.message} for a in watcher.alarms]
+    out['scenario'] = sc.source
+    (folder / 'result.json').write_text(json.dumps(out, indent=1))
+    if watcher.status:
+        arrays = watcher.status_arrays()
+        np.savez(folder / 'status.npz', **arrays)
+        from softfd_monitor import figures
+        figures.residuals(arrays, out, folder / 'residuals.png', Path(sc.source).stem or 'scenario')
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog='scenario', description=__doc__.splitlines()[0])
+    ap.add_argument('scenario', help='scenario YAML file')
+    ap.add_argument('--output', required=True, help='folder for result.json, logs, figures and the bag')
+    ap.add_argument('--timeout', type=float, help='wall-time limit, s (default 120 + 10 x duration)')
+    args = ap.parse_args(argv)
+    try:
+        sc = Scenario.from_yaml(args.scenario)
+        out = run_scenario(sc, Path(args.output), args.timeout)
+    except (ValueError, FileNotFoundError, RuntimeError) as exc:
+        print(f'scenario: {exc}', file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print('scenario: interrupted; every process stopped', file=sys.stderr)
+        return 130
+    for f in out['faults']:
+        delay = 'not detected' if f['delay'] is None else f'detected after {f["delay"]:.2f} s'
+        print(f'{f["type"]} (segment {f["segment"]}) at {f["onset"]:g} s: {delay}')
+    print(f'false alarms: {len(out["false_alarms"])}; {out["duration"]:g} s of sim time in {out["wall_time"]:.1f} s')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

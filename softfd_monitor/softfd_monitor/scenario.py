@@ -1,0 +1,167 @@
+"""Scenario files and their results, for the ``scenario`` runner (no ROS here).
+
+A scenario file (YAML) describes one run of the simulated robot:
+
+    seed: 1                      # mocap noise and dropouts
+    duration: 30.0               # s of sim time
+    input: {type: sine, ...}     # the input-program schema (softfd_sim.input_program)
+    mocap: {noise_std: 2.0e-5, dropout_rate: 0.0, latency: 0.0}    # m, probability per marker, s
+    model: models/model.npz      # or null: no fd_monitor (e.g. to record a training run)
+    faults:                      # softfd_sim.faults.parse_faults
+      - {type: tube_blocked, segment: 0, magnitude: 1.0, at: 18.0}
+
+and optionally
+
+    thresholds: thresholds.yaml  # calibrate_thresholds output, or a list of 6 numbers
+    monitor: {warmup: 10.0, window_length: 1.5, observer_gain: 2.0}   # fd_monitor parameters
+    mocap_state: {velocity_window: 0.2}                                 # mocap_state parameters
+    mesh: default                # fem_sim mesh
+    record: [actuator_cmd, end_effector]   # topics recorded to <output folder>/bag
+
+Relative paths are relative to the scenario file. Unknown keys and invalid
+values raise ValueError naming them. The result (`result`) is the JSON of
+ARCHITECTURE.md: ``faults`` (type, segment, onset, detected_at, delay),
+``false_alarms``, ``alarm_count``, ``duration``, ``wall_time``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from softfd_sim.faults import SEGMENT_ALL, Fault, parse_faults
+from softfd_sim.input_program import InputProgram
+from softfd_sim.mesh import RESOLUTIONS
+
+REQUIRED = ('seed', 'duration', 'input', 'mocap', 'model', 'faults')
+OPTIONAL = ('thresholds', 'monitor', 'mocap_state', 'mesh', 'record')
+MOCAP_KEYS = {'noise_std': 0.0, 'dropout_rate': 0.0, 'latency': 0.0}
+MONITOR_KEYS = ('warmup', 'resume_warmup', 'window_length', 'observer_gain', 'stale_timeout')
+MOCAP_STATE_KEYS = ('velocity_window', 'max_fit_residual', 'min_markers', 'max_gap', 'stale_timeout')
+
+
+def _number(value, where: str, low: float = -np.inf, high: float = np.inf, low_open: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+        raise ValueError(f'{where} must be a finite number, got {value!r}')
+    if value < low or value > high or (low_open and value == low):
+        bound = f'{"(" if low_open else "["}{low:g}, {high:g}]'
+        raise ValueError(f'{where} must be in {bound}, got {value!r}')
+    return float(value)
+
+
+def _mapping(doc, key: str, allowed) -> dict:
+    value = doc.get(key) or {}
+    if not isinstance(value, dict):
+        raise ValueError(f'{key} must be a mapping, got {type(value).__name__}')
+    unknown = sorted(set(value) - set(allowed))
+    if unknown:
+        raise ValueError(f'{key}: unknown key(s) {", ".join(unknown)} (allowed: {", ".join(sorted(allowed))})')
+    return value
+
+
+@dataclass
+class Scenario:
+    seed: int
+    duration: float
+    program: InputProgram
+    mocap: dict
+    model: Path | None
+    faults: list[Fault]
+    thresholds: Path | list | None = None
+    monitor: dict = field(default_factory=dict)
+    mocap_state: dict = field(default_factory=dict)
+    mesh: str = 'default'
+    record: list = field(default_factory=list)
+    source: str = ''
+
+    @classmethod
+    def from_mapping(cls, doc, base: Path = Path('.'), source: str = '') -> 'Scenario':
+        if not isinstance(doc, dict):
+            raise ValueError(f'{source or "scenario"}: must be a mapping')
+        unknown = sorted(set(doc) - set(REQUIRED) - set(OPTIONAL))
+        if unknown:
+            raise ValueError(f'unknown key(s) {", ".join(unknown)} (allowed: {", ".join(REQUIRED + OPTIONAL)})')
+        missing = [k for k in REQUIRED if k not in doc]
+        if missing:
+            raise ValueError(f'missing key(s) {", ".join(missing)}')
+        seed = doc['seed']
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise ValueError(f'seed must be an integer >= 0, got {seed!r}')
+        duration = _number(doc['duration'], 'duration', 0.0, 1e6, low_open=True)
+        program = InputProgram.from_mapping(doc['input'])
+        mocap = {**MOCAP_KEYS, **_mapping(doc, 'mocap', MOCAP_KEYS)}
+        _number(mocap['noise_std'], 'mocap.noise_std', 0.0, 0.01)
+        _number(mocap['dropout_rate'], 'mocap.dropout_rate', 0.0, 1.0)
+        _number(mocap['latency'], 'mocap.latency', 0.0, 1.0)
+        model = doc['model']
+        if model is not None and not isinstance(model, str):
+            raise ValueError(f'model must be a path or null, got {model!r}')
+        faults = parse_faults(doc['faults'])
+        late = [f'faults[{k}]' for k, f in enumerate(faults) if f.onset >= duration]
+        if late:
+            raise ValueError(f'{", ".join(late)}: onset at or after the end of the run ({duration:g} s)')
+        thresholds = doc.get('thresholds')
+        if isinstance(thresholds, list):
+            if len(thresholds) != 6:
+                raise ValueError(f'thresholds: need 6 numbers, got {len(thresholds)}')
+            thresholds = [_number(x, f'thresholds[{k}]', 0.0, np.inf, low_open=True) for k, x in enumerate(thresholds)]
+        elif thresholds is not None and not isinstance(thresholds, str):
+            raise ValueError(f'thresholds must be a file path or a list of 6 numbers, got {thresholds!r}')
+        monitor = _mapping(doc, 'monitor', MONITOR_KEYS)
+        for k, v in monitor.items():
+            _number(v, f'monitor.{k}', 0.0)
+        mocap_state = _mapping(doc, 'mocap_state', MOCAP_STATE_KEYS)
+        for k, v in mocap_state.items():
+            _number(v, f'mocap_state.{k}', 0.0)
+        mesh = doc.get('mesh', 'default')
+        if mesh not in RESOLUTIONS:
+            raise ValueError(f'mesh must be one of {", ".join(sorted(RESOLUTIONS))}, got {mesh!r}')
+        record = doc.get('record') or []
+        if not isinstance(record, list) or not all(isinstance(t, str) and t for t in record):
+            raise ValueError(f'record must be a list of topic names, got {record!r}')
+        if (model is None) and (thresholds is not None or monitor):
+            raise ValueError('thresholds and monitor need a model')
+        resolve = lambda p: p if p is None or Path(p).is_absolute() else base / p   # noqa: E731
+        return cls(seed, duration, program, mocap, resolve(model) if model else None, faults,
+                   resolve(thresholds) if isinstance(thresholds, str) else thresholds, monitor, mocap_state, mesh,
+                   record, source)
+
+    @classmethod
+    def from_yaml(cls, path) -> 'Scenario':
+        path = Path(path)
+        try:
+            doc = yaml.safe_load(path.read_text(encoding='utf-8'))
+        except (OSError, yaml.YAMLError) as exc:
+            raise ValueError(f'cannot read scenario {path}: {exc}') from None
+        try:
+            return cls.from_mapping(doc, path.parent, str(path))
+        except ValueError as exc:
+            raise ValueError(f'{path}: {exc}') from None
+
+    def fault_document(self) -> dict:
+        """The ``faults:`` list for fem_sim's fault_schedule file."""
+        return {'faults': [{'type': f.type.name.lower(), 'segment': 'all' if f.segment == SEGMENT_ALL else f.segment,
+                            'magnitude': f.magnitude, 'at': f.onset} for f in self.faults]}
+
+
+def result(faults: list[Fault], alarm_times: list[float], duration: float, wall_time: float) -> dict:
+    """The scenario result: each fault detected by the first alarm at or after its onset.
+
+    Alarms before the first onset (or all, in a healthy run) are false alarms.
+    The fault_alarm is latched, so a second fault after a detection is only
+    seen again once the monitor is re-armed (the runner does not re-arm).
+    """
+    alarm_times = sorted(alarm_times)
+    first_onset = min((f.onset for f in faults), default=np.inf)
+    out = []
+    for f in sorted(faults, key=lambda f: f.onset):
+        after = [t for t in alarm_times if t >= f.onset]
+        detected = after[0] if after else None
+        out.append({'type': f.type.name.lower(), 'segment': 'all' if f.segment == SEGMENT_ALL else int(f.segment),
+                    'magnitude': f.magnitude, 'onset': f.onset, 'detected_at': detected,
+                    'delay': None if detected is None else detected - f.onset})
+    return {'faults': out, 'false_alarms': [t for t in alarm_times if t < first_onset],
+            'alarm_count': len(alarm_times), 'duration': duration, 'wall_time': wall_time}
