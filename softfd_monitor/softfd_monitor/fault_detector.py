@@ -107,6 +107,7 @@ class FaultDetector:
         self.u = np.zeros(model.m)
         self.state = WARMUP
         self._last = None                      # (t, y) of the last accepted sample
+        self._last_arrival = None
         self._decide_from = None               # stamp from which decisions are made
         self._warmup_next = config.warmup
 
@@ -119,8 +120,9 @@ class FaultDetector:
         self.u = np.clip(u, -1.0, 1.0)
         return True
 
-    def sample(self, t: float, y) -> Status | None:
-        """Process one measurement y (p,) stamped t (s); None if rejected (non-finite, out of order)."""
+    def sample(self, t: float, y, arrival: float | None = None) -> Status | None:
+        """Process one measurement y (p,) stamped t (s), received at ``arrival`` (s on the clock
+        `check_stale` is given; default t); None if rejected (non-finite, out of order)."""
         y = np.asarray(y, float)
         if y.shape != self.thresholds.shape or not np.all(np.isfinite(y)) or not np.isfinite(t) or (
                 self._last is not None and t <= self._last[0]):
@@ -134,6 +136,7 @@ class FaultDetector:
         else:
             self.observer.step(self._last[1], self.u, t - self._last[0])
         self._last = (t, y)
+        self._last_arrival = t if arrival is None else arrival
         y_bar = self.observer.y_bar
         residual = self.window.update(t, y_bar - y)
         exceeded = residual > self.thresholds
@@ -149,14 +152,20 @@ class FaultDetector:
         """Observer from the measurement, window emptied, warm-up; a latched fault stays latched."""
         self.observer.reset(y)
         self.window.reset()
-        self._decide_from = t + self._warmup_next
+        # a restart never shortens a warm-up under way (the start-up one above all)
+        self._decide_from = max(self._decide_from if self._decide_from is not None else -np.inf,
+                                t + self._warmup_next)
         self._warmup_next = self.config.resume_warmup
         if self.state != FAULT:
             self.state = WARMUP
 
     def check_stale(self, now: float) -> bool:
-        """Mark STALE if no valid sample came within the timeout before ``now`` (s, same clock as stamps)."""
-        stale = self._last is None or now - self._last[0] > self.config.stale_timeout
+        """Mark STALE if no valid sample arrived within the timeout before ``now``.
+
+        Judged on arrival, not on stamps: a monitor that lags behind its input
+        (its queue holds older samples) is not starved of data.
+        """
+        stale = self._last is None or now - self._last_arrival > self.config.stale_timeout
         if stale and self.state in (WARMUP, MONITORING):
             self.state = STALE
         return stale

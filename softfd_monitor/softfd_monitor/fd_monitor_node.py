@@ -7,7 +7,7 @@ publishes ``fd_status`` (FaultStatus) for every sample processed,
 ``fault_alarm`` (FaultAlarm, reliable + transient local: a late subscriber
 still gets it) once per detection, and ``/diagnostics`` at 1 Hz: OK while
 warming up or monitoring, ERROR with a latched fault, STALE when no valid
-sample came within ``stale_timeout`` (judged on the node clock) or none yet.
+sample arrived within ``stale_timeout`` (on the node clock) or none yet.
 Service ``fd_monitor/rearm`` (Rearm) releases the latch. A model that does
 not fit the topics (not 6 outputs and 3 inputs) or a bad parameter stops the
 node at start with the reason. Parameters: config/fd_monitor.yaml.
@@ -74,7 +74,8 @@ class FDMonitorNode(Node):
             self.invalid += 1                  # a gap: STALE after stale_timeout, never a residual
             return
         p, v = msg.position, msg.velocity
-        status = self.detector.sample(to_seconds(msg.header.stamp), [p.x, p.y, p.z, v.x, v.y, v.z])
+        status = self.detector.sample(to_seconds(msg.header.stamp), [p.x, p.y, p.z, v.x, v.y, v.z],
+                                      arrival=self.get_clock().now().nanoseconds * 1e-9)
         if status is None:
             self.get_logger().warn('end_effector sample rejected (non-finite or out of order)',
                                    throttle_duration_sec=5.0)

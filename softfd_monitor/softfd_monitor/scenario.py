@@ -124,7 +124,7 @@ class Scenario:
             raise ValueError(f'record must be a list of topic names, got {record!r}')
         if (model is None) and (thresholds is not None or monitor):
             raise ValueError('thresholds and monitor need a model')
-        resolve = lambda p: p if p is None or Path(p).is_absolute() else base / p   # noqa: E731
+        resolve = lambda p: Path(p) if Path(p).is_absolute() else base / p   # noqa: E731
         return cls(seed, duration, program, mocap, resolve(model) if model else None, faults,
                    resolve(thresholds) if isinstance(thresholds, str) else thresholds, monitor, mocap_state, mesh,
                    record, source)

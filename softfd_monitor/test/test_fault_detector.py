@@ -102,3 +102,16 @@ def test_wrong_thresholds_are_refused():
         FaultDetector(zero_model(), DetectorConfig(thresholds=(1.0,) * 5))
     with pytest.raises(ValueError, match='window_length'):
         FaultDetector(zero_model(), DetectorConfig(window_length=-1.0))
+
+
+def test_a_lagging_monitor_is_not_stale_and_a_restart_keeps_the_start_up_warmup():
+    det = detector(threshold=1e-4, warmup=5.0)
+    # samples stamped up to 0.5 s but received late: on the node clock the last one arrived just now
+    for t in np.arange(0.0, 0.5, DT):
+        det.sample(t, np.zeros(6), arrival=2.0 + t)
+    assert not det.check_stale(2.55) and det.state == WARMUP
+    # a genuine gap in the stamps during the start-up warm-up restarts the observer, but the
+    # decisions still wait for the start-up warm-up (5 s), not resume_warmup after the gap (1 s)
+    statuses = feed(det, 1.0, 6.0, lambda t: np.array([1e-3 * np.sin(t), 0, 0, 0, 0, 0]))
+    assert det.counters.gaps == 1
+    assert all(s.state == WARMUP for s in statuses if s.t < 5.0 - 1e-9)

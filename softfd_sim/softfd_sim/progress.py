@@ -6,6 +6,11 @@ import sys
 import time
 
 
+def _num(value: float) -> str:
+    """Whole numbers from 100 up, three significant digits below (a rate of 0.85 sim s/s)."""
+    return f'{value:.0f}' if abs(value) >= 100 else f'{value:.3g}'
+
+
 class Progress:
     """Call `update(done)` often; it redraws at most every ``interval`` s, and `close()` ends the line.
 
@@ -18,6 +23,9 @@ class Progress:
                  stream=None, extra=None):
         self.label, self.total, self.unit, self.interval = label, float(total), unit, interval
         self.stream = stream if stream is not None else sys.stderr
+        self.tty = hasattr(self.stream, 'isatty') and self.stream.isatty()
+        if not self.tty:                     # a log file: fewer lines, each on its own
+            self.interval = max(interval, 5.0)
         self.extra = extra          # callable returning extra text, e.g. the sim's real-time factor
         self.start = self._last = time.monotonic()
         self.done = 0.0
@@ -27,7 +35,7 @@ class Progress:
         now = time.monotonic()
         if force or now - self._last >= self.interval:
             self._last = now
-            self.stream.write('\r' + self.line(now))
+            self.stream.write('\r' + self.line(now) if self.tty else self.line(now).rstrip() + '\n')
             self.stream.flush()
 
     def line(self, now: float | None = None) -> str:
@@ -36,10 +44,11 @@ class Progress:
         left = (self.total - self.done) / rate if rate > 0 else float('inf')
         pct = 100.0 * self.done / self.total if self.total else 100.0
         extra = f'  {self.extra()}' if self.extra else ''
-        return (f'[{self.label}] {pct:5.1f}%  {self.done:.0f}/{self.total:.0f} {self.unit}  '
-                f'{rate:.0f} {self.unit}/s  {left:.0f} s left{extra}   ')
+        return (f'[{self.label}] {pct:5.1f}%  {_num(self.done)}/{_num(self.total)} {self.unit}  '
+                f'{_num(rate)} {self.unit}/s  {left:.0f} s left{extra}   ')
 
     def close(self) -> None:
         self.update(self.done, force=True)
-        self.stream.write('\n')
+        if self.tty:
+            self.stream.write('\n')
         self.stream.flush()

@@ -1,0 +1,44 @@
+"""Simulation bring-up: fem_sim, mocap_state on the simulated markers, the excitation input, and (with
+model_file) fd_monitor, all on the simulator's clock.
+
+    ros2 launch softfd_monitor simulation.launch.py [model_file:=model.npz thresholds_file:=thresholds.yaml]
+"""
+
+import os
+
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument
+from launch.conditions import IfCondition
+from launch.substitutions import LaunchConfiguration, PythonExpression
+from launch_ros.actions import Node
+
+
+def config(package, name):
+    return os.path.join(get_package_share_directory(package), 'config', name)
+
+
+def generate_launch_description():
+    model = LaunchConfiguration('model_file')
+    return LaunchDescription([
+        DeclareLaunchArgument('mesh', default_value='default', description='default | medium | fine | paper'),
+        DeclareLaunchArgument('real_time', default_value='true', description='pace sim time to the wall clock'),
+        DeclareLaunchArgument('mocap_noise_std', default_value='2.0e-5', description='m per marker coordinate'),
+        DeclareLaunchArgument('program', default_value=config('softfd_sim', 'training_program.yaml')),
+        DeclareLaunchArgument('model_file', default_value='', description='model .npz: also start fd_monitor'),
+        DeclareLaunchArgument('thresholds_file', default_value=config('softfd_monitor', 'fd_monitor.yaml'),
+                              description='calibrate_thresholds output'),
+        Node(package='softfd_sim', executable='fem_sim', name='fem_sim',
+             parameters=[config('softfd_sim', 'fem_sim.yaml'),
+                         {'mesh': LaunchConfiguration('mesh'), 'real_time': LaunchConfiguration('real_time'),
+                          'mocap_noise_std': LaunchConfiguration('mocap_noise_std')}]),
+        Node(package='softfd_monitor', executable='mocap_state', name='mocap_state',
+             parameters=[config('softfd_monitor', 'mocap_state.yaml'),
+                         {'use_sim_time': True, 'velocity_window': 0.2}]),
+        Node(package='softfd_identify', executable='excitation', name='excitation',
+             parameters=[{'use_sim_time': True, 'program': LaunchConfiguration('program')}]),
+        Node(package='softfd_monitor', executable='fd_monitor', name='fd_monitor',
+             condition=IfCondition(PythonExpression(["'", model, "' != ''"])),
+             parameters=[config('softfd_monitor', 'fd_monitor.yaml'), LaunchConfiguration('thresholds_file'),
+                         {'use_sim_time': True, 'model_file': model}]),
+    ])

@@ -1,0 +1,303 @@
+"""``demo``: the whole method from nothing, on the embedded simulator (the README's first command).
+
+    demo --output demo_output [--paper] [--quick]
+
+1. simulate the training run headless (full FEM state: the POD snapshots);
+2. POD basis, r = 3 + 3 (paper Section IV-A, Fig. 4);
+3. record the training run through the real nodes (fem_sim -> markers -> mocap_state) to a bag;
+4. train the output-feedback identifier on the bag (eqs. 17-18, 16; Figs. 5-6);
+5. record healthy runs and calibrate the FD thresholds on them;
+6. evaluate the model on a held-out healthy run (Fig. 10);
+7. run the paper's three fault scenarios (Figs. 12-14) and healthy runs through the real nodes;
+8. print the summary table and write ``report.md`` with the figures and ``demo.json``.
+
+Every scenario file it runs is written to ``<output>/scenarios`` (re-run one
+with ``scenario``). ``--paper`` uses the paper-size mesh (9273 nodes, about
+15x slower); ``--quick`` a shortened plan (4 s input period, shorter runs,
+one fault) for CI. The choices (onsets, noise, margins) and why: docs/demo.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+PAPER_DELAY = {'tube_blocked': 1.09, 'segment_stuck': 2.89, 'supply_overvoltage': 3.72}   # s, Figs. 12-14
+
+
+@dataclass(frozen=True)
+class Plan:
+    """What the demo runs. Times in s of sim time; noise in m per marker coordinate."""
+
+    mesh: str = 'default'
+    period: float = 8.0                   # input period (training_program.yaml)
+    train_duration: float = 32.0          # 4 periods; the first (start from rest) is skipped in training
+    passes: int = 20
+    run_duration: float = 30.0
+    onset: float = 18.0                   # after the 10 s warm-up and one monitored period
+    warmup: float = 10.0
+    calibration_runs: int = 2
+    healthy_runs: int = 3
+    faults: tuple = (('tube_blocked', 0), ('segment_stuck', 0), ('supply_overvoltage', 'all'))
+    mocap_noise: float = 2.0e-5           # a well-calibrated optical system (docs/demo.md)
+    velocity_window: float = 0.2          # mocap_state; the velocity noise must stay below vz's motion
+    margin: float = 1.5                   # threshold / largest healthy FD signal
+
+    @classmethod
+    def quick(cls) -> 'Plan':
+        return cls(period=4.0, train_duration=16.0, passes=12, run_duration=16.0, onset=10.0, warmup=6.0,
+                   calibration_runs=1, healthy_runs=1, faults=(('segment_stuck', 0),))
+
+    def program(self) -> dict:
+        return {'type': 'sine', 'amplitude': [0.6] * 3, 'offset': [0.0] * 3, 'period': [self.period] * 3,
+                'phase': [0.0, 2.0944, 4.1888]}
+
+    def scenario(self, seed: int, duration: float, model: str | None, faults=(), record=(), thresholds=None) -> dict:
+        doc = {'seed': seed, 'duration': duration, 'input': self.program(),
+               'mocap': {'noise_std': self.mocap_noise, 'dropout_rate': 0.0, 'latency': 0.0},
+               'mocap_state': {'velocity_window': self.velocity_window}, 'mesh': self.mesh, 'model': model,
+               'faults': [{'type': t, 'segment': s, 'at': self.onset} for t, s in faults]}
+        if record:
+            doc['record'] = list(record)
+        if model is not None:
+            doc['monitor'] = {'warmup': self.warmup}
+        if thresholds is not None:
+            doc['thresholds'] = thresholds
+        return doc
+
+
+class Demo:
+    def __init__(self, plan: Plan, folder: Path):
+        self.plan, self.folder = plan, folder
+        self.figures = folder / 'figures'
+        self.scenarios = folder / 'scenarios'
+        self.runs = folder / 'runs'
+        for f in (self.figures, self.scenarios, self.runs):
+            f.mkdir(parents=True, exist_ok=True)
+        self.timing = {}
+
+    def step(self, k: int, total: int, title: str):
+        print(f'\n=== [{k}/{total}] {title}', flush=True)
+        return time.monotonic()
+
+    # --- the steps ---------------------------------------------------------------------------
+    def simulate_training(self) -> Path:
+        from softfd_sim import snapshots
+        from softfd_sim.input_program import InputProgram
+        from softfd_sim.progress import Progress
+        from softfd_sim.threads import single_threaded_blas
+        from softfd_sim.trunk import TrunkSimulator
+        path = self.folder / 'training_snapshots.npz'
+        if path.exists():
+            print(f'{path} exists: reused')
+            return path
+        single_threaded_blas()
+        sim = TrunkSimulator(self.plan.mesh, dt=0.01)
+        progress = Progress('sim_snapshots', self.plan.train_duration / 0.01)
+        program = InputProgram.from_mapping(self.plan.program())
+        arrays = snapshots.record(sim, program, self.plan.train_duration, 2, progress)
+        progress.close()
+        snapshots.save(path, arrays, {'source': 'demo', 'program': program.source, 'mesh': sim.mesh.info,
+                                      'duration': self.plan.train_duration, 'every': 2})
+        return path
+
+    def pod(self, snapshots_path: Path) -> Path:
+        from softfd_identify import pod_basis
+        path = self.folder / 'basis.npz'
+        self._check(pod_basis.main([str(snapshots_path), '--output', str(path),
+                                    '--plot', str(self.figures / 'fig4_singular_values.png')]), 'pod_basis')
+        return path
+
+    def run(self, name: str, doc: dict) -> dict:
+        """Write the scenario file and run it through the real nodes; its result."""
+        from softfd_monitor.ros_scenario import run_scenario
+        from softfd_monitor.scenario import Scenario
+        path = self.scenarios / f'{name}.yaml'
+        doc = dict(doc)
+        for key in ('model', 'thresholds'):      # scenario paths are relative to the scenario file
+            if isinstance(doc.get(key), str):
+                doc[key] = str(Path(doc[key]).resolve())
+        path.write_text(yaml.safe_dump(doc, sort_keys=False))
+        out = self.runs / name
+        if (out / 'bag').exists():
+            import shutil
+            shutil.rmtree(out / 'bag')
+        print(f'scenario {name} ({doc["duration"]:g} s)', flush=True)
+        result = run_scenario(Scenario.from_yaml(path), out)
+        return result
+
+    def record_training(self) -> Path:
+        self.run('training', self.plan.scenario(0, self.plan.train_duration, None,
+                                                record=('actuator_cmd', 'end_effector')))
+        return self.runs / 'training' / 'bag'
+
+    def train(self, bag: Path, basis: Path) -> Path:
+        from softfd_identify import train
+        path = self.folder / 'model.npz'
+        self._check(train.main([str(bag), '--basis', str(basis), '--output', str(path), '--skip',
+                                str(self.plan.period), '--passes', str(self.plan.passes), '--plots',
+                                str(self.figures)]), 'train')
+        return path
+
+    def calibrate(self, model: Path) -> tuple[Path, dict]:
+        from softfd_monitor import calibrate
+        bags = []
+        for k in range(self.plan.calibration_runs):
+            self.run(f'calibration_{k + 1}', self.plan.scenario(1 + k, self.plan.run_duration, str(model),
+                                                                record=('actuator_cmd', 'end_effector')))
+            bags.append(str(self.runs / f'calibration_{k + 1}' / 'bag'))
+        path, report = self.folder / 'thresholds.yaml', self.folder / 'calibration.json'
+        self._check(calibrate.main([str(model), *bags, '--margin', str(self.plan.margin), '--warmup',
+                                    str(self.plan.warmup), '--output', str(path), '--json', str(report)]),
+                    'calibrate_thresholds')
+        return path, json.loads(report.read_text())
+
+    def evaluate(self, model: Path) -> dict:
+        from softfd_identify import evaluate
+        bag = self.runs / 'calibration_1' / 'bag'
+        path = self.folder / 'evaluation.json'
+        self._check(evaluate.main([str(model), str(bag), '--skip', str(self.plan.warmup), '--json', str(path),
+                                   '--plot', str(self.figures / 'fig10_observer_tracking.png')]), 'evaluate')
+        return json.loads(path.read_text())
+
+    def scenarios_run(self, model: Path, thresholds: Path) -> list[tuple[str, dict]]:
+        results = []
+        for k, (kind, segment) in enumerate(self.plan.faults):
+            name = f'fault_{kind}'
+            results.append((name, self.run(name, self.plan.scenario(20 + k, self.plan.run_duration, str(model),
+                                                                    [(kind, segment)], thresholds=str(thresholds)))))
+        for k in range(self.plan.healthy_runs):
+            name = f'healthy_{k + 1}'
+            results.append((name, self.run(name, self.plan.scenario(30 + k, self.plan.run_duration, str(model),
+                                                                    thresholds=str(thresholds)))))
+        return results
+
+    @staticmethod
+    def _check(code: int, what: str) -> None:
+        if code != 0:
+            raise RuntimeError(f'{what} failed (exit {code})')
+
+    # --- summary -----------------------------------------------------------------------------
+    def summary(self, results, calibration: dict, evaluation: dict) -> dict:
+        rows = []
+        for name, r in results:
+            fault = r['faults'][0] if r['faults'] else None
+            rows.append({'scenario': name, 'fault': fault['type'] if fault else 'none',
+                         'segment': fault['segment'] if fault else None,
+                         'onset': fault['onset'] if fault else None,
+                         'detected_at': fault['detected_at'] if fault else None,
+                         'delay': fault['delay'] if fault else None,
+                         'paper_delay': PAPER_DELAY.get(fault['type']) if fault else None,
+                         'false_alarms': len(r['false_alarms']), 'wall_time': r['wall_time']})
+        faults = [row for row in rows if row['fault'] != 'none']
+        return {'plan': self.plan.__dict__, 'rows': rows,
+                'all_detected': all(row['delay'] is not None for row in faults),
+                'faster_than_paper': all(row['delay'] is not None and row['delay'] < row['paper_delay']
+                                         for row in faults),
+                'false_alarms_total': sum(row['false_alarms'] for row in rows),
+                'healthy_runs': sum(row['fault'] == 'none' for row in rows),
+                'thresholds': calibration['thresholds'],
+                'leave_one_out_margin': calibration.get('leave_one_out_margin'),
+                'evaluation_nrmse': evaluation['observer']['nrmse'], 'timing': self.timing}
+
+    def table(self, summary: dict) -> str:
+        lines = ['| scenario | fault | onset (s) | detected at (s) | delay (s) | paper delay (s) | false alarms |',
+                 '| --- | --- | --- | --- | --- | --- | --- |']
+        fmt = lambda v: '-' if v is None else f'{v:.2f}'   # noqa: E731
+        for row in summary['rows']:
+            fault = row['fault'] if row['fault'] == 'none' else f'{row["fault"]} (segment {row["segment"]})'
+            lines.append(f'| {row["scenario"]} | {fault} | {fmt(row["onset"])} | {fmt(row["detected_at"])} | '
+                         f'{fmt(row["delay"]) if row["fault"] == "none" or row["delay"] is not None else "missed"} | '
+                         f'{fmt(row["paper_delay"])} | {row["false_alarms"]} |')
+        return '\n'.join(lines)
+
+    def report(self, summary: dict) -> Path:
+        p = self.plan
+        figs = sorted(self.figures.glob('*.png'))
+        runs = [(name, self.runs / name / 'residuals.png') for name in (r['scenario'] for r in summary['rows'])]
+        nrmse = ', '.join(f'{v:.3f}' for v in summary['evaluation_nrmse'])
+        text = [
+            '# softfd demo report', '',
+            f'Mesh `{p.mesh}`, input period {p.period:g} s, training run {p.train_duration:g} s x {p.passes} passes, '
+            f'runs of {p.run_duration:g} s with the fault at {p.onset:g} s, warm-up {p.warmup:g} s, mocap noise '
+            f'{p.mocap_noise * 1e3:g} mm per marker coordinate, thresholds {p.margin:g} x the largest healthy FD '
+            f'signal over {p.calibration_runs} run(s). Method: docs/demo.md.', '',
+            '## Fault detection', '', self.table(summary), '',
+            f'All faults detected: **{summary["all_detected"]}**; every one faster than in the paper: '
+            f'**{summary["faster_than_paper"]}**; false alarms over all runs: **{summary["false_alarms_total"]}** '
+            f'({summary["healthy_runs"]} healthy runs).', '',
+            f'Model on a held-out healthy run, observer-driven NRMSE per output (x, y, z, vx, vy, vz): {nrmse}.', '',
+            '## Figures', '']
+        for fig in figs:
+            text += [f'### {fig.stem}', '', f'![{fig.stem}](figures/{fig.name})', '']
+        for name, fig in runs:
+            if fig.exists():
+                text += [f'### {name}: FD signals', '', f'![{name}]({fig.relative_to(self.folder)})', '']
+        path = self.folder / 'report.md'
+        path.write_text('\n'.join(text))
+        return path
+
+    def execute(self) -> dict:
+        total = 8
+        t = self.step(1, total, f'simulating the training run ({self.plan.train_duration:g} s, mesh {self.plan.mesh})')
+        snaps = self.simulate_training()
+        self.timing['simulate'] = time.monotonic() - t
+        t = self.step(2, total, 'POD basis')
+        basis = self.pod(snaps)
+        self.timing['pod'] = time.monotonic() - t
+        t = self.step(3, total, 'recording the training run through the nodes')
+        bag = self.record_training()
+        self.timing['record'] = time.monotonic() - t
+        t = self.step(4, total, f'training the identifier ({self.plan.passes} passes)')
+        model = self.train(bag, basis)
+        self.timing['train'] = time.monotonic() - t
+        t = self.step(5, total, f'calibrating thresholds on {self.plan.calibration_runs} healthy run(s)')
+        thresholds, calibration = self.calibrate(model)
+        self.timing['calibrate'] = time.monotonic() - t
+        t = self.step(6, total, 'evaluating the model on a healthy run')
+        evaluation = self.evaluate(model)
+        self.timing['evaluate'] = time.monotonic() - t
+        t = self.step(7, total, f'{len(self.plan.faults)} fault scenarios and {self.plan.healthy_runs} healthy runs')
+        results = self.scenarios_run(model, thresholds)
+        self.timing['scenarios'] = time.monotonic() - t
+        self.step(8, total, 'summary')
+        summary = self.summary(results, calibration, evaluation)
+        (self.folder / 'demo.json').write_text(json.dumps(summary, indent=1))
+        print(self.table(summary))
+        report = self.report(summary)
+        print(f'\nall detected: {summary["all_detected"]}, faster than the paper: {summary["faster_than_paper"]}, '
+              f'false alarms: {summary["false_alarms_total"]}; report: {report}')
+        return summary
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog='demo', description=__doc__.splitlines()[0])
+    ap.add_argument('--output', default='demo_output', help='folder for everything it writes')
+    ap.add_argument('--paper', action='store_true', help='the paper-size mesh (9273 nodes; about 15x slower)')
+    ap.add_argument('--quick', action='store_true', help='a shortened plan (CI)')
+    args = ap.parse_args(argv)
+    plan = Plan.quick() if args.quick else Plan()
+    if args.paper:
+        plan = replace(plan, mesh='paper')
+    start = time.monotonic()
+    try:
+        summary = Demo(plan, Path(args.output)).execute()
+    except (ValueError, FileNotFoundError, RuntimeError) as exc:
+        print(f'demo: {exc}', file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print('demo: interrupted', file=sys.stderr)
+        return 130
+    print(f'demo finished in {time.monotonic() - start:.0f} s')
+    return 0 if summary['all_detected'] and summary['false_alarms_total'] == 0 else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())

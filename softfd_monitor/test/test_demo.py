@@ -1,0 +1,55 @@
+"""The demo: its plan makes valid scenario files, and the shortened plan runs end to end through the real
+nodes (a fault detected after its onset, no false alarm, the report and its figures written)."""
+
+import json
+import re
+import subprocess
+from pathlib import Path
+
+from softfd_monitor.demo import Demo, Plan
+from softfd_monitor.scenario import Scenario
+
+
+def test_every_scenario_the_plan_writes_is_valid(tmp_path):
+    for plan in (Plan(), Plan.quick()):
+        docs = [plan.scenario(0, plan.train_duration, None, record=('actuator_cmd', 'end_effector')),
+                plan.scenario(1, plan.run_duration, 'model.npz', record=('actuator_cmd',)),
+                *[plan.scenario(2, plan.run_duration, 'model.npz', [f], thresholds='th.yaml') for f in plan.faults]]
+        for doc in docs:
+            sc = Scenario.from_mapping(doc, tmp_path)
+            assert sc.duration > max((f.onset for f in sc.faults), default=0) > plan.warmup or not sc.faults
+
+
+def test_table_marks_misses_and_paper_delays(tmp_path):
+    demo = Demo(Plan.quick(), tmp_path)
+    results = [('fault_segment_stuck', {'faults': [{'type': 'segment_stuck', 'segment': 0, 'onset': 10.0,
+                                                    'detected_at': None, 'delay': None}],
+                                        'false_alarms': [], 'wall_time': 1.0}),
+               ('healthy_1', {'faults': [], 'false_alarms': [3.5], 'wall_time': 1.0})]
+    summary = demo.summary(results, {'thresholds': [1.0] * 6}, {'observer': {'nrmse': [0.1] * 6}})
+    assert not summary['all_detected'] and summary['false_alarms_total'] == 1
+    table = demo.table(summary)
+    assert '| fault_segment_stuck | segment_stuck (segment 0) | 10.00 | - | missed | 2.89 | 0 |' in table
+    assert '| healthy_1 | none | - | - | - | - | 1 |' in table
+
+
+def test_quick_demo_end_to_end(installed, tmp_path):
+    out = tmp_path / 'demo'
+    proc = subprocess.run([str(installed('softfd_monitor', 'demo')), '--quick', '--output', str(out)],
+                          capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    summary = json.loads((out / 'demo.json').read_text())
+    (fault,) = [r for r in summary['rows'] if r['fault'] != 'none']
+    assert fault['onset'] < fault['detected_at'] < fault['onset'] + 5.0
+    assert summary['false_alarms_total'] == 0 and summary['healthy_runs'] == 1
+    for step in ('=== [1/8]', '=== [4/8]', '=== [8/8]', '[train] 100.0%'):
+        assert step in proc.stdout + proc.stderr
+    report = (out / 'report.md').read_text()
+    images = re.findall(r'!\[[^]]*\]\(([^)]+)\)', report)
+    assert len(images) >= 6 and all((out / p).read_bytes()[:4] == b'\x89PNG' for p in images)
+    for path in (out / 'scenarios').glob('*.yaml'):                 # the files a lab can re-run
+        Scenario.from_yaml(path)
+    result = json.loads((out / 'runs' / 'fault_segment_stuck' / 'result.json').read_text())
+    assert set(result) >= {'faults', 'false_alarms', 'alarm_count', 'duration', 'wall_time'}
+    logs = {p.name for p in (out / 'runs' / 'fault_segment_stuck').glob('*.log')}
+    assert logs == {'fem_sim.log', 'mocap_state.log', 'fd_monitor.log', 'excitation.log'}

@@ -1,0 +1,67 @@
+"""Scenario files: validation with messages naming the key, and the result of alarms against faults."""
+
+import pytest
+import yaml
+
+from softfd_monitor.scenario import Scenario, result
+from softfd_sim.faults import Fault, FaultType
+
+GOOD = {'seed': 3, 'duration': 30.0,
+        'input': {'type': 'sine', 'amplitude': 0.6, 'period': 8.0, 'phase': [0.0, 2.0944, 4.1888]},
+        'mocap': {'noise_std': 2e-5}, 'model': 'model.npz',
+        'faults': [{'type': 'tube_blocked', 'segment': 0, 'magnitude': 1.0, 'at': 18.0}]}
+
+
+def test_a_valid_file_loads_with_paths_relative_to_it(tmp_path):
+    path = tmp_path / 'sub' / 'run.yaml'
+    path.parent.mkdir()
+    path.write_text(yaml.safe_dump({**GOOD, 'thresholds': 'th.yaml', 'monitor': {'warmup': 8.0}}))
+    sc = Scenario.from_yaml(path)
+    assert sc.model == tmp_path / 'sub' / 'model.npz' and sc.thresholds == tmp_path / 'sub' / 'th.yaml'
+    assert sc.mocap == {'noise_std': 2e-5, 'dropout_rate': 0.0, 'latency': 0.0}
+    assert (sc.faults[0].type, sc.faults[0].segment, sc.faults[0].onset) == (FaultType.TUBE_BLOCKED, 0, 18.0)
+    assert sc.fault_document() == {'faults': [{'type': 'tube_blocked', 'segment': 0, 'magnitude': 1.0, 'at': 18.0}]}
+    assert sc.monitor == {'warmup': 8.0}
+
+
+@pytest.mark.parametrize('change, message', [
+    ({'colour': 'red'}, r'unknown key\(s\) colour'),
+    ({'seed': -1}, 'seed must be an integer >= 0'),
+    ({'duration': 0}, r'duration must be in \(0'),
+    ({'duration': 'long'}, 'duration must be a finite number'),
+    ({'mocap': {'noise': 1e-5}}, r'mocap: unknown key\(s\) noise'),
+    ({'mocap': {'dropout_rate': 2.0}}, r'mocap.dropout_rate must be in \[0, 1\]'),
+    ({'input': {'type': 'square'}}, 'input.type must be one of'),
+    ({'faults': [{'type': 'tube_blocked', 'at': 5.0}]}, r'faults\[0\]: tube_blocked needs segment'),
+    ({'faults': [{'type': 'segment_stuck', 'segment': 1, 'at': 40.0}]}, r'faults\[0\]: onset at or after the end'),
+    ({'thresholds': [1.0, 2.0]}, 'thresholds: need 6 numbers'),
+    ({'thresholds': [1.0, 1.0, 1.0, 1.0, 1.0, -1.0]}, r'thresholds\[5\] must be in'),
+    ({'monitor': {'window': 2.0}}, r'monitor: unknown key\(s\) window'),
+    ({'mesh': 'huge'}, 'mesh must be one of'),
+    ({'record': 'end_effector'}, 'record must be a list of topic names'),
+    ({'model': None, 'thresholds': 'th.yaml'}, 'thresholds and monitor need a model'),
+])
+def test_invalid_files_are_refused_naming_the_key(tmp_path, change, message):
+    path = tmp_path / 'bad.yaml'
+    path.write_text(yaml.safe_dump({**GOOD, **change}))
+    with pytest.raises(ValueError, match=message):
+        Scenario.from_yaml(path)
+
+
+def test_missing_keys_and_unreadable_files(tmp_path):
+    path = tmp_path / 'partial.yaml'
+    path.write_text(yaml.safe_dump({k: v for k, v in GOOD.items() if k not in ('mocap', 'faults')}))
+    with pytest.raises(ValueError, match=r'missing key\(s\) mocap, faults'):
+        Scenario.from_yaml(path)
+    with pytest.raises(ValueError, match='cannot read scenario'):
+        Scenario.from_yaml(tmp_path / 'none.yaml')
+
+
+def test_result_assigns_alarms_to_faults_and_counts_false_alarms():
+    faults = [Fault(FaultType.SEGMENT_STUCK, 1, 1.0, 18.0), Fault(FaultType.SUPPLY_OVERVOLTAGE, 255, 1.5, 25.0)]
+    out = result(faults, [19.25, 3.0], 30.0, 40.0)
+    assert out['false_alarms'] == [3.0] and out['alarm_count'] == 2
+    first, second = out['faults']
+    assert (first['type'], first['segment'], first['detected_at'], first['delay']) == ('segment_stuck', 1, 19.25, 1.25)
+    assert (second['segment'], second['detected_at'], second['delay']) == ('all', None, None)   # latched: unseen
+    assert result([], [5.0], 30.0, 1.0)['false_alarms'] == [5.0]
