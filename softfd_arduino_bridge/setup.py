@@ -13,6 +13,9 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
+        ('share/' + package_name + '/firmware', ['firmware/build.sh']),
+        ('share/' + package_name + '/firmware/softfd_bridge', glob('firmware/softfd_bridge/*')),
+        ('share/' + package_name + '/firmware/sim', glob('firmware/sim/*.c')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -22,6 +25,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'arduino_bridge = softfd_arduino_bridge.arduino_bridge_node:main',
         ],
     },
 )

@@ -1,0 +1,131 @@
+"""Fault detection cost: per-sample time of the detector core, and the latency from an end_effector
+message to its fault_alarm through the fd_monitor node over DDS.
+
+    ./softfd exec python bench/fd_bench.py --model demo_output/model.npz --json bench/results/fd_bench.json
+
+Per sample: `FaultDetector.sample` (eq. 19 step with the model's f and g on the active nodes, the L1
+window, the decision) along the model's own training orbit (x_bar near it, as in monitoring), median and
+99th percentile over 3000 samples. Latency: fd_monitor started on the model with small thresholds, fed
+100 Hz samples; after the warm-up a sample with a 5 mm jump is published and the wall time until the
+FaultAlarm arrives is taken; repeated after each re-arm.
+"""
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from datetime import datetime, timezone
+
+import numpy as np
+
+from softfd_identify.model import ConstantModel
+from softfd_monitor.fault_detector import DetectorConfig, FaultDetector
+from softfd_sim.sim_bench import machine
+
+
+def orbit(model, n):
+    """y along a circle of the trained amplitude around y_ref (positions) with consistent velocities."""
+    t = 0.01 * np.arange(n)
+    w = 2 * np.pi / 8.0
+    amplitude = 0.004
+    y = np.tile(model.y_ref, (n, 1))
+    y[:, 0] += amplitude * np.cos(w * t)
+    y[:, 1] += amplitude * np.sin(w * t)
+    y[:, 3] = -amplitude * w * np.sin(w * t)
+    y[:, 4] = amplitude * w * np.cos(w * t)
+    u = 0.6 * np.sin(w * t[:, None] + np.array([0.0, 2.0944, 4.1888]))
+    return t, u, y
+
+
+def per_sample(model, n=3000):
+    det = FaultDetector(model, DetectorConfig(thresholds=(np.inf,) * 6))
+    t, u, y = orbit(model, n)
+    times = np.empty(n)
+    for k in range(n):
+        det.command(u[k])
+        start = time.perf_counter()
+        det.sample(t[k], y[k])
+        times[k] = time.perf_counter() - start
+    times = times[100:]
+    return {'median_us': 1e6 * float(np.median(times)), 'p99_us': 1e6 * float(np.percentile(times, 99)),
+            'samples_per_s': float(1.0 / np.mean(times)), 'stored_nodes': int(len(model.nodes))}
+
+
+def latency(model_path, repeats):
+    import rclpy
+    from softfd_msgs.msg import EndEffectorState, FaultAlarm
+    from softfd_msgs.srv import Rearm
+    from softfd_monitor.ros_scenario import executable
+    from softfd_sim.ros_qos import LATCHED, STREAM
+    model = ConstantModel.load(model_path)
+    proc = subprocess.Popen([executable('softfd_monitor', 'fd_monitor'), '--ros-args', '-p', f'model_file:={model_path}',
+                             '-p', 'thresholds:=[1e-3, 1e-3, 1e-3, 1.0, 1.0, 1.0]', '-p', 'warmup:=0.5',
+                             '-p', 'resume_warmup:=0.5'], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    rclpy.init()
+    node = rclpy.create_node('fd_bench')
+    pub = node.create_publisher(EndEffectorState, 'end_effector', STREAM)
+    arrived = []
+    node.create_subscription(FaultAlarm, 'fault_alarm', lambda m: arrived.append(time.perf_counter()), LATCHED)
+    rearm = node.create_client(Rearm, 'fd_monitor/rearm')
+    out = []
+    try:
+        while pub.get_subscription_count() == 0:
+            rclpy.spin_once(node, timeout_sec=0.1)
+
+        def send(jump):
+            msg = EndEffectorState(valid=True, velocity_valid=True)
+            msg.header.stamp, msg.header.frame_id = node.get_clock().now().to_msg(), 'softfd_base'
+            msg.position.x, msg.position.y, msg.position.z = (model.y_ref[0] + jump, model.y_ref[1], model.y_ref[2])
+            pub.publish(msg)
+            return time.perf_counter()
+
+        for _ in range(repeats):
+            end = time.monotonic() + 1.0
+            while time.monotonic() < end:               # warm-up at 100 Hz
+                send(0.0)
+                rclpy.spin_once(node, timeout_sec=0.01)
+            count = len(arrived)
+            sent = send(0.005)
+            deadline = time.monotonic() + 5.0
+            while len(arrived) == count and time.monotonic() < deadline:
+                rclpy.spin_once(node, timeout_sec=0.001)
+            if len(arrived) > count:
+                out.append(arrived[-1] - sent)
+            future = rearm.call_async(Rearm.Request(reason='bench'))
+            while not future.done():
+                rclpy.spin_once(node, timeout_sec=0.01)
+    finally:
+        proc.terminate()
+        proc.wait()
+        node.destroy_node()
+        rclpy.shutdown()
+    out = np.array(out)
+    return {'repeats': int(len(out)), 'median_ms': 1e3 * float(np.median(out)), 'max_ms': 1e3 * float(out.max())}
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument('--model', required=True, help='model .npz (e.g. the demo output)')
+    p.add_argument('--json', required=True)
+    p.add_argument('--repeats', type=int, default=20)
+    args = p.parse_args(argv)
+    model = ConstantModel.load(args.model)
+    cost = per_sample(model)
+    print(f'per sample: median {cost["median_us"]:.0f} us, p99 {cost["p99_us"]:.0f} us '
+          f'({cost["samples_per_s"]:.0f} samples/s; {cost["stored_nodes"]} stored nodes)')
+    lat = latency(os.path.abspath(args.model), args.repeats)
+    print(f'end_effector -> fault_alarm over DDS: median {lat["median_ms"]:.2f} ms, max {lat["max_ms"]:.2f} ms '
+          f'({lat["repeats"]} alarms)')
+    os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
+    with open(args.json, 'w') as f:
+        json.dump({'benchmark': 'fd_bench', 'machine': machine(), 'model': args.model,
+                   'timestamp': datetime.now(timezone.utc).isoformat(timespec='seconds'),
+                   'results': [{'case': 'per_sample', **cost}, {'case': 'alarm_latency', **lat}]}, f, indent=1)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,157 @@
+"""The host link against a device written in Python on a pty: what the firmware test cannot reach quickly
+(a device that vanishes and comes back, one that stalls, one that answers slowly or speaks another version)."""
+
+import os
+import struct
+import threading
+import time
+
+import pytest
+
+from softfd_arduino_bridge import protocol as P
+from softfd_arduino_bridge.link import Link, LinkConfig
+
+
+class FakeDevice:
+    """A pty whose master side speaks protocol v1; ``path`` is a stable symlink to the current slave."""
+
+    def __init__(self, folder, hello_delay=0.0, protocol=P.PROTOCOL_VERSION):
+        self.path = str(folder / 'ttyFAKE')
+        self.hello_delay, self.protocol = hello_delay, protocol
+        self.commands, self.hellos = [], 0
+        self.stalled = False
+        self._plug()
+
+    def _plug(self):
+        self.master, slave = os.openpty()
+        name = os.ttyname(slave)
+        self._slave = slave
+        if os.path.lexists(self.path):
+            os.remove(self.path)
+        os.symlink(name, self.path)
+        self.alive = True
+        self.thread = threading.Thread(target=self._serve, daemon=True)
+        self.thread.start()
+
+    def unplug(self):
+        self.alive = False
+        self.thread.join(2)
+        os.close(self.master)
+        os.close(self._slave)
+        os.remove(self.path)
+
+    def replug(self):
+        self._plug()
+
+    def _send(self, frame):
+        os.write(self.master, frame.encode())
+
+    def _serve(self):
+        decoder, last_telemetry = P.FrameDecoder(), 0.0
+        os.set_blocking(self.master, False)
+        while self.alive:
+            try:
+                data = os.read(self.master, 256)
+            except BlockingIOError:
+                data = b''
+            except OSError:
+                data = b''
+            for f in decoder.feed(data):
+                if self.stalled:
+                    continue
+                if f.type == P.HELLO:
+                    self.hellos += 1
+                    time.sleep(self.hello_delay)
+                    self._send(P.Frame(P.HELLO_ACK, 0, bytes([1, 0, self.protocol])))
+                elif f.type == P.SET_COMMAND:
+                    self.commands.append(tuple(x / 1000 for x in struct.unpack('<3h', f.payload)))
+                    self._send(P.Frame(P.ACK, 0, bytes([f.seq, P.ACK_OK])))
+            if not self.stalled and time.monotonic() - last_telemetry > 0.05:
+                last_telemetry = time.monotonic()
+                u = self.commands[-1] if self.commands else (0, 0, 0)
+                payload = struct.pack(P.TELEMETRY_FORMAT, *(int(x * 1000) for x in u), 0, 0, 0, 0, 0, 0, 0, 0)
+                self._send(P.Frame(P.TELEMETRY, 0, payload))
+            time.sleep(0.002)
+
+
+def wait(predicate, timeout):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and not predicate():
+        time.sleep(0.01)
+    return predicate()
+
+
+@pytest.fixture
+def link_to(tmp_path):
+    links = []
+
+    def make(device, **kw):
+        link = Link(LinkConfig(port=device.path, backoff_initial=0.05, backoff_max=0.4, **kw))
+        link.start()
+        links.append(link)
+        return link
+    yield make
+    for link in links:
+        link.close()
+
+
+def test_commands_flow_and_stale_commands_become_zeros(tmp_path, link_to):
+    device = FakeDevice(tmp_path)
+    link = link_to(device, command_timeout=0.2)
+    assert wait(lambda: link.status().link_up, 5), link.status().message
+    link.set_command([0.25, -0.5, 1.0])
+    assert wait(lambda: device.commands and device.commands[-1] == (0.25, -0.5, 1.0), 2)
+    assert wait(lambda: device.commands[-1] == (0.0, 0.0, 0.0), 2)      # no new command for 0.2 s: zeros
+    with pytest.raises(ValueError):
+        link.set_command([float('inf'), 0, 0])
+    rate = len(device.commands)
+    time.sleep(0.5)
+    assert 15 <= len(device.commands) - rate <= 35                      # 50 Hz
+
+
+def test_device_vanishes_and_comes_back(tmp_path, link_to):
+    device = FakeDevice(tmp_path)
+    link = link_to(device)
+    assert wait(lambda: link.status().link_up, 5)
+    device.unplug()                                                     # USB cable pulled
+    assert wait(lambda: not link.status().link_up, 3)
+    assert wait(lambda: 'cannot open' in link.status().message, 3)      # retrying with backoff
+    device.replug()
+    assert wait(lambda: link.status().link_up, 5), link.status().message
+    assert link.status().connects >= 2 and link.status().disconnects >= 1 and device.hellos == 2   # re-handshaken
+
+
+def test_a_stalled_device_is_declared_lost_and_handshaken_again(tmp_path, link_to):
+    device = FakeDevice(tmp_path)
+    link = link_to(device, telemetry_timeout=0.3)
+    assert wait(lambda: link.status().link_up, 5)
+    device.stalled = True
+    assert wait(lambda: not link.status().link_up, 2)
+    device.stalled = False
+    assert wait(lambda: link.status().link_up, 5) and device.hellos >= 2
+
+
+def test_a_slow_device_still_handshakes_and_the_caller_never_blocks(tmp_path, link_to):
+    device = FakeDevice(tmp_path, hello_delay=0.3)
+    link = link_to(device, handshake_timeout=0.2)
+    start = time.monotonic()
+    for _ in range(100):
+        link.set_command([0.1, 0.1, 0.1])
+        link.status()
+    assert time.monotonic() - start < 0.1                               # no serial I/O on the caller's thread
+    assert wait(lambda: link.status().link_up, 5), link.status().message
+
+
+def test_another_protocol_version_is_refused(tmp_path, link_to):
+    device = FakeDevice(tmp_path, protocol=2)
+    link = link_to(device)
+    assert wait(lambda: link.status().state == 'refused', 5)
+    assert 'protocol 2' in link.status().message and not link.status().link_up
+    assert not device.commands
+
+
+def test_bad_configuration_is_refused():
+    with pytest.raises(ValueError, match='parameter command_rate'):
+        Link(LinkConfig(command_rate=0.0))
+    with pytest.raises(ValueError, match='parameter port'):
+        Link(LinkConfig(port=''))
