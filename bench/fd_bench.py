@@ -6,8 +6,9 @@ message to its fault_alarm through the fd_monitor node over DDS.
 Per sample: `FaultDetector.sample` (eq. 19 step with the model's f and g on the active nodes, the L1
 window, the decision) along the model's own training orbit (x_bar near it, as in monitoring), median and
 99th percentile over 3000 samples. Latency: fd_monitor started on the model with small thresholds, fed
-100 Hz samples; after the warm-up a sample with a 5 mm jump is published and the wall time until the
-FaultAlarm arrives is taken; repeated after each re-arm.
+100 Hz samples; after the warm-up the position jumps by 10 mm, and from the sample whose FD signal crosses the
+threshold the wall time until the
+FaultAlarm arrives is taken (the alarm names that sample by its stamp); repeated after each re-arm.
 """
 
 import argparse
@@ -55,45 +56,45 @@ def per_sample(model, n=3000):
 
 
 def latency(model_path, repeats):
+    """Wall time from publishing the sample whose residual crosses the threshold to the FaultAlarm."""
     import rclpy
     from softfd_msgs.msg import EndEffectorState, FaultAlarm
     from softfd_msgs.srv import Rearm
     from softfd_monitor.ros_scenario import executable
     from softfd_sim.ros_qos import LATCHED, STREAM
+    from softfd_sim.ros_time import to_seconds
     model = ConstantModel.load(model_path)
     proc = subprocess.Popen([executable('softfd_monitor', 'fd_monitor'), '--ros-args', '-p', f'model_file:={model_path}',
-                             '-p', 'thresholds:=[1e-3, 1e-3, 1e-3, 1.0, 1.0, 1.0]', '-p', 'warmup:=0.5',
+                             '-p', 'thresholds:=[2e-3, 2e-3, 2e-3, .inf, .inf, .inf]', '-p', 'warmup:=0.5',
                              '-p', 'resume_warmup:=0.5'], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     rclpy.init()
     node = rclpy.create_node('fd_bench')
     pub = node.create_publisher(EndEffectorState, 'end_effector', STREAM)
-    arrived = []
-    node.create_subscription(FaultAlarm, 'fault_alarm', lambda m: arrived.append(time.perf_counter()), LATCHED)
+    alarms = []
+    node.create_subscription(FaultAlarm, 'fault_alarm', lambda m: alarms.append((time.perf_counter(), m)), LATCHED)
     rearm = node.create_client(Rearm, 'fd_monitor/rearm')
-    out = []
+    sent_at, out = {}, []
     try:
         while pub.get_subscription_count() == 0:
             rclpy.spin_once(node, timeout_sec=0.1)
-
-        def send(jump):
-            msg = EndEffectorState(valid=True, velocity_valid=True)
-            msg.header.stamp, msg.header.frame_id = node.get_clock().now().to_msg(), 'softfd_base'
-            msg.position.x, msg.position.y, msg.position.z = (model.y_ref[0] + jump, model.y_ref[1], model.y_ref[2])
-            pub.publish(msg)
-            return time.perf_counter()
-
         for _ in range(repeats):
-            end = time.monotonic() + 1.0
-            while time.monotonic() < end:               # warm-up at 100 Hz
-                send(0.0)
-                rclpy.spin_once(node, timeout_sec=0.01)
-            count = len(arrived)
-            sent = send(0.005)
-            deadline = time.monotonic() + 5.0
-            while len(arrived) == count and time.monotonic() < deadline:
-                rclpy.spin_once(node, timeout_sec=0.001)
-            if len(arrived) > count:
-                out.append(arrived[-1] - sent)
+            start, count = time.monotonic(), len(alarms)
+            while len(alarms) == count and time.monotonic() - start < 10.0:
+                jump = 0.01 if time.monotonic() - start > 1.0 else 0.0     # 10 mm after the warm-up
+                msg = EndEffectorState(valid=True, velocity_valid=True)
+                stamp = node.get_clock().now()
+                msg.header.stamp, msg.header.frame_id = stamp.to_msg(), 'softfd_base'
+                msg.position.x, msg.position.y, msg.position.z = (model.y_ref[0] + jump, model.y_ref[1], model.y_ref[2])
+                pub.publish(msg)
+                sent_at[round(stamp.nanoseconds * 1e-9, 6)] = time.perf_counter()
+                end = time.monotonic() + 0.01
+                while time.monotonic() < end:
+                    rclpy.spin_once(node, timeout_sec=0.001)
+            if len(alarms) > count:
+                arrival, alarm = alarms[-1]
+                sent = sent_at.get(round(to_seconds(alarm.detection_time), 6))
+                if sent is not None:
+                    out.append(arrival - sent)
             future = rearm.call_async(Rearm.Request(reason='bench'))
             while not future.done():
                 rclpy.spin_once(node, timeout_sec=0.01)

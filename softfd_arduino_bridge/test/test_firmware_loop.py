@@ -10,6 +10,7 @@ import serial
 from softfd_msgs.msg import ActuatorCommand, ActuatorState
 
 from softfd_arduino_bridge import protocol as P
+from softfd_arduino_bridge.arduino_bridge_node import STREAM
 from softfd_arduino_bridge.firmware_sim import FirmwareSim, build, pins_for
 from softfd_arduino_bridge.link import Link, LinkConfig
 
@@ -171,7 +172,6 @@ def test_a_new_host_reconnects_and_handshakes_again(device):
 
 
 def test_the_node_drives_the_firmware_and_stops_the_pumps(device, processes, ros_node, installed):
-    from softfd_sim.ros_qos import STREAM
     proc = processes.start([str(installed('softfd_arduino_bridge', 'arduino_bridge')), '--ros-args',
                             '-p', f'port:={device.port}'])
     node = ros_node.node

@@ -62,7 +62,7 @@ def load(path, monkeypatch):
 
 
 def test_there_are_launch_files():
-    assert {p.name for p in LAUNCH_FILES} >= {'simulation.launch.py', 'monitoring.launch.py'}
+    assert {p.name for p in LAUNCH_FILES} >= {'simulation.launch.py', 'monitoring.launch.py', 'hardware.launch.py'}
 
 
 @pytest.mark.parametrize('path', LAUNCH_FILES, ids=lambda p: p.name)
