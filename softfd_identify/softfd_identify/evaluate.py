@@ -63,7 +63,9 @@ def _stats(errors: np.ndarray, spread: np.ndarray) -> dict:
 def evaluate(model: ConstantModel, series: list, gain: float = 2.0, horizon: float = 1.0,
              skip: float = 0.0) -> dict:
     """The measures of the module docstring over all ``series`` (a list of `training_data.Series`)."""
-    series = [s.after(skip) for s in series]
+    series = training_data.skip_start(series, skip)
+    if not series:
+        raise ValueError(f'no data left after skipping {skip:g} s')
     p = model.C_r.shape[0]
     for s in series:
         if s.y.shape[1] != p or s.u.shape[1] != model.m:
@@ -101,7 +103,7 @@ def main(argv=None) -> int:
         json.dump(result, f, indent=1)
     if args.plot:
         from softfd_identify import figures
-        s = series[0].after(args.skip)
+        s = training_data.skip_start(series, args.skip)[0]
         figures.outputs(s.t, s.y, observer_errors(model, s, args.gain)[0], args.plot,
                         f'FD observer (19), gain {args.gain:g}: {s.source}')
     names = result['channels']

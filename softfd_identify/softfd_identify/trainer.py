@@ -24,7 +24,7 @@ import numpy as np
 from softfd_identify.identifier import HighGainObserver, IdentifierParams, RBFIdentifier
 from softfd_identify.model import ConstantModel
 from softfd_identify.rbf_lattice import LatticeSpec, RBFLattice
-from softfd_identify.training_data import Series
+from softfd_identify.training_data import Series, skip_start
 
 FEEDBACK = ('output', 'state')
 
@@ -92,12 +92,12 @@ class Trainer:
         self.history = TrainHistory()
 
     def total_steps(self, series: list[Series]) -> int:
-        return self.config.passes * sum(len(s.after(self.config.skip).t) for s in series)
+        return self.config.passes * sum(len(s.t) for s in skip_start(series, self.config.skip))
 
     def fit(self, series: list[Series], progress=None) -> 'Trainer':
         """Train on ``series`` (each with u (s, m) and y (s, p), and x_r for state feedback)."""
         cfg, basis = self.config, self.basis
-        series = [s.after(cfg.skip) for s in series]
+        series = skip_start(series, cfg.skip)
         self._check(series)
         m = series[0].u.shape[1]
         ident = RBFIdentifier(RBFLattice(cfg.lattice), m, cfg.identifier, basis.to_lattice)
@@ -130,11 +130,9 @@ class Trainer:
 
     def _check(self, series: list[Series]) -> None:
         if not series:
-            raise ValueError('no training data')
+            raise ValueError(f'no training data (after skipping the first {self.config.skip:g} s of each record)')
         p = self.basis.C_r.shape[0]
         for s in series:
-            if len(s.t) < 2:
-                raise ValueError(f'{s.source}: shorter than skip = {self.config.skip} s plus one step')
             if s.y.shape[1] != p:
                 raise ValueError(f'{s.source}: y has {s.y.shape[1]} outputs, the basis C_r {p}')
             if self.config.feedback == 'state' and (s.x_r is None or s.x_r.shape[1] != self.basis.r):

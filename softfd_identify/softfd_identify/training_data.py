@@ -44,11 +44,23 @@ class Series:
     def duration(self) -> float:
         return float(self.t[-1] - self.t[0])
 
-    def after(self, skip: float) -> 'Series':
-        """The part from t[0] + skip on (drops a start-up transient)."""
-        keep = self.t >= self.t[0] + skip - 1e-9
+    def after(self, skip: float, t0: float | None = None) -> 'Series | None':
+        """The part from (t0, default t[0]) + skip on, or None if fewer than 2 samples are left."""
+        keep = self.t >= (self.t[0] if t0 is None else t0) + skip - 1e-9
+        if np.count_nonzero(keep) < 2:
+            return None
         return Series(self.t[keep], self.u[keep], self.y[keep],
                       None if self.x_r is None else self.x_r[keep], self.source)
+
+
+def skip_start(series: list[Series], skip: float) -> list[Series]:
+    """Drop the first ``skip`` s of each recording (a start-up transient), counted from the recording's
+    first sample: the parts a gap split a recording into lose nothing more."""
+    first = {}
+    for s in series:
+        first[s.source] = min(first.get(s.source, np.inf), s.t[0])
+    kept = [s.after(skip, first[s.source]) for s in series]
+    return [s for s in kept if s is not None]
 
 
 @dataclass

@@ -70,3 +70,12 @@ def test_corrupt_or_missing_bag_is_a_clear_error(tmp_path):
         training_data.from_bag(tmp_path / 'bag')
     with pytest.raises(ValueError, match='cannot read bag'):
         training_data.from_bag(tmp_path / 'nothing')
+
+
+def test_the_start_up_skip_counts_from_the_recording_not_from_each_stretch():
+    t = np.concatenate([np.arange(0, 5, 0.01), np.arange(5.5, 12, 0.01)])
+    parts = resample(Samples(np.array([0.0]), np.zeros((1, 3))), Samples(t, ramp(t)), None, 0.01, 0.1, 'bag')
+    assert len(parts) == 2
+    kept = training_data.skip_start(parts, 8.0)
+    assert len(kept) == 1 and kept[0].t[0] == pytest.approx(8.0)      # the second stretch from t = 8, not 13.5
+    assert training_data.skip_start(parts, 20.0) == []
