@@ -155,3 +155,32 @@ def test_bad_configuration_is_refused():
         Link(LinkConfig(command_rate=0.0))
     with pytest.raises(ValueError, match='parameter port'):
         Link(LinkConfig(port=''))
+
+
+def test_the_node_reports_the_link_in_diagnostics_through_an_unplug(tmp_path, processes, ros_node, installed):
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from softfd_msgs.msg import ActuatorCommand
+
+    from softfd_arduino_bridge.arduino_bridge_node import STREAM
+    device = FakeDevice(tmp_path)
+    proc = processes.start([str(installed('softfd_arduino_bridge', 'arduino_bridge')), '--ros-args',
+                            '-p', f'port:={device.path}', '-p', 'backoff_max:=0.5'])
+    diags = []
+    ros_node.node.create_subscription(
+        DiagnosticArray, '/diagnostics',
+        lambda m: diags.extend(s for s in m.status if s.name.startswith('arduino_bridge')), STREAM)
+    pub = ros_node.node.create_publisher(ActuatorCommand, 'actuator_cmd', STREAM)
+    values = lambda: {kv.key: kv.value for kv in diags[-1].values}   # noqa: E731
+    assert ros_node.spin_until(lambda: diags and diags[-1].level == DiagnosticStatus.OK, 30), processes.output(proc)
+    for _ in range(20):
+        pub.publish(ActuatorCommand(u=[0.1, 0.2, 0.3]))
+        ros_node.spin_for(0.02)
+    assert ros_node.spin_until(lambda: float(values()['rtt_ms']) > 0, 5)
+    assert values()['firmware'] == '1.0' and values()['connects'] == '1'
+    assert device.commands and (0.1, 0.2, 0.3) in device.commands
+    device.unplug()
+    assert ros_node.spin_until(lambda: diags[-1].level == DiagnosticStatus.ERROR, 10)
+    assert 'link down' in diags[-1].message
+    device.replug()
+    assert ros_node.spin_until(lambda: diags[-1].level == DiagnosticStatus.OK and values()['connects'] == '2', 15)
+    assert proc.poll() is None                                           # it never died
