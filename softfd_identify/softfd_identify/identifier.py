@@ -9,7 +9,9 @@ State feedback (eq. 15), NN input x = x_r:
 with x_hat, x in R^r, u in R^m. Output feedback (eqs. 17-18) is the same
 identifier fed with the high-gain observer's estimate x_check
 (`HighGainObserver`) instead of x. g_r(x) in R^(r x m) is learned entrywise,
-g_r(x)[:, j] ~ W2[:, :, j]^T S(x): W1 is (N, r), W2 is (N, r, m). K, P,
+g_r(x)[:, j] ~ W2[:, :, j]^T S(x): W1 is (N, r), W2 is (N, r, m), stored
+together, one row of r (1 + m) numbers per node (`RBFIdentifier.Ws`), so
+a step streams each active node's weights once and its loops vectorise. K, P,
 Gamma, sigma are scalars (times the identity), the paper's values by default:
 K = -1.5, P = 1, Gamma = 1.5, sigma = 0.001.
 
@@ -46,31 +48,38 @@ class IdentifierParams:
 
 
 @numba.njit(cache=True, nogil=True)
-def _step_weights(idx, s, W1s, W2s, e, u, c, averaging, I1, I2, A_at, A_now, f, gu):
-    """One pass over the active nodes: the network output with the current weights,
-    f = sum s_i W1s[i], gu = sum s_i W2s[i] u (unscaled), then the S-terms of eq. (15),
-    W_s[i] -= c s_i e (u), with a node's weight integral brought up to date first."""
-    r, m = W1s.shape[1], W2s.shape[2]
-    f[:] = 0.0
-    gu[:] = 0.0
+def _step_weights(idx, s, W, e, u, c, averaging, I, A_at, A_now, out, v, reached, f_gu):
+    """One pass over the active nodes, each node's weights one row W[i] = [W1[i] (r); W2[i] (r*m)]:
+    the network output with the current weights, out = sum_i s_i W[i], then the S-terms of eq. (15),
+    W[i] -= c s_i v with v = [e; e (x) u], a node's weight integral brought up to date first; marks
+    the nodes reached; f_gu = W1^T S + (W2^T S) u (unscaled). One contiguous row per node and no
+    inner reductions: the row loops vectorise."""
+    r, m = e.shape[0], u.shape[0]
+    width = W.shape[1]
+    for k in range(r):
+        v[k] = e[k]
+        for j in range(m):
+            v[r + k * m + j] = e[k] * u[j]
+    out[:] = 0.0
     for a in range(idx.shape[0]):
         i, si = idx[a], s[a]
+        row = W[i]
         if averaging:
             dA = A_now - A_at[i]
-            for k in range(r):
-                I1[i, k] += W1s[i, k] * dA
-                for j in range(m):
-                    I2[i, k, j] += W2s[i, k, j] * dA
+            acc = I[i]
+            for k in range(width):
+                acc[k] += row[k] * dA
             A_at[i] = A_now
-        for k in range(r):
-            f[k] += si * W1s[i, k]
-            step = c * si * e[k]
-            W1s[i, k] -= step
-            acc = 0.0
-            for j in range(m):
-                acc += W2s[i, k, j] * u[j]
-                W2s[i, k, j] -= step * u[j]
-            gu[k] += si * acc
+        step = c * si
+        for k in range(width):
+            out[k] += si * row[k]
+            row[k] -= step * v[k]
+        reached[i] = True
+    for k in range(r):
+        total = out[k]
+        for j in range(m):
+            total += out[r + k * m + j] * u[j]
+        f_gu[k] = total
 
 
 class RBFIdentifier:
@@ -88,20 +97,30 @@ class RBFIdentifier:
         self.lattice, self.params, self.to_lattice = lattice, params, to_lattice
         self.r, self.m = lattice.spec.dim, m
         N = lattice.spec.n_nodes
-        self.W1s = np.zeros((N, self.r))
-        self.W2s = np.zeros((N, self.r, m))
+        self.Ws = np.zeros((N, self.r * (1 + m)))   # per node [W1 (r); W2 (r x m, row-major)], scaled by alpha
         self.reached = np.zeros(N, bool)       # nodes training has touched (the model keeps only these)
         self.alpha = 1.0
         self.A = 0.0                           # integral of alpha over the averaging window
         self.averaging = False
-        self._I1 = self._I2 = self._A_at = None
+        self._I = self._A_at = None
         self.t_avg = 0.0
         self.x_hat = np.zeros(self.r)
-        self._f, self._gu = np.zeros(self.r), np.zeros(self.r)
+        self._out, self._v, self._f_gu = np.zeros(self.r * (1 + m)), np.zeros(self.r * (1 + m)), np.zeros(self.r)
+        self._c = params.gamma * params.dt * params.P
         self._no_A = np.zeros(1)
         self._decay = np.exp(-params.gamma * params.sigma * params.dt)
         lam = params.gamma * params.sigma
         self._alpha_integral = (1 - self._decay) / lam if lam > 0 else params.dt   # int of alpha / alpha over dt
+
+    @property
+    def W1s(self) -> np.ndarray:
+        """(N, r) view of the scaled W1 (W1 = alpha W1s)."""
+        return self.Ws[:, :self.r]
+
+    @property
+    def W2s(self) -> np.ndarray:
+        """(N, r, m) view of the scaled W2."""
+        return self.Ws[:, self.r:].reshape(-1, self.r, self.m)
 
     @property
     def W1(self) -> np.ndarray:
@@ -121,12 +140,11 @@ class RBFIdentifier:
         x, u = np.asarray(x, float), np.ascontiguousarray(u, float)
         idx, s = self.lattice.active(self.to_lattice(x))
         e = self.x_hat - x
-        _step_weights(idx, s, self.W1s, self.W2s, e, u, p.gamma * p.dt * p.P / self.alpha, self.averaging,
-                      self._I1 if self.averaging else self.W1s, self._I2 if self.averaging else self.W2s,
-                      self._A_at if self.averaging else self._no_A, self.A, self._f, self._gu)
-        x_hat = self.x_hat + p.dt * (p.K * e + self.alpha * (self._f + self._gu))
-        self.reached[idx] = True
-        self.x_hat = x_hat
+        averaging = self.averaging
+        _step_weights(idx, s, self.Ws, e, u, self._c / self.alpha, averaging, self._I if averaging else self.Ws,
+                      self._A_at if averaging else self._no_A, self.A, self._out, self._v, self.reached, self._f_gu)
+        self.x_hat = self.x_hat + p.dt * (p.K * e + self.alpha * self._f_gu)
+        x_hat = self.x_hat
         if self.averaging:
             self.A += self.alpha * self._alpha_integral
             self.t_avg += p.dt
@@ -138,20 +156,17 @@ class RBFIdentifier:
     def _renormalise(self) -> None:
         if self.averaging:
             self._flush()
-        self.W1s *= self.alpha                  # the integrals are in true units already
-        self.W2s *= self.alpha
+        self.Ws *= self.alpha                   # the integrals are in true units already
         self.alpha = 1.0
 
     def _flush(self) -> None:
-        dA = (self.A - self._A_at)
-        self._I1 += self.W1s * dA[:, None]
-        self._I2 += self.W2s * dA[:, None, None]
+        self._I += self.Ws * (self.A - self._A_at)[:, None]
         self._A_at[:] = self.A
 
     def start_averaging(self) -> None:
         """Begin the window [t1, t2] of eq. (16) now."""
         N = self.lattice.spec.n_nodes
-        self._I1, self._I2 = np.zeros((N, self.r)), np.zeros((N, self.r, self.m))
+        self._I = np.zeros_like(self.Ws)
         self._A_at = np.zeros(N)
         self.A, self.t_avg, self.averaging = 0.0, 0.0, True
 
@@ -160,7 +175,8 @@ class RBFIdentifier:
         if not self.averaging or self.t_avg <= 0:
             raise RuntimeError('start_averaging() and step() first: no averaging window yet')
         self._flush()
-        return self._I1 / self.t_avg, self._I2 / self.t_avg
+        W_bar = self._I / self.t_avg
+        return W_bar[:, :self.r], W_bar[:, self.r:].reshape(-1, self.r, self.m)
 
 
 class HighGainObserver:

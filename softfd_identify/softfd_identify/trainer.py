@@ -161,7 +161,7 @@ class Trainer:
         ident = self.identifier
         self.history.t_norm.append(t)
         self.history.W1_norm.append(ident.alpha * float(np.linalg.norm(ident.W1s)))
-        self.history.W2_norm.append(ident.alpha * float(np.linalg.norm(ident.W2s)))
+        self.history.W2_norm.append(ident.alpha * float(np.linalg.norm(ident.Ws[:, ident.r:])))
 
     def model(self, metadata: dict | None = None) -> ConstantModel:
         """The constant model of eq. (16) from the averaging window."""
