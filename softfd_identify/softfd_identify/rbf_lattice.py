@@ -51,16 +51,22 @@ def _active(z, n, lo, spacing, inv_eta2, a_max, idx_out, s_out):
         strides[d] = stride
         stride *= n
     k = np.zeros(dim, np.int64)
+    k_end = np.zeros(dim, np.int64)     # last candidate index at each level
     partial = np.zeros(dim + 1)        # exponent sum over dimensions < d
     product = np.ones(dim + 1)         # Gaussian factor product over dimensions < d
     offset = np.zeros(dim + 1, np.int64)
+    eta = 1.0 / np.sqrt(inv_eta2)
     count = 0
     capacity = idx_out.shape[0]
     d = 0
-    k[0] = -1
+    # the candidates at a level are the k with (z_d - c_k)^2 / eta^2 <= a_max - partial: an interval
+    # around z_d (one index of slack each side against rounding; the exact test below decides)
+    reach = eta * np.sqrt(a_max)
+    k[0] = max(int(np.floor((z[0] - lo - reach) / spacing)), 0) - 1
+    k_end[0] = min(int(np.ceil((z[0] - lo + reach) / spacing)), n - 1)
     while d >= 0:
         k[d] += 1
-        if k[d] >= n:
+        if k[d] > k_end[d]:
             d -= 1
             continue
         total = partial[d] + a[d, k[d]]
@@ -77,7 +83,9 @@ def _active(z, n, lo, spacing, inv_eta2, a_max, idx_out, s_out):
             product[d + 1] = product[d] * g[d, k[d]]
             offset[d + 1] = offset[d] + k[d] * strides[d]
             d += 1
-            k[d] = -1
+            reach = eta * np.sqrt(a_max - total)
+            k[d] = max(int(np.floor((z[d] - lo - reach) / spacing)), 0) - 1
+            k_end[d] = min(int(np.ceil((z[d] - lo + reach) / spacing)), n - 1)
     return count
 
 
