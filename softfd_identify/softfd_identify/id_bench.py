@@ -2,7 +2,8 @@
 
     id_bench --json bench/results/id_bench.json [--steps 3000]
 
-Fast: `RBFIdentifier` (active nodes only, lazy sigma-modification). Dense:
+Fast: `RBFIdentifier` (active nodes only, lazy sigma-modification), first
+eq. (15) alone, then with the eq. (16) averaging integrals running. Dense:
 eq. (15) on every node with numpy, in the same run and on the same
 trajectory (a recurrent six-dimensional Lissajous curve with three
 inputs), over fewer steps. Also: active nodes per step, peak memory, and the
@@ -71,11 +72,16 @@ def main(argv=None) -> int:
         for k in range(20):                       # JIT warm-up
             ident.step(x[k], u[k])
         active = [len(lattice.active(xk)[0]) for xk in x[::50]]
+        half = 20 + (args.steps - 20) // 2
+        start = time.perf_counter()
+        for k in range(20, half):                 # eq. (15) alone
+            ident.step(x[k], u[k])
+        plain = (half - 20) / (time.perf_counter() - start)
         ident.start_averaging()
         start = time.perf_counter()
-        for k in range(20, args.steps):
+        for k in range(half, args.steps):         # eq. (15) and the eq. (16) integrals
             ident.step(x[k], u[k])
-        fast = (args.steps - 20) / (time.perf_counter() - start)
+        fast = (args.steps - half) / (time.perf_counter() - start)
         dense = dense_steps_per_s(lattice, params, x[:args.dense_steps], u[:args.dense_steps])
         W1_bar, W2_bar = ident.constant_weights()
         basis = SimpleNamespace(C_r=np.eye(6), y_ref=np.zeros(6), x_center=np.zeros(6), x_scale=np.ones(6),
@@ -85,13 +91,15 @@ def main(argv=None) -> int:
             ConstantModel.from_weights(lattice.spec, W1_bar, W2_bar, ident.reached, basis).save(path)
             size_mb = os.path.getsize(path) / 1e6
         r = {'cutoff': cutoff, 'n_nodes': lattice.spec.n_nodes, 'r': 6, 'm': 3,
-             'active_nodes_mean': float(np.mean(active)), 'steps_per_s': fast, 'dense_steps_per_s': dense,
+             'active_nodes_mean': float(np.mean(active)), 'steps_per_s': fast,
+             'steps_per_s_without_averaging': plain, 'dense_steps_per_s': dense,
              'speedup_vs_dense': fast / dense, 'reached_nodes': int(ident.reached.sum()),
              'model_file_mb': size_mb, 'real_time_factor_at_100_hz': fast / 100.0,
              'peak_rss_mb': resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
         results.append(r)
-        print(f"cutoff {cutoff:g}: {r['active_nodes_mean']:.0f} active nodes, {fast:.0f} steps/s "
-              f"(dense {dense:.1f}, x{fast / dense:.0f}), model {size_mb:.1f} MB of {r['reached_nodes']} nodes")
+        print(f"cutoff {cutoff:g}: {r['active_nodes_mean']:.0f} active nodes, {fast:.0f} steps/s averaging, "
+              f"{plain:.0f} without (dense {dense:.1f}, x{fast / dense:.0f}), model {size_mb:.1f} MB of "
+              f"{r['reached_nodes']} nodes")
     os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
     with open(args.json, 'w') as f:
         json.dump({'benchmark': 'id_bench', 'machine': machine(),
