@@ -168,7 +168,8 @@ def config(seq: int, timeout_ms: int, max_duty: float, max_inflate_ms: int) -> F
     return Frame(CONFIG, seq, struct.pack('<3H', timeout_ms, int(round(max_duty * DUTY_SCALE)), max_inflate_ms))
 
 
-TELEMETRY_FORMAT = '<3hBBHHHHHI'       # duties, valves, watchdog, trips, crc, framing, unknown, inflate trips, uptime
+TELEMETRY_FORMAT = '<3hBBHHHHHIBB'     # duties, valves, watchdog, trips, crc, framing, unknown, inflate trips,
+#                                          uptime, firmware major, minor (the protocol version is in every header)
 
 
 @dataclass
@@ -182,12 +183,14 @@ class Telemetry:
     unknown_frames: int
     inflate_limit_trips: int
     uptime_ms: int
+    firmware: tuple                    # (major, minor)
 
     @classmethod
     def unpack(cls, payload: bytes) -> 'Telemetry':
-        d0, d1, d2, valves, wd, trips, crc, framing, unknown, inflate, uptime = struct.unpack(TELEMETRY_FORMAT, payload)
+        d0, d1, d2, valves, wd, trips, crc, framing, unknown, inflate, uptime, major, minor = struct.unpack(
+            TELEMETRY_FORMAT, payload)
         return cls((d0 / DUTY_SCALE, d1 / DUTY_SCALE, d2 / DUTY_SCALE), tuple(bool(valves >> i & 1) for i in range(3)),
-                   bool(wd), trips, crc, framing, unknown, inflate, uptime)
+                   bool(wd), trips, crc, framing, unknown, inflate, uptime, (major, minor))
 
 
 @dataclass

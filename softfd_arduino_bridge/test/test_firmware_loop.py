@@ -80,6 +80,7 @@ def test_commands_reach_the_right_pins_and_telemetry_reports_them(device):
         assert device.wait_for(lambda: link.status().telemetry.u_applied == (-1.0, 0.0, 1.0), 2)
         s = link.status()
         assert s.telemetry.valves_open == (True, False, True) and not s.telemetry.watchdog_tripped
+        assert s.telemetry.firmware == (1, 0)
         assert 0 < s.rtt < 0.1
     finally:
         link.close()

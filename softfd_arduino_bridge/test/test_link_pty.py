@@ -69,7 +69,7 @@ class FakeDevice:
             if not self.stalled and time.monotonic() - last_telemetry > 0.05:
                 last_telemetry = time.monotonic()
                 u = self.commands[-1] if self.commands else (0, 0, 0)
-                payload = struct.pack(P.TELEMETRY_FORMAT, *(int(x * 1000) for x in u), 0, 0, 0, 0, 0, 0, 0, 0)
+                payload = struct.pack(P.TELEMETRY_FORMAT, *(int(x * 1000) for x in u), 0, 0, 0, 0, 0, 0, 0, 0, 1, 0)
                 self._send(P.Frame(P.TELEMETRY, 0, payload))
             time.sleep(0.002)
 

@@ -84,11 +84,12 @@ def test_messages_pack_and_unpack():
         P.set_command(1, [float('nan'), 0, 0])
     with pytest.raises(ValueError, match='config'):
         P.config(1, 10, 1.0, 5000)
-    payload = struct.pack(P.TELEMETRY_FORMAT, 500, -250, 0, 0b011, 1, 2, 3, 4, 5, 6, 123456)
+    payload = struct.pack(P.TELEMETRY_FORMAT, 500, -250, 0, 0b011, 1, 2, 3, 4, 5, 6, 123456, 1, 2)
     t = P.parse(P.Frame(P.TELEMETRY, 1, payload))
     assert t.u_applied == (0.5, -0.25, 0.0) and t.valves_open == (True, True, False) and t.watchdog_tripped
     assert (t.watchdog_trips, t.crc_errors, t.framing_errors, t.unknown_frames, t.inflate_limit_trips, t.uptime_ms) \
         == (2, 3, 4, 5, 6, 123456)
+    assert t.firmware == (1, 2)
     with pytest.raises(ValueError, match='does not fit'):
         P.parse(P.Frame(P.TELEMETRY, 1, payload[:-1]))
     with pytest.raises(ValueError, match='unknown device message'):

@@ -29,6 +29,7 @@ import numpy as np
 import rclpy
 import yaml
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 from softfd_msgs.msg import FaultAlarm, FaultStatus
 
@@ -112,11 +113,13 @@ class Watcher(Node):
         return {'t': a[:, 0], 'state': a[:, 1], 'residual': a[:, 2:8], 'threshold': a[:, 8:14],
                 'y_bar': a[:, 14:20], 'y': a[:, 20:26]}
 
-    def wait_for_nodes(self, names: list[str], timeout: float) -> bool:
+    def wait_for_nodes(self, names: list[str], timeout: float, check) -> bool:
+        """True once every node is in the graph; ``check()`` raises if a process has died meanwhile."""
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             if set(names) <= set(self.get_node_names()):
                 return True
+            check()
             rclpy.spin_once(self, timeout_sec=0.1)
         return False
 
@@ -159,13 +162,14 @@ def run_scenario(sc: Scenario, folder: Path, timeout: float | None = None, quiet
     argv = commands(sc, folder)
     timeout = timeout or 120.0 + 10.0 * sc.duration
     processes = Processes(folder)
-    rclpy.init(args=['--ros-args', '-p', 'use_sim_time:=false'])
+    # no rclpy signal handlers: Ctrl-C must raise KeyboardInterrupt here, so the finally below stops the nodes
+    rclpy.init(args=['--ros-args', '-p', 'use_sim_time:=false'], signal_handler_options=SignalHandlerOptions.NO)
     watcher = Watcher()
     start = time.monotonic()
     try:
         for name, args in argv.items():
-            if name == 'fem_sim' and not watcher.wait_for_nodes([n for n in argv if n != 'fem_sim'], 60.0):
-                processes.check()
+            if name == 'fem_sim' and not watcher.wait_for_nodes([n for n in argv if n != 'fem_sim'], 60.0,
+                                                                processes.check):
                 raise RuntimeError('nodes did not come up within 60 s: ' + ', '.join(argv))
             processes.start(name, args)
         progress = None if quiet else Progress('scenario', sc.duration, unit='sim s',

@@ -81,10 +81,17 @@ def test_no_data_is_stale_in_diagnostics(processes, ros_node, installed, tmp_pat
 
 
 def test_a_model_that_does_not_fit_or_bad_thresholds_stop_it(installed, tmp_path):
+    from softfd_identify.model import ConstantModel
+    from softfd_identify.rbf_lattice import LatticeSpec
     exe = str(installed('softfd_monitor', 'fd_monitor'))
-    model = zero_model()
-    model.C_r, model.y_ref = np.eye(6)[:, :6], np.zeros(6)
-    model.save(tmp_path / 'ok.npz')
+    # a model of 4 outputs (another robot's output layout) cannot watch end_effector's 6
+    four = ConstantModel(LatticeSpec(4, 9, 0.25, 1e-5), np.array([0]), np.zeros((1, 4), np.float32),
+                         np.zeros((1, 4, 3), np.float32), np.eye(4), np.zeros(4), np.zeros(4), np.ones(4))
+    four.save(tmp_path / 'four.npz')
+    result = subprocess.run([exe, '--ros-args', '-p', f'model_file:={tmp_path / "four.npz"}'],
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2 and 'has 4 outputs and 3 inputs; end_effector carries 6' in result.stderr
+    zero_model().save(tmp_path / 'ok.npz')
     result = subprocess.run([exe, '--ros-args', '-p', f'model_file:={tmp_path / "ok.npz"}', '-p',
                              'thresholds:=[1.0, 1.0]'], capture_output=True, text=True, timeout=60)
     assert result.returncode == 2 and 'thresholds: need 6 numbers' in result.stderr

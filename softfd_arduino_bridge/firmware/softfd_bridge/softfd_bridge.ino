@@ -9,7 +9,8 @@
 //    stopped until its command is <= 0 again;
 //  - a corrupted, truncated, oversized or unknown frame is counted and dropped, never acted on;
 //    a frame of another protocol version is refused (ACK_VERSION) and counted.
-// Telemetry every 50 ms: applied duties, valves, watchdog state, error counters, uptime.
+// Telemetry every 50 ms: applied duties, valves, watchdog state, error counters, uptime, firmware version
+// (the protocol version is in every frame's header).
 #include "pins.h"
 #include "protocol.h"
 
@@ -135,7 +136,7 @@ static void frame_end(unsigned long now) {
 }
 
 static void telemetry(unsigned long now) {
-  uint8_t p[22];
+  uint8_t p[24];
   for (uint8_t i = 0; i < 3; i++) put_u16(p + 2 * i, (uint16_t)applied[i]);
   uint8_t valves = 0;
   for (uint8_t i = 0; i < 3; i++) if (applied[i] != 0) valves |= 1 << i;
@@ -143,7 +144,8 @@ static void telemetry(unsigned long now) {
   put_u16(p + 8, watchdog_trips); put_u16(p + 10, crc_errors); put_u16(p + 12, framing_errors);
   put_u16(p + 14, unknown_frames); put_u16(p + 16, inflate_trips);
   p[18] = now & 0xFF; p[19] = (now >> 8) & 0xFF; p[20] = (now >> 16) & 0xFF; p[21] = (now >> 24) & 0xFF;
-  send(MSG_TELEMETRY, p, 22);
+  p[22] = FIRMWARE_MAJOR; p[23] = FIRMWARE_MINOR;
+  send(MSG_TELEMETRY, p, 24);
 }
 
 void setup() {

@@ -1,0 +1,46 @@
+"""The scenario runner's clean-up: every process it started is gone after Ctrl-C and after an error."""
+
+import signal
+import subprocess
+import time
+
+import yaml
+
+SCENARIO = {'seed': 0, 'duration': 60.0,
+            'input': {'type': 'sine', 'amplitude': 0.6, 'period': 8.0, 'phase': [0.0, 2.0944, 4.1888]},
+            'mocap': {'noise_std': 0.0}, 'model': None, 'faults': []}
+
+
+def children_of(folder):
+    """PIDs of processes whose command line names the run folder (fem_sim and excitation do)."""
+    out = subprocess.run(['pgrep', '-f', str(folder)], capture_output=True, text=True).stdout
+    return [int(p) for p in out.split()]
+
+
+def test_ctrl_c_stops_every_process(installed, tmp_path):
+    path = tmp_path / 'run.yaml'
+    path.write_text(yaml.safe_dump(SCENARIO))
+    out = tmp_path / 'out'
+    proc = subprocess.Popen([str(installed('softfd_monitor', 'scenario')), str(path), '--output', str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and not (out / 'fem_sim.log').exists():
+        time.sleep(0.2)
+    time.sleep(3.0)                                         # running
+    assert children_of(out), 'the runner should have started its nodes'
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and 'every process stopped' in err
+    assert children_of(out) == []
+
+
+def test_a_node_that_fails_ends_the_run_with_its_log_and_stops_the_rest(installed, tmp_path):
+    (tmp_path / 'broken.npz').write_bytes(b'not a model')
+    path = tmp_path / 'run.yaml'
+    path.write_text(yaml.safe_dump({**SCENARIO, 'model': 'broken.npz'}))
+    out = tmp_path / 'out'
+    result = subprocess.run([str(installed('softfd_monitor', 'scenario')), str(path), '--output', str(out)],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2 and 'fd_monitor exited with code 2' in result.stderr
+    assert 'broken.npz' in result.stderr                   # the node's own reason, from its log
+    assert children_of(out) == []
