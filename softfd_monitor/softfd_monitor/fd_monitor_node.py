@@ -70,7 +70,12 @@ class FDMonitorNode(Node):
             self.get_logger().warn('actuator_cmd with a non-finite entry rejected', throttle_duration_sec=5.0)
 
     def on_end_effector(self, msg: EndEffectorState) -> None:
-        if not (msg.valid and msg.velocity_valid) or msg.header.frame_id not in ('', self.frame_id):
+        if msg.header.frame_id not in ('', self.frame_id):
+            self.invalid += 1
+            self.get_logger().warn(f'end_effector in frame {msg.header.frame_id!r}, the model is in '
+                                   f'{self.frame_id!r}: sample refused', throttle_duration_sec=5.0)
+            return
+        if not (msg.valid and msg.velocity_valid):
             self.invalid += 1                  # a gap: STALE after stale_timeout, never a residual
             return
         p, v = msg.position, msg.velocity
