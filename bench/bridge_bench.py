@@ -10,23 +10,16 @@ error counters.
 """
 
 import argparse
-import json
-import os
 import sys
 import tempfile
 import time
-from datetime import datetime, timezone
 
 import numpy as np
 import serial
 
 from softfd_arduino_bridge import protocol as P
 from softfd_arduino_bridge.firmware_sim import FirmwareSim, build
-
-
-def machine():
-    cpu = next((l.split(':', 1)[1].strip() for l in open('/proc/cpuinfo') if l.startswith('model name')), '?')
-    return {'cores': os.cpu_count(), 'cpu': cpu}
+from softfd_sim.sim_bench import write_results
 
 
 def latency(sim, port, n=200):
@@ -104,11 +97,7 @@ def main(argv=None):
     for r in rates:
         print(f'{r["rate_hz"]:4d} Hz: {r["sent"]} sent, {100 * r["acked_fraction"]:.1f} % acknowledged, '
               f'device errors {r["device_errors"]}')
-    os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
-    with open(args.json, 'w') as f:
-        json.dump({'benchmark': 'bridge_bench', 'machine': machine(),
-                   'timestamp': datetime.now(timezone.utc).isoformat(timespec='seconds'), 'results': results}, f,
-                  indent=1)
+    write_results(args.json, 'bridge_bench', results)
     return 0
 
 

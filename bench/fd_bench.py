@@ -12,19 +12,16 @@ FaultAlarm arrives is taken (the alarm names that sample by its stamp); repeated
 """
 
 import argparse
-import json
 import os
 import subprocess
 import sys
-import tempfile
 import time
-from datetime import datetime, timezone
 
 import numpy as np
 
 from softfd_identify.model import ConstantModel
 from softfd_monitor.fault_detector import DetectorConfig, FaultDetector
-from softfd_sim.sim_bench import machine
+from softfd_sim.sim_bench import write_results
 
 
 def orbit(model, n):
@@ -120,11 +117,8 @@ def main(argv=None):
     lat = latency(os.path.abspath(args.model), args.repeats)
     print(f'end_effector -> fault_alarm over DDS: median {lat["median_ms"]:.2f} ms, max {lat["max_ms"]:.2f} ms '
           f'({lat["repeats"]} alarms)')
-    os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
-    with open(args.json, 'w') as f:
-        json.dump({'benchmark': 'fd_bench', 'machine': machine(), 'model': args.model,
-                   'timestamp': datetime.now(timezone.utc).isoformat(timespec='seconds'),
-                   'results': [{'case': 'per_sample', **cost}, {'case': 'alarm_latency', **lat}]}, f, indent=1)
+    write_results(args.json, 'fd_bench', [{'case': 'per_sample', **cost}, {'case': 'alarm_latency', **lat}],
+                  model=args.model)
     return 0
 
 

@@ -9,17 +9,14 @@ noise, and frames/s.
 """
 
 import argparse
-import json
-import os
 import sys
 import time
-from datetime import datetime, timezone
 
 import numpy as np
 
 from softfd_monitor.end_effector import EndEffectorEstimator, EstimatorConfig
 from softfd_sim.rigid import matrix_to_quaternion, quaternion_to_matrix
-from softfd_sim.sim_bench import machine
+from softfd_sim.sim_bench import write_results
 from softfd_sim.trunk import DEFAULT_MARKERS
 
 LABELS = [f'cap_{i}' for i in range(5)]
@@ -62,11 +59,7 @@ def main():
     for r in results:
         print(f"{r['case']:14s} median {r['median_us']:6.1f} us  p99 {r['p99_us']:6.1f} us  "
               f"{r['frames_per_s']:8.0f} frames/s")
-    os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
-    with open(args.json, 'w') as f:
-        json.dump({'benchmark': 'mocap_bench', 'machine': machine(),
-                   'timestamp': datetime.now(timezone.utc).isoformat(timespec='seconds'),
-                   'results': results}, f, indent=1)
+    write_results(args.json, 'mocap_bench', results)
     return 0
 
 

@@ -13,13 +13,11 @@ size of the model file of the reached nodes.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import resource
 import sys
 import tempfile
 import time
-from datetime import datetime, timezone
 from types import SimpleNamespace
 
 import numpy as np
@@ -27,7 +25,7 @@ import numpy as np
 from softfd_identify.identifier import IdentifierParams, RBFIdentifier
 from softfd_identify.model import ConstantModel
 from softfd_identify.rbf_lattice import LatticeSpec, RBFLattice
-from softfd_sim.sim_bench import machine
+from softfd_sim.sim_bench import write_results
 
 
 def trajectory(steps: int, dt: float = 0.01):
@@ -100,11 +98,7 @@ def main(argv=None) -> int:
         print(f"cutoff {cutoff:g}: {r['active_nodes_mean']:.0f} active nodes, {fast:.0f} steps/s averaging, "
               f"{plain:.0f} without (dense {dense:.1f}, x{fast / dense:.0f}), model {size_mb:.1f} MB of "
               f"{r['reached_nodes']} nodes")
-    os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
-    with open(args.json, 'w') as f:
-        json.dump({'benchmark': 'id_bench', 'machine': machine(),
-                   'timestamp': datetime.now(timezone.utc).isoformat(timespec='seconds'), 'results': results},
-                  f, indent=1)
+    write_results(args.json, 'id_bench', results)
     return 0
 
 

@@ -38,6 +38,15 @@ TRAINING = InputProgram.from_mapping({'type': 'sine', 'amplitude': 0.6, 'period'
 STEP_INPUTS = {'lateral': [1.0, 0.0, 0.0], 'axial': [1.0, 1.0, 1.0]}
 
 
+def write_results(path, benchmark: str, results: list, **extra) -> None:
+    """The benchmark JSON of ARCHITECTURE.md: benchmark, machine, timestamp, results (+ extra keys)."""
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    with open(path, 'w') as f:
+        json.dump({'benchmark': benchmark, 'machine': machine(), **extra,
+                   'timestamp': datetime.now(timezone.utc).isoformat(timespec='seconds'), 'results': results},
+                  f, indent=1)
+
+
 def machine() -> dict:
     cpu = 'unknown'
     try:
@@ -161,11 +170,7 @@ def main(argv=None) -> int:
         for r in results:
             for name in STEP_INPUTS:
                 r[f'tip_{name}_vs_paper'] = r[f'tip_{name}_mm'] / reference[f'tip_{name}_mm'] - 1.0
-    doc = {'benchmark': 'sim_bench', 'machine': machine(),
-           'timestamp': datetime.now(timezone.utc).isoformat(timespec='seconds'), 'results': results}
-    os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
-    with open(args.json, 'w') as f:
-        json.dump(doc, f, indent=1)
+    write_results(args.json, 'sim_bench', results)
     if args.plot:
         plot(results, args.plot, results[0]['dt'])
     for r in results:
