@@ -92,7 +92,7 @@ def main(argv=None) -> int:
         return 2
     model_id = model.save(args.output)
     error = np.asarray(trainer.history.pass_error)
-    used = training_data.skip_start(series, config.skip)
+    used = trainer.series
     print(f'train: {len(used)} stretch(es) of data, {sum(s.duration for s in used):.1f} s '
           f'x {config.passes} passes '
           f'in {wall:.1f} s ({progress.done / max(wall, 1e-9):.0f} steps/s); |x_hat - x| / x_scale first pass '

@@ -89,6 +89,7 @@ class Trainer:
             raise ValueError(f'lattice dimension {config.lattice.dim} != basis r = {basis.r}')
         self.basis, self.config = basis, config
         self.identifier = None
+        self.series = []
         self.history = TrainHistory()
 
     def total_steps(self, series: list[Series]) -> int:
@@ -99,6 +100,7 @@ class Trainer:
         cfg, basis = self.config, self.basis
         series = skip_start(series, cfg.skip)
         self._check(series)
+        self.series = series                   # what was trained on, after the skip
         m = series[0].u.shape[1]
         ident = RBFIdentifier(RBFLattice(cfg.lattice), m, cfg.identifier, basis.to_lattice)
         self.identifier, self.history = ident, TrainHistory()

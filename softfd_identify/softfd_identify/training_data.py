@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from softfd_sim import snapshots
+from softfd_sim.ros_time import to_seconds, to_stamp
 
 TOPICS = {'u': 'actuator_cmd', 'y': 'end_effector', 'x_r': 'reduced_state'}
 
@@ -116,10 +117,6 @@ def resample(u: Samples, y: Samples, x_r: Samples | None, dt: float, max_gap: fl
     return series
 
 
-def _stamp(header) -> float:
-    return header.stamp.sec + 1e-9 * header.stamp.nanosec
-
-
 def read_bag(path, store=None, basis_id: str | None = None) -> dict[str, Samples]:
     """The softfd training topics of a bag as Samples: 'u', 'y', and 'x_r' if recorded.
 
@@ -146,18 +143,18 @@ def read_bag(path, store=None, basis_id: str | None = None) -> dict[str, Samples
                 msg = store.deserialize_cdr(raw, connection.msgtype)
                 topic = connection.topic.lstrip('/')
                 if topic == TOPICS['u']:
-                    pairs['u'].append((_stamp(msg.header), msg.u))
+                    pairs['u'].append((to_seconds(msg.header.stamp), msg.u))
                 elif topic == TOPICS['y']:
                     if msg.valid and msg.velocity_valid:
                         p, v = msg.position, msg.velocity
-                        pairs['y'].append((_stamp(msg.header), (p.x, p.y, p.z, v.x, v.y, v.z)))
+                        pairs['y'].append((to_seconds(msg.header.stamp), (p.x, p.y, p.z, v.x, v.y, v.z)))
                     else:
                         invalid_y += 1
                 else:
                     if basis_id is not None and msg.basis_id != basis_id:
                         raise ValueError(f'bag {path}: reduced_state is in basis {msg.basis_id[:12]!r}, '
                                          f'not the given basis {basis_id[:12]!r}')
-                    pairs['x_r'].append((_stamp(msg.header), msg.x_r))
+                    pairs['x_r'].append((to_seconds(msg.header.stamp), msg.x_r))
     except ValueError:
         raise
     except Exception as exc:     # rosbags raises several error types for damaged bags
@@ -180,9 +177,9 @@ def write_bag(path, t_u, u, t_y, y, valid=None, store=None) -> None:
     T = store.types
 
     def header(t):
-        sec = int(np.floor(t))
-        stamp = T['builtin_interfaces/msg/Time'](sec=sec, nanosec=min(int(round((t - sec) * 1e9)), 999_999_999))
-        return T['std_msgs/msg/Header'](stamp=stamp, frame_id='softfd_base')
+        stamp = to_stamp(t)                    # the nodes' rounding, as rosbags' own Time type
+        return T['std_msgs/msg/Header'](stamp=T['builtin_interfaces/msg/Time'](sec=stamp.sec, nanosec=stamp.nanosec),
+                                        frame_id='softfd_base')
 
     with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
         if len(t_u):

@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from dataclasses import replace
 
 import numpy as np
 import yaml
@@ -30,7 +31,7 @@ from softfd_sim.npz_io import FileFormatError
 def healthy_peaks(model, runs: list, config: DetectorConfig) -> np.ndarray:
     """(runs, p): the largest FD signal per channel after the warm-up in each healthy run ((u, y) Samples)."""
     p = model.C_r.shape[0]
-    unlimited = DetectorConfig(**{**config.__dict__, 'thresholds': (np.inf,) * p})
+    unlimited = replace(config, thresholds=(np.inf,) * p)
     peaks = []
     for u, y in runs:
         statuses = [s for s in FaultDetector(model, unlimited).run(u, y) if s.state == MONITORING]

@@ -4,6 +4,8 @@ healthy run with no alarm (issue #7). y is measured as on the robot: the tip pos
 mocap system (10 um per sample, 22 um per marker over 5 markers) and the velocity from it by mocap_state's
 window estimator (0.2 s: the velocity noise must stay well below the axial velocity, see BENCHMARKS.md)."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -54,7 +56,7 @@ def trained():
     model = Trainer(basis, TrainConfig(passes=12)).fit([series]).model()
     healthy = run(DURATION)
     report = calibrate(model, [measured(healthy, seed) for seed in (1, 2)], CONFIG, margin=1.5)
-    return model, healthy, DetectorConfig(**{**CONFIG.__dict__, 'thresholds': tuple(report['thresholds'])}), report
+    return model, healthy, replace(CONFIG, thresholds=tuple(report['thresholds'])), report
 
 
 def detect(model, config, arrays, seed):
