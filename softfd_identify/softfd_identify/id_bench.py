@@ -1,13 +1,15 @@
 """``id_bench``: identifier steps/s at the paper's scale (N = 9^6, r = 6, m = 3), fast path against dense.
 
-    id_bench --json bench/results/id_bench.json [--steps 3000]
+    id_bench --json bench/results/id_bench.json [--steps 4000] [--cutoffs 1e-5 1e-4 1e-3]
 
-Fast: `RBFIdentifier` (active nodes only, lazy sigma-modification), first
-eq. (15) alone, then with the eq. (16) averaging integrals running. Dense:
-eq. (15) on every node with numpy, in the same run and on the same
-trajectory (a recurrent six-dimensional Lissajous curve with three
-inputs), over fewer steps. Also: active nodes per step, peak memory, and the
-size of the model file of the reached nodes.
+Fast: `RBFIdentifier.run` over the trajectory (active nodes only, lazy
+sigma-modification), on one thread and on every core, first eq. (15) alone,
+then with the eq. (16) averaging integrals running; and `step`, a sample per
+call on one thread (as the ``identifier`` node runs it). Dense: eq. (15) on
+every node with numpy, in the same run and on the same trajectory (a
+recurrent six-dimensional Lissajous curve with three inputs), over fewer
+steps. Also: active nodes per step, peak memory, and the size of the model
+file of the reached nodes.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import tempfile
 import time
 from types import SimpleNamespace
 
+import numba
 import numpy as np
 
 from softfd_identify.identifier import IdentifierParams, RBFIdentifier
@@ -53,33 +56,45 @@ def dense_steps_per_s(lattice: RBFLattice, params: IdentifierParams, x, u) -> fl
     return len(x) / (time.perf_counter() - start)
 
 
+def rates(lattice: RBFLattice, params: IdentifierParams, threads: int, x, u) -> tuple[float, float, RBFIdentifier]:
+    """(steps/s of eq. 15 alone, steps/s with the eq. 16 averaging, the identifier) over x, u in halves."""
+    ident = RBFIdentifier(lattice, u.shape[1], params, threads=threads)
+    ident.reset(x[0])
+    ident.run(x[:20], u[:20])                     # JIT warm-up
+    half = 20 + (len(x) - 20) // 2
+    start = time.perf_counter()
+    ident.run(x[20:half], u[20:half])
+    plain = (half - 20) / (time.perf_counter() - start)
+    ident.start_averaging()
+    start = time.perf_counter()
+    ident.run(x[half:], u[half:])
+    return plain, (len(x) - half) / (time.perf_counter() - start), ident
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog='id_bench', description=__doc__.splitlines()[0])
     p.add_argument('--json', required=True)
-    p.add_argument('--steps', type=int, default=3000)
+    p.add_argument('--steps', type=int, default=4000)
+    p.add_argument('--online-steps', type=int, default=500)
     p.add_argument('--dense-steps', type=int, default=20)
     p.add_argument('--cutoffs', type=float, nargs='+', default=[1e-5, 1e-4, 1e-3])
     args = p.parse_args(argv)
     params = IdentifierParams()
     x, u = trajectory(args.steps)
+    cores = numba.get_num_threads()
     results = []
     for cutoff in args.cutoffs:
         lattice = RBFLattice(LatticeSpec(cutoff=cutoff))
-        ident = RBFIdentifier(lattice, 3, params)
-        ident.reset(x[0])
-        for k in range(20):                       # JIT warm-up
-            ident.step(x[k], u[k])
+        plain_1, averaging_1, _ = rates(lattice, params, 1, x, u)
+        plain, averaging, ident = rates(lattice, params, cores, x, u)
+        online = RBFIdentifier(lattice, 3, params, threads=1)
+        online.reset(x[0])
+        online.step(x[0], u[0])
+        start = time.perf_counter()
+        for k in range(1, args.online_steps + 1):
+            online.step(x[k], u[k])
+        online_rate = args.online_steps / (time.perf_counter() - start)
         active = [len(lattice.active(xk)[0]) for xk in x[::50]]
-        half = 20 + (args.steps - 20) // 2
-        start = time.perf_counter()
-        for k in range(20, half):                 # eq. (15) alone
-            ident.step(x[k], u[k])
-        plain = (half - 20) / (time.perf_counter() - start)
-        ident.start_averaging()
-        start = time.perf_counter()
-        for k in range(half, args.steps):         # eq. (15) and the eq. (16) integrals
-            ident.step(x[k], u[k])
-        fast = (args.steps - half) / (time.perf_counter() - start)
         dense = dense_steps_per_s(lattice, params, x[:args.dense_steps], u[:args.dense_steps])
         W1_bar, W2_bar = ident.constant_weights()
         basis = SimpleNamespace(C_r=np.eye(6), y_ref=np.zeros(6), x_center=np.zeros(6), x_scale=np.ones(6),
@@ -88,16 +103,22 @@ def main(argv=None) -> int:
             path = os.path.join(tmp, 'model.npz')
             ConstantModel.from_weights(lattice.spec, W1_bar, W2_bar, ident.reached, basis).save(path)
             size_mb = os.path.getsize(path) / 1e6
-        r = {'cutoff': cutoff, 'n_nodes': lattice.spec.n_nodes, 'r': 6, 'm': 3,
-             'active_nodes_mean': float(np.mean(active)), 'steps_per_s': fast,
-             'steps_per_s_without_averaging': plain, 'dense_steps_per_s': dense,
-             'speedup_vs_dense': fast / dense, 'reached_nodes': int(ident.reached.sum()),
-             'model_file_mb': size_mb, 'real_time_factor_at_100_hz': fast / 100.0,
+        r = {'cutoff': cutoff, 'n_nodes': lattice.spec.n_nodes, 'r': 6, 'm': 3, 'threads': cores,
+             'threading_layer': numba.threading_layer(),
+             'active_nodes_mean': float(np.mean(active)), 'dropped_mass_share_max': max(
+                 lattice.dropped_mass(xk) / (lattice.active(xk)[1].sum() + lattice.dropped_mass(xk))
+                 for xk in x[::50]),
+             'steps_per_s': plain, 'steps_per_s_averaging': averaging,
+             'steps_per_s_1_thread': plain_1, 'steps_per_s_averaging_1_thread': averaging_1,
+             'online_steps_per_s_1_thread': online_rate, 'dense_steps_per_s': dense,
+             'speedup_vs_dense': plain / dense, 'reached_nodes': int(ident.reached.sum()),
+             'model_file_mb': size_mb, 'real_time_factor_at_100_hz': plain / 100.0,
              'peak_rss_mb': resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
         results.append(r)
-        print(f"cutoff {cutoff:g}: {r['active_nodes_mean']:.0f} active nodes, {fast:.0f} steps/s averaging, "
-              f"{plain:.0f} without (dense {dense:.1f}, x{fast / dense:.0f}), model {size_mb:.1f} MB of "
-              f"{r['reached_nodes']} nodes")
+        print(f"cutoff {cutoff:g}: {r['active_nodes_mean']:.0f} active nodes; eq. 15 {plain:.0f} steps/s on "
+              f"{cores} threads ({plain_1:.0f} on 1), with averaging {averaging:.0f} ({averaging_1:.0f}); "
+              f"a sample per call {online_rate:.0f}/s; dense {dense:.1f} (x{plain / dense:.0f}); "
+              f"model {size_mb:.1f} MB of {r['reached_nodes']} nodes")
     write_results(args.json, 'id_bench', results)
     return 0
 

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from softfd_identify.rbf_lattice import RBFLattice
+from softfd_identify.rbf_lattice import RBFLattice, factors, runs
 
 
 @dataclass(frozen=True)
@@ -47,39 +47,114 @@ class IdentifierParams:
             raise ValueError(f'identifier needs K < 0, P > 0, Gamma > 0, sigma >= 0, dt > 0: {self}')
 
 
+# alpha is brought back to 1 (the weights rescaled) when it falls below this: a difference of A,
+# the integral of alpha, keeps 12 digits (after 6100 s at the paper's Gamma sigma; a pass over the weights)
+RENORMALISE_BELOW = 1e-4
+
+
 @numba.njit(cache=True, nogil=True)
-def _step_weights(idx, s, W, e, u, c, averaging, I, A_at, A_now, out, v, reached, f_gu):
-    """One pass over the active nodes, each node's weights one row W[i] = [W1[i] (r); W2[i] (r*m)]:
-    the network output with the current weights, out = sum_i s_i W[i], then the S-terms of eq. (15),
-    W[i] -= c s_i v with v = [e; e (x) u], a node's weight integral brought up to date first; marks
-    the nodes reached; f_gu = W1^T S + (W2^T S) u (unscaled). One contiguous row per node and no
-    inner reductions: the row loops vectorise."""
-    r, m = e.shape[0], u.shape[0]
-    width = W.shape[1]
-    for k in range(r):
-        v[k] = e[k]
-        for j in range(m):
-            v[r + k * m + j] = e[k] * u[j]
-    out[:] = 0.0
-    for a in range(idx.shape[0]):
-        i, si = idx[a], s[a]
-        row = W[i]
-        if averaging:
-            dA = A_now - A_at[i]
-            acc = I[i]
+def _rows(z, a, g, lo, spacing, a_max, part, parts, buffers, Ws, v, cs, averaging, I, A_at, A_now, reached, out):
+    """One thread's share of a step (the nodes with k_0 = part mod parts): for each active node,
+    its weight row W[i] = [W1[i] (r); W2[i] (r m)], out += s_i W[i] (the network output with the
+    weights before the step), the integral of eq. (16) brought up to date first, then the S-term of
+    eq. (15), W[i] -= cs s_i v, v = [e; e (x) u]; marks the node reached. out[width] += sum s_i^2."""
+    base, first, last, product = buffers
+    count = runs(z, a, g, lo, spacing, a_max, part, parts, base, first, last, product)
+    width = Ws.shape[1]
+    acc = np.zeros(width)
+    s_sq = 0.0
+    g_last = g[g.shape[0] - 1]
+    for q in range(count):
+        for j in range(first[q], last[q] + 1):
+            i = base[q] + j
+            si = product[q] * g_last[j]
+            row = Ws[i]
+            if averaging:
+                dA = A_now - A_at[i]
+                integral = I[i]
+                for k in range(width):
+                    integral[k] += row[k] * dA
+                A_at[i] = A_now
+            step = cs * si
             for k in range(width):
-                acc[k] += row[k] * dA
-            A_at[i] = A_now
-        step = c * si
-        for k in range(width):
-            out[k] += si * row[k]
-            row[k] -= step * v[k]
-        reached[i] = True
-    for k in range(r):
-        total = out[k]
-        for j in range(m):
-            total += out[r + k * m + j] * u[j]
-        f_gu[k] = total
+                acc[k] += si * row[k]
+                row[k] -= step * v[k]
+            s_sq += si * si
+            reached[i] = True
+    out[:width] = acc
+    out[width] = s_sq
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _run(Z, X, U, x_hat, Ws, reached, I, A_at, state, norms_sq, lattice, K, dt, c, decay, alpha_integral,
+         averaging, threads, X_hat, norms_out):
+    """Eq. (15) over a sequence: NN inputs X (T, r) at lattice points Z (T, r), inputs U (T, m); x_hat
+    (r,) advanced in place, X_hat (T, r) its values after each step. state = [alpha, A, t_avg] (the
+    shared weight scale, the integral of alpha and the time in the averaging window), norms_sq =
+    [|W1s|^2, |W2s|^2] kept up to date exactly from the step's sums (no pass over all weights),
+    norms_out (T, 2) their values. The active nodes are shared among ``threads`` threads by the
+    first lattice index's residue; their partial outputs are added in a fixed order (deterministic)."""
+    n, lo, spacing, inv_eta2, a_max, max_runs = lattice
+    T, r = X.shape
+    m, dim = U.shape[1], Z.shape[1]
+    width = Ws.shape[1]
+    a, g = np.empty((dim, n)), np.empty((dim, n))
+    stride = (width + 1 + 7) // 8 * 8                       # each thread's partial sums on their own lines
+    outs = np.zeros((threads, stride))
+    bases = np.empty((threads, max_runs), np.int64)
+    firsts = np.empty((threads, max_runs), np.int64)
+    lasts = np.empty((threads, max_runs), np.int64)
+    products = np.empty((threads, max_runs))
+    e, v = np.empty(r), np.empty(width)
+    alpha, A, t_avg = state[0], state[1], state[2]
+    for t in range(T):
+        z = Z[t]
+        factors(z, lo, spacing, inv_eta2, a, g)
+        u = U[t]
+        for k in range(r):
+            e[k] = x_hat[k] - X[t, k]
+            v[k] = e[k]
+            for j in range(m):
+                v[r + k * m + j] = e[k] * u[j]
+        cs = c / alpha
+        for p in numba.prange(threads):
+            _rows(z, a, g, lo, spacing, a_max, p, threads, (bases[p], firsts[p], lasts[p], products[p]), Ws, v,
+                  cs, averaging, I, A_at, A, reached, outs[p])
+        out = outs[0, :width + 1].copy()
+        for p in range(1, threads):
+            out += outs[p, :width + 1]
+        # |W - cs s v^T|^2 - |W|^2 = -2 cs (out . v) + cs^2 |v|^2 sum s_i^2, over W1's and W2's columns
+        for part in range(2):
+            dot, vv = 0.0, 0.0
+            for k in range(part * r, r if part == 0 else width):
+                dot += out[k] * v[k]
+                vv += v[k] * v[k]
+            norms_sq[part] += -2.0 * cs * dot + cs * cs * vv * out[width]
+        for k in range(r):
+            f_gu = out[k]
+            for j in range(m):
+                f_gu += out[r + k * m + j] * u[j]
+            x_hat[k] += dt * (K * e[k] + alpha * f_gu)
+            X_hat[t, k] = x_hat[k]
+        if averaging:
+            A += alpha * alpha_integral
+            t_avg += dt
+        alpha *= decay
+        if alpha < RENORMALISE_BELOW:
+            if averaging:                  # every integral brought up to date, then A restarts at 0
+                for i in range(Ws.shape[0]):
+                    dA = A - A_at[i]
+                    for k in range(width):
+                        I[i, k] += Ws[i, k] * dA
+                    A_at[i] = 0.0
+                A = 0.0
+            Ws *= alpha
+            alpha = 1.0
+            norms_sq[0] = np.sum(Ws[:, :r] ** 2)      # and the tracked norms made exact again
+            norms_sq[1] = np.sum(Ws[:, r:] ** 2)
+        norms_out[t, 0] = alpha * np.sqrt(max(norms_sq[0], 0.0))
+        norms_out[t, 1] = alpha * np.sqrt(max(norms_sq[1], 0.0))
+    state[0], state[1], state[2] = alpha, A, t_avg
 
 
 class RBFIdentifier:
@@ -89,28 +164,46 @@ class RBFIdentifier:
     ----------
     lattice : the network's lattice (dim = r).
     m : number of inputs.
-    to_lattice : maps a state x (r,) to the lattice input z (the basis's normalisation).
+    params : K, P, Gamma, sigma, dt.
+    to_lattice : maps states x (..., r) to lattice inputs z (the basis's normalisation).
+    threads : threads sharing the active nodes of a step (default: numba's, i.e. every core; 1 for a
+        node that must leave the other cores to the rest of the robot). The result does not depend on
+        the data's order in memory, only on ``threads`` (through the order of one final sum), and
+        agrees across thread counts to rounding.
     """
 
     def __init__(self, lattice: RBFLattice, m: int, params: IdentifierParams = IdentifierParams(),
-                 to_lattice=lambda x: x):
+                 to_lattice=lambda x: x, threads: int | None = None):
         self.lattice, self.params, self.to_lattice = lattice, params, to_lattice
         self.r, self.m = lattice.spec.dim, m
+        self.threads = numba.get_num_threads() if threads is None else int(threads)
+        if self.threads < 1:
+            raise ValueError(f'threads must be >= 1, got {threads}')
         N = lattice.spec.n_nodes
         self.Ws = np.zeros((N, self.r * (1 + m)))   # per node [W1 (r); W2 (r x m, row-major)], scaled by alpha
         self.reached = np.zeros(N, bool)       # nodes training has touched (the model keeps only these)
-        self.alpha = 1.0
-        self.A = 0.0                           # integral of alpha over the averaging window
+        self._state = np.array([1.0, 0.0, 0.0])   # alpha, A = int alpha dt over the window, t_avg
+        self._norms_sq = np.zeros(2)           # |W1s|^2, |W2s|^2
         self.averaging = False
         self._I = self._A_at = None
-        self.t_avg = 0.0
         self.x_hat = np.zeros(self.r)
-        self._out, self._v, self._f_gu = np.zeros(self.r * (1 + m)), np.zeros(self.r * (1 + m)), np.zeros(self.r)
-        self._c = params.gamma * params.dt * params.P
-        self._no_A = np.zeros(1)
-        self._decay = np.exp(-params.gamma * params.sigma * params.dt)
+        decay = np.exp(-params.gamma * params.sigma * params.dt)
         lam = params.gamma * params.sigma
-        self._alpha_integral = (1 - self._decay) / lam if lam > 0 else params.dt   # int of alpha / alpha over dt
+        spec = lattice.spec
+        self._constants = ((spec.n_per_dim, -1.0, spec.spacing, lattice.inv_eta2, lattice.a_max,
+                            lattice.max_runs),
+                           params.K, params.dt, params.gamma * params.dt * params.P, decay,
+                           (1 - decay) / lam if lam > 0 else params.dt)   # int of alpha / alpha over dt
+
+    @property
+    def alpha(self) -> float:
+        """The shared scale of the weights: W = alpha Ws (alpha(t) = exp(-Gamma sigma t), renormalised)."""
+        return float(self._state[0])
+
+    @property
+    def t_avg(self) -> float:
+        """Seconds in the averaging window so far."""
+        return float(self._state[2])
 
     @property
     def W1s(self) -> np.ndarray:
@@ -130,45 +223,49 @@ class RBFIdentifier:
     def W2(self) -> np.ndarray:
         return self.alpha * self.W2s
 
+    @property
+    def weight_norms(self) -> tuple[float, float]:
+        """(|W1|, |W2|) Frobenius norms over all N nodes, tracked through the steps (Fig. 6)."""
+        return tuple(self.alpha * float(np.sqrt(max(value, 0.0))) for value in self._norms_sq)
+
     def reset(self, x0: np.ndarray) -> None:
         """Start the estimate at x0 (weights kept)."""
         self.x_hat = np.asarray(x0, float).copy()
 
-    def step(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """Advance one dt with NN input x (r,) (x_r, or x_check) and input u (m,); returns x_hat."""
-        p = self.params
-        x, u = np.asarray(x, float), np.ascontiguousarray(u, float)
-        idx, s = self.lattice.active(self.to_lattice(x))
-        e = self.x_hat - x
-        averaging = self.averaging
-        _step_weights(idx, s, self.Ws, e, u, self._c / self.alpha, averaging, self._I if averaging else self.Ws,
-                      self._A_at if averaging else self._no_A, self.A, self._out, self._v, self.reached, self._f_gu)
-        self.x_hat = self.x_hat + p.dt * (p.K * e + self.alpha * self._f_gu)
-        x_hat = self.x_hat
-        if self.averaging:
-            self.A += self.alpha * self._alpha_integral
-            self.t_avg += p.dt
-        self.alpha *= self._decay
-        if self.alpha < 1e-200:                 # renormalise (after ~3e5 s at the paper's Gamma sigma)
-            self._renormalise()
-        return x_hat
+    def run(self, X: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Advance len(X) steps of dt with NN inputs X (T, r) (x_r, or x_check) and inputs U (T, m).
 
-    def _renormalise(self) -> None:
-        if self.averaging:
-            self._flush()
-        self.Ws *= self.alpha                   # the integrals are in true units already
-        self.alpha = 1.0
+        Returns (X_hat (T, r): x_hat after each step, norms (T, 2): |W1|, |W2| after each step).
+        """
+        X, U = np.ascontiguousarray(X, float), np.ascontiguousarray(U, float)
+        if X.ndim != 2 or X.shape[1] != self.r or U.shape != (len(X), self.m):
+            raise ValueError(f'need X (T, {self.r}) and U (T, {self.m}), got {X.shape} and {U.shape}')
+        if not (np.all(np.isfinite(X)) and np.all(np.isfinite(U))):
+            raise ValueError('identifier inputs must be finite')
+        Z = self.lattice.check_input(self.to_lattice(X))
+        X_hat, norms = np.empty_like(X), np.empty((len(X), 2))
+        averaging = self.averaging
+        _run(Z, X, U, self.x_hat, self.Ws, self.reached, self._I if averaging else self.Ws,
+             self._A_at if averaging else self._state, self._state, self._norms_sq, *self._constants, averaging,
+             self.threads, X_hat, norms)
+        return X_hat, norms
+
+    def step(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Advance one dt with NN input x (r,) and input u (m,); returns x_hat (r,)."""
+        return self.run(np.reshape(x, (1, -1)), np.reshape(u, (1, -1)))[0][0]
 
     def _flush(self) -> None:
-        self._I += self.Ws * (self.A - self._A_at)[:, None]
-        self._A_at[:] = self.A
+        A = self._state[1]
+        self._I += self.Ws * (A - self._A_at)[:, None]
+        self._A_at[:] = A
 
     def start_averaging(self) -> None:
         """Begin the window [t1, t2] of eq. (16) now."""
         N = self.lattice.spec.n_nodes
         self._I = np.zeros_like(self.Ws)
         self._A_at = np.zeros(N)
-        self.A, self.t_avg, self.averaging = 0.0, 0.0, True
+        self._state[1:] = 0.0
+        self.averaging = True
 
     def constant_weights(self) -> tuple[np.ndarray, np.ndarray]:
         """(W1_bar, W2_bar): the time averages of the weights over the window so far (eq. 16)."""

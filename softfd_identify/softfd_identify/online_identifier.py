@@ -29,7 +29,9 @@ class OnlineIdentifier:
             raise ValueError('average_after must be >= 0 s and max_gap > 0 s')
         self.basis, self.config, self.average_after, self.max_gap = basis, config, average_after, max_gap
         self.dt = config.identifier.dt
-        self.identifier = RBFIdentifier(RBFLattice(config.lattice), m, config.identifier, basis.to_lattice)
+        # one thread: a sample at a time, at 100 Hz, leaves the other cores to the rest of the robot
+        self.identifier = RBFIdentifier(RBFLattice(config.lattice), m, config.identifier, basis.to_lattice,
+                                        threads=1)
         self.observer = None
         self.u = None
         self.last_t = None

@@ -9,12 +9,19 @@ width eta (the paper: 0.25):
 Locality: with the exponent a_i = sum_d (z_d - c_i,d)^2 / eta^2, a node with
 a_i > a_max = ln(1 / cutoff) has s_i < cutoff. `active` enumerates only the
 nodes with a_i <= a_max, dimension by dimension with the partial sum as the
-bound (the factorisation over dimensions), in O(number of active nodes).
+bound (the factorisation over dimensions), in O(number of active nodes), as
+runs of consecutive node indices (`runs`: the identifier's kernel works on
+these directly).
 Dropping the rest changes W^T S(z) by at most max|w| times the dropped mass
-sum_{a_i > a_max} s_i, which `dropped_mass` computes exactly for a given z; the
-default cutoff 1e-5 keeps it below 2.5e-3 of the total mass sum_i s_i (the
-6-D lattice at eta = spacing; test/test_rbf_lattice.py checks it against the
-dense formula).
+sum_{a_i > a_max} s_i, which `dropped_mass` computes exactly for a given z. On
+the paper's lattice (6-D, eta = spacing) the default cutoff 1e-4 keeps about
+4000 nodes and drops less than 0.6 % of the total mass sum_i s_i (1e-5: 7500
+nodes, < 0.1 %; test/test_rbf_lattice.py checks both against the dense
+formula). Why 1e-4: a step costs time in proportion to the active nodes, and
+1e-4 is the smallest cutoff at which the identifier reaches 10 000 steps/s on
+the 2-core target machine (BENCHMARKS.md); the network with the truncated
+Gaussians is itself a localised RBF network, trained and evaluated with the
+same truncation, so the cutoff changes the basis slightly, not the method.
 
 Inputs x are mapped onto the lattice by z = (x - center) / scale (the
 training range onto [-1, 1]); points outside still evaluate (the Gaussians
@@ -30,63 +37,91 @@ import numpy as np
 
 
 @numba.njit(cache=True, nogil=True)
-def _active(z, n, lo, spacing, inv_eta2, a_max, idx_out, s_out):
-    """Enumerate nodes with exponent <= a_max; fills idx_out, s_out; returns their count (-1: overflow).
-
-    Depth-first over dimensions; the exponent's partial sum over the dimensions
-    fixed so far bounds the rest (each term is >= 0), and the Gaussian is the
-    product of the per-dimension factors, so no exp is taken per node.
-    """
-    dim = z.shape[0]
-    a = np.empty((dim, n))
-    g = np.empty((dim, n))
-    for d in range(dim):
-        for k in range(n):
+def factors(z, lo, spacing, inv_eta2, a, g):
+    """Per-dimension exponents a[d, k] = (z_d - c_k)^2 / eta^2 and factors g[d, k] = exp(-a[d, k]),
+    c_k = lo + k spacing; a, g are (dim, n) outputs. s_i = prod_d g[d, k_d(i)]."""
+    for d in range(a.shape[0]):
+        for k in range(a.shape[1]):
             delta = z[d] - (lo + k * spacing)
             a[d, k] = delta * delta * inv_eta2
             g[d, k] = np.exp(-a[d, k])
-    strides = np.empty(dim, np.int64)
-    stride = 1
-    for d in range(dim - 1, -1, -1):
-        strides[d] = stride
-        stride *= n
-    k = np.zeros(dim, np.int64)
-    k_end = np.zeros(dim, np.int64)     # last candidate index at each level
-    partial = np.zeros(dim + 1)        # exponent sum over dimensions < d
-    product = np.ones(dim + 1)         # Gaussian factor product over dimensions < d
-    offset = np.zeros(dim + 1, np.int64)
-    eta = 1.0 / np.sqrt(inv_eta2)
-    count = 0
-    capacity = idx_out.shape[0]
-    d = 0
-    # the candidates at a level are the k with (z_d - c_k)^2 / eta^2 <= a_max - partial: an interval
-    # around z_d (one index of slack each side against rounding; the exact test below decides)
-    reach = eta * np.sqrt(a_max)
-    k[0] = max(int(np.floor((z[0] - lo - reach) / spacing)), 0) - 1
-    k_end[0] = min(int(np.ceil((z[0] - lo + reach) / spacing)), n - 1)
+
+
+@numba.njit(cache=True, nogil=True)
+def _interval(a_d, k_near, budget):
+    """(k0, k1): the k with a_d[k] <= budget, grown from the nearest node k_near; an interval, since
+    a_d is a parabola in k; k0 > k1 if none."""
+    if a_d[k_near] > budget:
+        return 0, -1
+    k0 = k1 = k_near
+    while k0 > 0 and a_d[k0 - 1] <= budget:
+        k0 -= 1
+    while k1 < a_d.shape[0] - 1 and a_d[k1 + 1] <= budget:
+        k1 += 1
+    return k0, k1
+
+
+@numba.njit(cache=True, nogil=True)
+def runs(z, a, g, lo, spacing, a_max, part, parts, base, first, last, product):
+    """The nodes with exponent sum_d a[d, k_d] <= a_max, as runs of consecutive node indices.
+
+    Run q holds the nodes base[q] + j, j = first[q] .. last[q] (the last dimension's
+    index; node index row-major over dimensions), with s = product[q] g[dim - 1, j].
+    Depth-first over the other dimensions: at each level the admissible indices
+    are an interval, from the exponent budget a_max minus the partial sum so far,
+    so nothing outside the kept set is visited and no exp is taken per node. Only
+    the first dimension's indices k_0 = part (mod parts) are taken (the share of
+    one of ``parts`` threads; parts = 1: all). The outputs need room for
+    n^(dim - 1) runs; returns the number of runs.
+    """
+    dim, n = a.shape
+    levels = dim - 1
+    near = np.empty(dim, np.int64)                  # the node nearest to z in each dimension
+    for d in range(dim):
+        near[d] = min(max(int(np.rint((z[d] - lo) / spacing)), 0), n - 1)
+    k0, k1 = _interval(a[0], near[0], a_max)
+    k0 += (part - k0) % parts
+    if levels == 0:
+        if k0 > k1 or part > 0:
+            return 0
+        base[0], first[0], last[0], product[0] = 0, k0, k1, 1.0
+        return 1
+    k = np.empty(levels, np.int64)
+    k_end = np.empty(levels, np.int64)
+    partial = np.zeros(levels + 1)                  # exponent sum over the levels fixed so far
+    prod = np.ones(levels + 1)                      # and the product of their factors
+    offset = np.zeros(levels + 1, np.int64)         # Horner: ((k_0 n + k_1) n + ...) n
+    k[0], k_end[0] = k0 - parts, k1
+    count, d = 0, 0
     while d >= 0:
-        k[d] += 1
+        k[d] += parts if d == 0 else 1
         if k[d] > k_end[d]:
             d -= 1
             continue
-        total = partial[d] + a[d, k[d]]
-        if total > a_max:
-            continue
-        if d == dim - 1:
-            if count >= capacity:
-                return -1
-            idx_out[count] = offset[d] + k[d] * strides[d]
-            s_out[count] = product[d] * g[d, k[d]]
-            count += 1
-        else:
-            partial[d + 1] = total
-            product[d + 1] = product[d] * g[d, k[d]]
-            offset[d + 1] = offset[d] + k[d] * strides[d]
+        kd = k[d]
+        partial[d + 1] = partial[d] + a[d, kd]
+        prod[d + 1] = prod[d] * g[d, kd]
+        offset[d + 1] = (offset[d] + kd) * n
+        k0, k1 = _interval(a[d + 1], near[d + 1], a_max - partial[d + 1])
+        if d + 1 < levels:
             d += 1
-            reach = eta * np.sqrt(a_max - total)
-            k[d] = max(int(np.floor((z[d] - lo - reach) / spacing)), 0) - 1
-            k_end[d] = min(int(np.ceil((z[d] - lo + reach) / spacing)), n - 1)
+            k[d], k_end[d] = k0 - 1, k1
+        elif k0 <= k1:
+            base[count], first[count], last[count], product[count] = offset[d + 1], k0, k1, prod[d + 1]
+            count += 1
     return count
+
+
+@numba.njit(cache=True, nogil=True)
+def _expand(g_last, base, first, last, product, count, idx_out, s_out):
+    """Runs -> (node index, s) pairs; returns the number of nodes."""
+    m = 0
+    for q in range(count):
+        for j in range(first[q], last[q] + 1):
+            idx_out[m] = base[q] + j
+            s_out[m] = product[q] * g_last[j]
+            m += 1
+    return m
 
 
 @dataclass(frozen=True)
@@ -96,7 +131,7 @@ class LatticeSpec:
     dim: int = 6
     n_per_dim: int = 9
     eta: float = 0.25
-    cutoff: float = 1e-5
+    cutoff: float = 1e-4
 
     def __post_init__(self):
         if not (self.dim >= 1 and self.n_per_dim >= 2 and self.eta > 0 and 0 < self.cutoff < 1):
@@ -121,24 +156,40 @@ class RBFLattice:
 
     def __init__(self, spec: LatticeSpec = LatticeSpec()):
         self.spec = spec
-        self._a_max = float(np.log(1.0 / spec.cutoff))
-        self._inv_eta2 = 1.0 / spec.eta ** 2
-        capacity = min(spec.n_nodes, 1 << 16)
-        self._idx = np.empty(capacity, np.int64)
-        self._s = np.empty(capacity)
+        self.a_max = float(np.log(1.0 / spec.cutoff))
+        self.inv_eta2 = 1.0 / spec.eta ** 2
+        self.max_runs = spec.n_per_dim ** (spec.dim - 1)
+        self._buffers = self.run_buffers()
+        self._idx, self._s = np.empty(0, np.int64), np.empty(0)
+
+    def check_input(self, z: np.ndarray) -> np.ndarray:
+        """z (..., dim) as contiguous floats; ValueError unless finite and of the lattice's dimension."""
+        z = np.ascontiguousarray(z, float)
+        if z.ndim == 0 or z.shape[-1] != self.spec.dim or not np.all(np.isfinite(z)):
+            shown = z if z.size <= 12 else f'an array of shape {z.shape} with non-finite values'
+            raise ValueError(f'lattice input must be {self.spec.dim} finite numbers, got {shown}')
+        return z
+
+    def run_buffers(self) -> tuple:
+        """Work arrays for `factors` and `runs`: a, g (dim, n); base, first, last (max_runs,) int; product."""
+        dim, n, count = self.spec.dim, self.spec.n_per_dim, self.max_runs
+        return (np.empty((dim, n)), np.empty((dim, n)), np.empty(count, np.int64), np.empty(count, np.int64),
+                np.empty(count, np.int64), np.empty(count))
 
     def active(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(indices, s) of the nodes with s_i >= cutoff at z (dim,); views into internal buffers."""
-        z = np.ascontiguousarray(z, float)
-        if z.shape != (self.spec.dim,) or not np.all(np.isfinite(z)):
-            raise ValueError(f'lattice input must be {self.spec.dim} finite numbers, got {z}')
-        while True:
-            count = _active(z, self.spec.n_per_dim, -1.0, self.spec.spacing, self._inv_eta2, self._a_max,
-                            self._idx, self._s)
-            if count >= 0:
-                return self._idx[:count], self._s[:count]
-            self._idx = np.empty(2 * len(self._idx), np.int64)
-            self._s = np.empty(2 * len(self._s))
+        """(indices, s) of the nodes with s_i >= cutoff at z (dim,), indices increasing; views into
+        internal buffers, valid until the next call."""
+        z = self.check_input(z)
+        if z.ndim != 1:
+            raise ValueError(f'active() takes one lattice input ({self.spec.dim},), got shape {z.shape}')
+        a, g, base, first, last, product = self._buffers
+        factors(z, -1.0, self.spec.spacing, self.inv_eta2, a, g)
+        count = runs(z, a, g, -1.0, self.spec.spacing, self.a_max, 0, 1, base, first, last, product)
+        total = int((last[:count] - first[:count] + 1).sum())
+        if total > len(self._idx):
+            self._idx, self._s = np.empty(total, np.int64), np.empty(total)
+        _expand(g[-1], base, first, last, product, count, self._idx, self._s)
+        return self._idx[:total], self._s[:total]
 
     def dense(self, z: np.ndarray) -> np.ndarray:
         """S(z) (N,) by the definition, every node (small lattices: tests and reference)."""

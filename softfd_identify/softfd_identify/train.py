@@ -48,6 +48,8 @@ def parse_args(argv=None):
     p.add_argument('--gamma', type=float, default=di.gamma)
     p.add_argument('--sigma', type=float, default=di.sigma)
     p.add_argument('--dt', type=float, default=di.dt, help='identifier step = resampling step, s')
+    p.add_argument('--threads', type=int, default=None,
+                   help="threads sharing a step's active nodes (default: numba's, every core)")
     p.add_argument('--plots', help='folder for the PNG figures')
     return p.parse_args(argv)
 
@@ -79,7 +81,7 @@ def main(argv=None) -> int:
                              lattice=LatticeSpec(basis.r, args.n_per_dim, args.eta, args.cutoff),
                              identifier=IdentifierParams(args.K, 1.0, args.gamma, args.sigma, args.dt))
         series = training_data.load(args.data, args.dt, use_state=True, basis=basis)
-        trainer = Trainer(basis, config)
+        trainer = Trainer(basis, config, threads=args.threads)
         progress = Progress('train', trainer.total_steps(series))
         start = time.monotonic()
         trainer.fit(series, progress)

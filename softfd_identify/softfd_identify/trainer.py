@@ -82,12 +82,15 @@ class Trainer:
     ----------
     basis : the `PODBasis` (C_r, y_ref and the lattice normalisation of x_r).
     config : `TrainConfig`.
+    threads : threads of the identifier (`RBFIdentifier`; default every core).
     """
 
-    def __init__(self, basis, config: TrainConfig = TrainConfig()):
+    CHUNK = 2000                               # steps per identifier call (the progress granularity)
+
+    def __init__(self, basis, config: TrainConfig = TrainConfig(), threads: int | None = None):
         if config.lattice.dim != basis.r:
             raise ValueError(f'lattice dimension {config.lattice.dim} != basis r = {basis.r}')
-        self.basis, self.config = basis, config
+        self.basis, self.config, self.threads = basis, config, threads
         self.identifier = None
         self.series = []
         self.history = TrainHistory()
@@ -102,31 +105,26 @@ class Trainer:
         self._check(series)
         self.series = series                   # what was trained on, after the skip
         m = series[0].u.shape[1]
-        ident = RBFIdentifier(RBFLattice(cfg.lattice), m, cfg.identifier, basis.to_lattice)
+        ident = RBFIdentifier(RBFLattice(cfg.lattice), m, cfg.identifier, basis.to_lattice, self.threads)
         self.identifier, self.history = ident, TrainHistory()
-        dt, done, t_train = cfg.identifier.dt, 0, 0.0
-        next_norm = 0.0
+        inputs = [self._nn_input(s) for s in series]
+        dt, done, next_norm = cfg.identifier.dt, 0, 0.0
         for p in range(cfg.passes):
             if p == cfg.passes - cfg.average_passes:
                 ident.start_averaging()
-            last = p == cfg.passes - 1
             error, count = np.zeros(basis.r), 0
-            for s in series:
-                x_in = self._nn_input(s)
+            for s, x_in in zip(series, inputs):
                 ident.reset(x_in[0])
-                for k in range(len(s.t)):
-                    x_hat = ident.step(x_in[k], s.u[k])
-                    error += np.abs(x_hat - x_in[k])
-                    if last:
-                        self._record_last_pass(s, k, x_in[k], x_hat)
-                    t_train += dt
-                    if t_train >= next_norm:
-                        self._record_norms(t_train)
-                        next_norm += cfg.norm_every
-                done += len(s.t)
+                for k in range(0, len(s.t), self.CHUNK):
+                    x_hat, norms = ident.run(x_in[k:k + self.CHUNK], s.u[k:k + self.CHUNK])
+                    error += np.abs(x_hat - x_in[k:k + self.CHUNK]).sum(axis=0)
+                    next_norm = self._record_norms(dt * (done + 1 + np.arange(len(x_hat))), norms, next_norm)
+                    if p == cfg.passes - 1:
+                        self._record_last_pass(s, k, x_in, x_hat)
+                    done += len(x_hat)
+                    if progress is not None:
+                        progress.update(done)
                 count += len(s.t)
-                if progress is not None:
-                    progress.update(done)
             self.history.pass_error.append(error / count)
         return self
 
@@ -153,17 +151,25 @@ class Trainer:
         return np.array([observer.step(yk) for yk in s.y])
 
     def _record_last_pass(self, s: Series, k: int, x, x_hat) -> None:
-        h = self.history
-        h.t.append(s.t[k])
-        h.x.append(x)
-        h.x_hat.append(x_hat)
-        h.x_r.append(None if s.x_r is None else s.x_r[k])
+        """Samples k .. k + len(x_hat) of series s."""
+        h, part = self.history, slice(k, k + len(x_hat))
+        h.t.extend(s.t[part])
+        h.x.extend(x[part])
+        h.x_hat.extend(x_hat)
+        h.x_r.extend([None] * len(x_hat) if s.x_r is None else s.x_r[part])
 
-    def _record_norms(self, t: float) -> None:
-        ident = self.identifier
-        self.history.t_norm.append(t)
-        self.history.W1_norm.append(ident.alpha * float(np.linalg.norm(ident.W1s)))
-        self.history.W2_norm.append(ident.alpha * float(np.linalg.norm(ident.Ws[:, ident.r:])))
+    def _record_norms(self, t: np.ndarray, norms: np.ndarray, next_norm: float) -> float:
+        """Weight norms (|W1|, |W2| after each step at training times t) every norm_every s; returns
+        the time of the next sample."""
+        h = self.history
+        k = int(np.searchsorted(t, next_norm))
+        while k < len(t):
+            h.t_norm.append(t[k])
+            h.W1_norm.append(norms[k, 0])
+            h.W2_norm.append(norms[k, 1])
+            next_norm += self.config.norm_every
+            k = max(k + 1, int(np.searchsorted(t, next_norm)))
+        return next_norm
 
     def model(self, metadata: dict | None = None) -> ConstantModel:
         """The constant model of eq. (16) from the averaging window."""

@@ -29,14 +29,21 @@ def dense_reference(lattice, params, xs, us, average_from):
     return x_hat, W1, W2, I1 / T, I2 / T
 
 
-def test_fast_identifier_equals_the_dense_equations():
-    lattice = RBFLattice(LatticeSpec(dim=2, n_per_dim=7, eta=0.35, cutoff=1e-6))
-    params = IdentifierParams(sigma=0.05)               # a strong sigma term, so that it matters
-    rng = np.random.default_rng(0)
-    t = 0.01 * np.arange(800)
+def oscillating_inputs(steps: int):
+    t = 0.01 * np.arange(steps)
     xs = np.column_stack([0.8 * np.sin(t), 0.7 * np.cos(1.3 * t)])
-    us = rng.uniform(-1, 1, size=(len(t), 2))
-    ident = RBFIdentifier(lattice, 2, params)
+    us = np.random.default_rng(0).uniform(-1, 1, size=(steps, 2))
+    return xs, us
+
+
+# sigma = 40: alpha = exp(-Gamma sigma t) falls below 1e-4 every 16 steps, so the run crosses
+# renormalisations (weights rescaled, integrals brought up to date) inside the averaging window
+@pytest.mark.parametrize('sigma, threads', [(0.05, 1), (0.05, 2), (0.05, 3), (40.0, 2)])
+def test_fast_identifier_equals_the_dense_equations(sigma, threads):
+    lattice = RBFLattice(LatticeSpec(dim=2, n_per_dim=7, eta=0.35, cutoff=1e-6))
+    params = IdentifierParams(sigma=sigma)               # a strong sigma term, so that it matters
+    xs, us = oscillating_inputs(800)
+    ident = RBFIdentifier(lattice, 2, params, threads=threads)
     ident.reset(xs[0])
     for k, (x, u) in enumerate(zip(xs, us)):
         if k == 500:
@@ -49,6 +56,31 @@ def test_fast_identifier_equals_the_dense_equations():
     W1_fast, W2_fast = ident.constant_weights()
     np.testing.assert_allclose(W1_fast, W1_bar, rtol=1e-9, atol=1e-13)
     np.testing.assert_allclose(W2_fast, W2_bar, rtol=1e-9, atol=1e-13)
+    # the norms tracked from the steps' sums, against the weights themselves
+    np.testing.assert_allclose(ident.weight_norms, (np.linalg.norm(W1), np.linalg.norm(W2)), rtol=1e-9)
+
+
+def test_a_sequence_in_one_call_equals_step_by_step_and_thread_counts_agree():
+    lattice = RBFLattice(LatticeSpec(dim=3, n_per_dim=9, eta=0.25, cutoff=1e-5))
+    t = 0.01 * np.arange(600)
+    xs = 0.7 * np.sin(np.outer(t, [1.0, 1.3, 1.7]) + [0.0, 1.0, 2.0])
+    us = np.column_stack([np.sin(0.9 * t), np.cos(1.1 * t)])
+    one, many = RBFIdentifier(lattice, 2, threads=2), RBFIdentifier(lattice, 2, threads=2)
+    one.reset(xs[0])
+    stepped = np.array([one.step(x, u) for x, u in zip(xs, us)])
+    many.reset(xs[0])
+    x_hat, norms = many.run(xs, us)
+    np.testing.assert_array_equal(x_hat, stepped)              # the same arithmetic, call by call
+    np.testing.assert_array_equal(many.Ws, one.Ws)
+    np.testing.assert_allclose(norms[-1], (np.linalg.norm(one.W1), np.linalg.norm(one.W2)), rtol=1e-9)
+    single = RBFIdentifier(lattice, 2, threads=1)
+    single.reset(xs[0])
+    np.testing.assert_allclose(single.run(xs, us)[0], x_hat, rtol=1e-12, atol=1e-15)   # one sum reordered
+    np.testing.assert_array_equal(single.reached, many.reached)
+    with pytest.raises(ValueError, match=r'need X \(T, 3\) and U \(T, 2\)'):
+        many.run(xs, us[:, :1])
+    with pytest.raises(ValueError, match='finite'):
+        many.run(np.full((2, 3), np.nan), us[:2])
 
 
 def test_learns_f_and_g_of_a_scalar_system_on_its_recurrent_trajectory():

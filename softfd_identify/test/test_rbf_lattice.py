@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from softfd_identify.rbf_lattice import LatticeSpec, RBFLattice
+from softfd_identify.rbf_lattice import LatticeSpec, RBFLattice, factors, runs
 
 
 @pytest.mark.parametrize('spec', [LatticeSpec(dim=2, n_per_dim=9), LatticeSpec(dim=3, n_per_dim=7, eta=0.4),
@@ -24,14 +24,31 @@ def test_active_nodes_match_the_dense_formula_within_the_dropped_mass(spec):
         assert abs(w[idx] @ s - w @ dense) <= np.abs(w).max() * dense[dropped].sum() + 1e-12
 
 
-def test_paper_lattice_keeps_all_but_a_thousandth_of_the_mass():
-    lattice = RBFLattice(LatticeSpec())          # 9^6 nodes, eta 0.25, cutoff 1e-5
+@pytest.mark.parametrize('cutoff, share', [(1e-4, 6e-3), (1e-5, 1e-3)])
+def test_paper_lattice_keeps_all_but_a_small_share_of_the_mass(cutoff, share):
+    lattice = RBFLattice(LatticeSpec(cutoff=cutoff))          # 9^6 nodes, eta 0.25
     assert lattice.spec.n_nodes == 531441
     rng = np.random.default_rng(1)
     for z in rng.uniform(-1, 1, size=(20, 6)):
         idx, s = lattice.active(z)
-        assert lattice.dropped_mass(z) < 1e-3 * (s.sum() + lattice.dropped_mass(z))
+        assert lattice.dropped_mass(z) < share * (s.sum() + lattice.dropped_mass(z))
         assert len(idx) < 0.02 * lattice.spec.n_nodes
+
+
+@pytest.mark.parametrize('parts', [2, 3])
+def test_the_threads_shares_of_the_runs_partition_the_active_nodes(parts):
+    lattice = RBFLattice(LatticeSpec(dim=4, n_per_dim=9, cutoff=1e-5))
+    spec = lattice.spec
+    for z in np.random.default_rng(2).uniform(-1.1, 1.1, size=(20, 4)):
+        a, g, base, first, last, product = lattice.run_buffers()
+        factors(z, -1.0, spec.spacing, lattice.inv_eta2, a, g)
+        shares = []
+        for part in range(parts):
+            count = runs(z, a, g, -1.0, spec.spacing, lattice.a_max, part, parts, base, first, last, product)
+            nodes = np.concatenate([base[q] + np.arange(first[q], last[q] + 1) for q in range(count)] or [[]])
+            assert np.all(nodes // spec.n_per_dim ** 3 % parts == part)      # k_0 = part (mod parts)
+            shares.append(nodes.astype(np.int64))
+        np.testing.assert_array_equal(np.sort(np.concatenate(shares)), lattice.active(z)[0])
 
 
 def test_bad_inputs_are_refused():
