@@ -86,25 +86,19 @@ def _rows(z, a, g, lo, spacing, a_max, part, parts, buffers, Ws, v, cs, averagin
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
-def _run(Z, X, U, x_hat, Ws, reached, I, A_at, state, norms_sq, lattice, K, dt, c, decay, alpha_integral,
-         averaging, threads, X_hat, norms_out):
+def _run(Z, X, U, x_hat, Ws, reached, I, A_at, state, norms_sq, work, lattice, K, dt, c, decay, alpha_integral,
+         averaging, X_hat, norms_out):
     """Eq. (15) over a sequence: NN inputs X (T, r) at lattice points Z (T, r), inputs U (T, m); x_hat
     (r,) advanced in place, X_hat (T, r) its values after each step. state = [alpha, A, t_avg] (the
     shared weight scale, the integral of alpha and the time in the averaging window), norms_sq =
     [|W1s|^2, |W2s|^2] kept up to date exactly from the step's sums (no pass over all weights),
     norms_out (T, 2) their values. The active nodes are shared among ``threads`` threads by the
     first lattice index's residue; their partial outputs are added in a fixed order (deterministic)."""
-    n, lo, spacing, inv_eta2, a_max, max_runs = lattice
+    lo, spacing, inv_eta2, a_max = lattice
+    a, g, outs, bases, firsts, lasts, products = work
+    threads = outs.shape[0]
     T, r = X.shape
-    m, dim = U.shape[1], Z.shape[1]
-    width = Ws.shape[1]
-    a, g = np.empty((dim, n)), np.empty((dim, n))
-    stride = (width + 1 + 7) // 8 * 8                       # each thread's partial sums on their own lines
-    outs = np.zeros((threads, stride))
-    bases = np.empty((threads, max_runs), np.int64)
-    firsts = np.empty((threads, max_runs), np.int64)
-    lasts = np.empty((threads, max_runs), np.int64)
-    products = np.empty((threads, max_runs))
+    m, width = U.shape[1], Ws.shape[1]
     e, v = np.empty(r), np.empty(width)
     alpha, A, t_avg = state[0], state[1], state[2]
     for t in range(T):
@@ -190,8 +184,10 @@ class RBFIdentifier:
         decay = np.exp(-params.gamma * params.sigma * params.dt)
         lam = params.gamma * params.sigma
         spec = lattice.spec
-        self._constants = ((spec.n_per_dim, -1.0, spec.spacing, lattice.inv_eta2, lattice.a_max,
-                            lattice.max_runs),
+        a, g, *runs = lattice.run_buffers(self.threads)
+        sums = np.zeros((self.threads, (self.Ws.shape[1] + 8) // 8 * 8))   # a thread's own cache lines
+        self._work = (a, g, sums, *runs)
+        self._constants = ((-1.0, spec.spacing, lattice.inv_eta2, lattice.a_max),
                            params.K, params.dt, params.gamma * params.dt * params.P, decay,
                            (1 - decay) / lam if lam > 0 else params.dt)   # int of alpha / alpha over dt
 
@@ -246,8 +242,8 @@ class RBFIdentifier:
         X_hat, norms = np.empty_like(X), np.empty((len(X), 2))
         averaging = self.averaging
         _run(Z, X, U, self.x_hat, self.Ws, self.reached, self._I if averaging else self.Ws,
-             self._A_at if averaging else self._state, self._state, self._norms_sq, *self._constants, averaging,
-             self.threads, X_hat, norms)
+             self._A_at if averaging else self._state, self._state, self._norms_sq, self._work, *self._constants,
+             averaging, X_hat, norms)
         return X_hat, norms
 
     def step(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:

@@ -170,11 +170,12 @@ class RBFLattice:
             raise ValueError(f'lattice input must be {self.spec.dim} finite numbers, got {shown}')
         return z
 
-    def run_buffers(self) -> tuple:
-        """Work arrays for `factors` and `runs`: a, g (dim, n); base, first, last (max_runs,) int; product."""
-        dim, n, count = self.spec.dim, self.spec.n_per_dim, self.max_runs
-        return (np.empty((dim, n)), np.empty((dim, n)), np.empty(count, np.int64), np.empty(count, np.int64),
-                np.empty(count, np.int64), np.empty(count))
+    def run_buffers(self, parts: int = 1) -> tuple:
+        """Work arrays for `factors` and `runs`: a, g (dim, n); base, first, last (parts, max_runs) int,
+        product (parts, max_runs): a row for each of ``parts`` threads."""
+        dim, n, shape = self.spec.dim, self.spec.n_per_dim, (parts, self.max_runs)
+        return (np.empty((dim, n)), np.empty((dim, n)), np.empty(shape, np.int64), np.empty(shape, np.int64),
+                np.empty(shape, np.int64), np.empty(shape))
 
     def active(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(indices, s) of the nodes with s_i >= cutoff at z (dim,), indices increasing; views into
@@ -182,7 +183,8 @@ class RBFLattice:
         z = self.check_input(z)
         if z.ndim != 1:
             raise ValueError(f'active() takes one lattice input ({self.spec.dim},), got shape {z.shape}')
-        a, g, base, first, last, product = self._buffers
+        a, g, *rows = self._buffers
+        base, first, last, product = (row[0] for row in rows)
         factors(z, -1.0, self.spec.spacing, self.inv_eta2, a, g)
         count = runs(z, a, g, -1.0, self.spec.spacing, self.a_max, 0, 1, base, first, last, product)
         total = int((last[:count] - first[:count] + 1).sum())

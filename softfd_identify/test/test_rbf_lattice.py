@@ -40,7 +40,8 @@ def test_the_threads_shares_of_the_runs_partition_the_active_nodes(parts):
     lattice = RBFLattice(LatticeSpec(dim=4, n_per_dim=9, cutoff=1e-5))
     spec = lattice.spec
     for z in np.random.default_rng(2).uniform(-1.1, 1.1, size=(20, 4)):
-        a, g, base, first, last, product = lattice.run_buffers()
+        a, g, *rows = lattice.run_buffers()
+        base, first, last, product = (row[0] for row in rows)
         factors(z, -1.0, spec.spacing, lattice.inv_eta2, a, g)
         shares = []
         for part in range(parts):
