@@ -137,6 +137,18 @@ class TestNode:
             self.executor.spin_once(timeout_sec=poll)
         return bool(predicate())
 
+    def call(self, client, request, timeout: float, resend_after: float = 5.0):
+        """The response to ``request`` (None after ``timeout`` s), resent every ``resend_after`` s: a
+        request made right after discovery can be lost before the server's reply path has matched the
+        client (then neither side ever hears of it). For idempotent services only."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            future = client.call_async(request)
+            if self.spin_until(future.done, min(resend_after, deadline - time.monotonic())):
+                return future.result()
+            client.remove_pending_request(future)
+        return None
+
     def spin_for(self, seconds: float) -> None:
         self.spin_until(lambda: False, seconds)
 

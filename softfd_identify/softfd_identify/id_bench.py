@@ -2,10 +2,12 @@
 
     id_bench --json bench/results/id_bench.json [--steps 4000] [--cutoffs 1e-5 1e-4 1e-3]
 
-Fast: `RBFIdentifier.run` over the trajectory (active nodes only, lazy
-sigma-modification), on one thread and on every core, first eq. (15) alone,
-then with the eq. (16) averaging integrals running; and `step`, a sample per
-call on one thread (as the ``identifier`` node runs it). Dense: eq. (15) on
+Fast: `RBFIdentifier.run` over three passes of the trajectory (active nodes
+only, lazy sigma-modification), on one thread and on every core: eq. (15)
+with fresh weights (first touch of their memory), eq. (15) again (the figure
+that counts: training's later passes), then with the eq. (16) averaging
+integrals running; and `step`, a sample per call on one thread (as the
+``identifier`` node runs it). Dense: eq. (15) on
 every node with numpy, in the same run and on the same trajectory (a
 recurrent six-dimensional Lissajous curve with three inputs), over fewer
 steps. Also: active nodes per step, peak memory, and the size of the model
@@ -56,25 +58,28 @@ def dense_steps_per_s(lattice: RBFLattice, params: IdentifierParams, x, u) -> fl
     return len(x) / (time.perf_counter() - start)
 
 
-def rates(lattice: RBFLattice, params: IdentifierParams, threads: int, x, u) -> tuple[float, float, RBFIdentifier]:
-    """(steps/s of eq. 15 alone, steps/s with the eq. 16 averaging, the identifier) over x, u in halves."""
+def rates(lattice: RBFLattice, params: IdentifierParams, threads: int, x, u) -> tuple[dict, RBFIdentifier]:
+    """Steps/s over three passes of the recurrent trajectory (x, u): the first (eq. 15, the weights'
+    memory touched for the first time), the second (eq. 15 again: the training's later passes), the
+    third with the eq. (16) averaging (its integrals touched for the first time)."""
     ident = RBFIdentifier(lattice, u.shape[1], params, threads=threads)
     ident.reset(x[0])
     ident.run(x[:20], u[:20])                     # JIT warm-up
-    half = 20 + (len(x) - 20) // 2
-    start = time.perf_counter()
-    ident.run(x[20:half], u[20:half])
-    plain = (half - 20) / (time.perf_counter() - start)
-    ident.start_averaging()
-    start = time.perf_counter()
-    ident.run(x[half:], u[half:])
-    return plain, (len(x) - half) / (time.perf_counter() - start), ident
+    found = {}
+    for name in ('first_pass', 'eq15', 'averaging'):
+        if name == 'averaging':
+            ident.start_averaging()
+        ident.reset(x[0])
+        start = time.perf_counter()
+        ident.run(x, u)
+        found[name] = len(x) / (time.perf_counter() - start)
+    return found, ident
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog='id_bench', description=__doc__.splitlines()[0])
     p.add_argument('--json', required=True)
-    p.add_argument('--steps', type=int, default=4000)
+    p.add_argument('--steps', type=int, default=4000, help='steps per pass')
     p.add_argument('--online-steps', type=int, default=500)
     p.add_argument('--dense-steps', type=int, default=20)
     p.add_argument('--cutoffs', type=float, nargs='+', default=[1e-5, 1e-4, 1e-3])
@@ -85,8 +90,8 @@ def main(argv=None) -> int:
     results = []
     for cutoff in args.cutoffs:
         lattice = RBFLattice(LatticeSpec(cutoff=cutoff))
-        plain_1, averaging_1, _ = rates(lattice, params, 1, x, u)
-        plain, averaging, ident = rates(lattice, params, cores, x, u)
+        one, _ = rates(lattice, params, 1, x, u)
+        every, ident = rates(lattice, params, cores, x, u)
         online = RBFIdentifier(lattice, 3, params, threads=1)
         online.reset(x[0])
         online.step(x[0], u[0])
@@ -108,17 +113,18 @@ def main(argv=None) -> int:
              'active_nodes_mean': float(np.mean(active)), 'dropped_mass_share_max': max(
                  lattice.dropped_mass(xk) / (lattice.active(xk)[1].sum() + lattice.dropped_mass(xk))
                  for xk in x[::50]),
-             'steps_per_s': plain, 'steps_per_s_averaging': averaging,
-             'steps_per_s_1_thread': plain_1, 'steps_per_s_averaging_1_thread': averaging_1,
+             'steps_per_s': every['eq15'], 'steps_per_s_averaging': every['averaging'],
+             'steps_per_s_first_pass': every['first_pass'], 'steps_per_s_1_thread': one['eq15'],
+             'steps_per_s_averaging_1_thread': one['averaging'],
              'online_steps_per_s_1_thread': online_rate, 'dense_steps_per_s': dense,
-             'speedup_vs_dense': plain / dense, 'reached_nodes': int(ident.reached.sum()),
-             'model_file_mb': size_mb, 'real_time_factor_at_100_hz': plain / 100.0,
+             'speedup_vs_dense': every['eq15'] / dense, 'reached_nodes': int(ident.reached.sum()),
+             'model_file_mb': size_mb, 'real_time_factor_at_100_hz': every['eq15'] / 100.0,
              'peak_rss_mb': resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
         results.append(r)
-        print(f"cutoff {cutoff:g}: {r['active_nodes_mean']:.0f} active nodes; eq. 15 {plain:.0f} steps/s on "
-              f"{cores} threads ({plain_1:.0f} on 1), with averaging {averaging:.0f} ({averaging_1:.0f}); "
-              f"a sample per call {online_rate:.0f}/s; dense {dense:.1f} (x{plain / dense:.0f}); "
-              f"model {size_mb:.1f} MB of {r['reached_nodes']} nodes")
+        print(f"cutoff {cutoff:g}: {r['active_nodes_mean']:.0f} active nodes; eq. 15 {every['eq15']:.0f} steps/s on "
+              f"{cores} threads ({one['eq15']:.0f} on 1; first pass {every['first_pass']:.0f}), with averaging "
+              f"{every['averaging']:.0f} ({one['averaging']:.0f}); a sample per call {online_rate:.0f}/s; dense "
+              f"{dense:.1f} (x{r['speedup_vs_dense']:.0f}); model {size_mb:.1f} MB of {r['reached_nodes']} nodes")
     write_results(args.json, 'id_bench', results)
     return 0
 

@@ -88,8 +88,8 @@ def test_nodes_and_parameters_exist(path, monkeypatch, processes, ros_node, tmp_
         proc = processes.start(argv)
         client = ros_node.node.create_client(ListParameters, f'/{node["name"]}/list_parameters')
         assert client.wait_for_service(timeout_sec=30), processes.output(proc)
-        future = client.call_async(ListParameters.Request())
-        assert ros_node.spin_until(future.done, 30)
-        declared = set(future.result().result.names)
+        response = ros_node.call(client, ListParameters.Request(), 30)
+        assert response is not None, processes.output(proc)
+        declared = set(response.result.names)
         assert names <= declared, f'{path.name}: {node["executable"]} does not declare {sorted(names - declared)}'
         processes.stop_all()
