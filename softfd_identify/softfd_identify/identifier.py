@@ -21,7 +21,11 @@ weights, so W = alpha(t) W_s with a shared scale alpha(t) = exp(-Gamma sigma t)
 integrated exactly, and only the weights of the active nodes are touched (the
 S-term, forward Euler). The constant weights of eq. (16),
 W_bar = (1 / (t2 - t1)) int_{t1}^{t2} W dt, are accumulated the same lazy way:
-a node's integral is brought up to date only when its weights change.
+a node's integral is brought up to date only when its weights change. The
+Frobenius norms of W1, W2 (Fig. 6) follow from each step's sums in O(1).
+
+`RBFIdentifier.run` advances a whole sequence in one compiled call; each
+step's active nodes are shared among threads (docs/development.md: why).
 """
 
 from __future__ import annotations
@@ -54,10 +58,11 @@ RENORMALISE_BELOW = 1e-4
 
 @numba.njit(cache=True, nogil=True)
 def _rows(z, a, g, lo, spacing, a_max, part, parts, buffers, Ws, v, cs, averaging, I, A_at, A_now, reached, out):
-    """One thread's share of a step (the nodes with k_0 = part mod parts): for each active node,
-    its weight row W[i] = [W1[i] (r); W2[i] (r m)], out += s_i W[i] (the network output with the
-    weights before the step), the integral of eq. (16) brought up to date first, then the S-term of
-    eq. (15), W[i] -= cs s_i v, v = [e; e (x) u]; marks the node reached. out[width] += sum s_i^2."""
+    """One thread's share of a step, the active nodes with k_0 = part (mod parts). For each, with
+    its weight row W[i] = [W1[i] (r); W2[i] (r m)]: the integral of eq. (16) brought up to date, the
+    output sum_i s_i W[i] with the weights before the step, then the S-term of eq. (15),
+    W[i] -= cs s_i v with v = [e; e (x) u]; marks the node reached. Writes out[:width] = that
+    sum and out[width] = sum_i s_i^2."""
     base, first, last, product = buffers
     count = runs(z, a, g, lo, spacing, a_max, part, parts, base, first, last, product)
     width = Ws.shape[1]
@@ -161,9 +166,8 @@ class RBFIdentifier:
     params : K, P, Gamma, sigma, dt.
     to_lattice : maps states x (..., r) to lattice inputs z (the basis's normalisation).
     threads : threads sharing the active nodes of a step (default: numba's, i.e. every core; 1 for a
-        node that must leave the other cores to the rest of the robot). The result does not depend on
-        the data's order in memory, only on ``threads`` (through the order of one final sum), and
-        agrees across thread counts to rounding.
+        node that must leave the other cores to the rest of the robot). A run is reproducible for a
+        given count; different counts agree to rounding (the threads' sums are added in their order).
     """
 
     def __init__(self, lattice: RBFLattice, m: int, params: IdentifierParams = IdentifierParams(),
@@ -240,7 +244,7 @@ class RBFIdentifier:
             raise ValueError('identifier inputs must be finite')
         Z = self.lattice.check_input(self.to_lattice(X))
         X_hat, norms = np.empty_like(X), np.empty((len(X), 2))
-        averaging = self.averaging
+        averaging = self.averaging               # without the window, I and A_at stand in unused
         _run(Z, X, U, self.x_hat, self.Ws, self.reached, self._I if averaging else self.Ws,
              self._A_at if averaging else self._state, self._state, self._norms_sq, self._work, *self._constants,
              averaging, X_hat, norms)
