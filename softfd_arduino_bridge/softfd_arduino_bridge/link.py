@@ -114,6 +114,13 @@ class Link:
             for k, v in kw.items():
                 setattr(self._status, k, v)
 
+    def _count(self, name: str, **kw) -> None:
+        """Add one to the status counter ``name``, with the other updates ``kw`` (at once)."""
+        with self._lock:
+            setattr(self._status, name, getattr(self._status, name) + 1)
+            for k, v in kw.items():
+                setattr(self._status, k, v)
+
     def _next_seq(self) -> int:
         self._seq = (self._seq + 1) & 0xFF
         return self._seq
@@ -129,7 +136,7 @@ class Link:
                 backoff = min(2 * backoff, self.config.backoff_max)
                 continue
             try:
-                self._update(connects=self.status().connects + 1)
+                self._count('connects')
                 if self._handshake(port):
                     backoff = self.config.backoff_initial
                     self._serve(port)
@@ -138,7 +145,7 @@ class Link:
             finally:
                 self._shutdown(port)
             if not self._stop.is_set():
-                self._update(link_up=False, state='connecting', disconnects=self.status().disconnects + 1)
+                self._count('disconnects', link_up=False, state='connecting')
                 self._stop.wait(backoff)
                 backoff = min(2 * backoff, self.config.backoff_max)
 
@@ -208,8 +215,9 @@ class Link:
             if sent is not None:
                 updates['rtt'] = now - sent
             if msg.status != P.ACK_OK:
-                updates['nacks'] = self.status().nacks + 1
-            self._update(**updates)
+                self._count('nacks', **updates)
+            else:
+                self._update(**updates)
             if len(self._sent) > 64:
                 self._sent = dict(list(self._sent.items())[-16:])
 

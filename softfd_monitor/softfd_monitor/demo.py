@@ -286,6 +286,8 @@ def main(argv=None) -> int:
     plan = Plan.quick() if args.quick else Plan()
     if args.paper:
         plan = replace(plan, mesh='paper')
+    from softfd_monitor.ros_scenario import interruptible
+    interruptible()
     start = time.monotonic()
     try:
         summary = Demo(plan, Path(args.output)).execute()

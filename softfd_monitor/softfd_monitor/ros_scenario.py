@@ -154,6 +154,13 @@ def commands(sc: Scenario, folder: Path) -> dict[str, list[str]]:
     return out
 
 
+def interruptible() -> None:
+    """Make Ctrl-C (SIGINT) raise KeyboardInterrupt in this process, also when it was started with
+    SIGINT ignored (a background job of a script: `cmd &` without job control), so that the clean-up
+    of `run_scenario` runs; the nodes it starts then get the default disposition too. Main thread only."""
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
 def run_scenario(sc: Scenario, folder: Path, timeout: float | None = None, quiet: bool = False) -> dict:
     """Run ``sc`` with its outputs in ``folder``; returns the result (also written to result.json)."""
     folder.mkdir(parents=True, exist_ok=True)
@@ -210,6 +217,7 @@ def main(argv=None) -> int:
     ap.add_argument('--output', required=True, help='folder for result.json, logs, figures and the bag')
     ap.add_argument('--timeout', type=float, help='wall-time limit, s (default 120 + 10 x duration)')
     args = ap.parse_args(argv)
+    interruptible()
     try:
         sc = Scenario.from_yaml(args.scenario)
         out = run_scenario(sc, Path(args.output), args.timeout)
