@@ -12,6 +12,7 @@ from geometry_msgs.msg import Point, PoseStamped
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from softfd_msgs.msg import EndEffectorState, Markers
 
+from softfd_sim.ros_time import to_seconds
 from softfd_sim.trunk import DEFAULT_MARKERS
 
 STREAM = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
@@ -38,13 +39,27 @@ def test_mocap_state_tracks_markers_and_goes_stale(processes, ros_node, installe
                             '--params-file', str(CONFIG)])
     node = ros_node.node
     states, diagnostics = [], []
-    node.create_subscription(EndEffectorState, 'end_effector', states.append, STREAM)
+    sub = node.create_subscription(EndEffectorState, 'end_effector', states.append, STREAM)
     node.create_subscription(DiagnosticArray, '/diagnostics',
                              lambda m: diagnostics.extend(s for s in m.status if s.name.startswith('mocap_state')),
                              STREAM)
     pub = node.create_publisher(Markers, 'mocap/markers', STREAM)
-    assert ros_node.spin_until(lambda: pub.get_subscription_count() > 0, 30), processes.output(proc)
-    start = time.time()
+    assert ros_node.spin_until(lambda: pub.get_subscription_count() > 0 and sub.get_publisher_count() > 0, 30), \
+        processes.output(proc)
+    # priming frames until a state comes back: then both directions are matched (otherwise the first
+    # states of the run below could go to nobody); they are 1 s older than the run, outside its windows
+    prime = time.time() - 1.0
+    deadline = time.monotonic() + 30
+    while not states and time.monotonic() < deadline:
+        pub.publish(frame(prime, np.array([0.0, 0.0, 0.114])))
+        prime += 0.01
+        ros_node.spin_for(0.05)
+    assert states, processes.output(proc)
+    start = prime + 1.0
+
+    def run():
+        return [s for s in states if to_seconds(s.header.stamp) >= start - 1e-6]
+
     velocity = np.array([0.01, -0.02, 0.005])          # m/s, a straight line
     sent = []
     for k in range(60):
@@ -54,9 +69,9 @@ def test_mocap_state_tracks_markers_and_goes_stale(processes, ros_node, installe
         if k == 30:
             pub.publish(frame(stamp, np.zeros(3)))     # duplicate stamp: rejected, not published
         ros_node.spin_for(0.01)
-    assert ros_node.spin_until(lambda: len(states) >= 60, 10), processes.output(proc)
+    assert ros_node.spin_until(lambda: len(run()) >= 60, 10), processes.output(proc)
     ros_node.spin_for(0.3)
-    assert len(states) == 60, 'the duplicate frame must not produce an output'
+    assert len(run()) == 60, 'the duplicate frame must not produce an output'
     last = states[-1]
     assert last.header.frame_id == 'softfd_base' and last.valid and last.status == EndEffectorState.STATUS_OK
     np.testing.assert_allclose([last.position.x, last.position.y, last.position.z],
@@ -73,9 +88,10 @@ def test_pose_input_from_a_rigid_body_driver(processes, ros_node, installed):
                             '-p', 'ee_offset:=[0.0, 0.0, -0.01]', '-p', 'input_reliability:=best_effort'])
     node = ros_node.node
     states = []
-    node.create_subscription(EndEffectorState, 'end_effector', states.append, STREAM)
+    sub = node.create_subscription(EndEffectorState, 'end_effector', states.append, STREAM)
     pub = node.create_publisher(PoseStamped, 'mocap/pose', QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
-    assert ros_node.spin_until(lambda: pub.get_subscription_count() > 0, 30), processes.output(proc)
+    assert ros_node.spin_until(lambda: pub.get_subscription_count() > 0 and sub.get_publisher_count() > 0, 30), \
+        processes.output(proc)
     for k in range(20):
         msg = PoseStamped()
         msg.header.stamp.sec, msg.header.stamp.nanosec = 100, 10_000_000 * k
