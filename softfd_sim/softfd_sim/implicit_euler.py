@@ -15,10 +15,16 @@ run meshes whose stiffest element modes are far above 1/dt.
 
 The linear system is solved by preconditioned conjugate gradients, the
 operator applied matrix-free. The preconditioner is a sparse LU factor of the
-same matrix at the rest rotations (R = I), warped by per-node rotations,
-P^-1 r = R_n A_0^-1 R_n^T r, so that it stays close to the corotated matrix
-when the trunk bends; it is refactored only when the restraint stiffness
-changes (a fault). Fixed DOFs (the clamped base) are removed from the system.
+same matrix at the element rotations R_f of its factorisation (at first the
+rest, R = I), warped by the per-node rotations since then,
+P^-1 r = Q_n A_f^-1 Q_n^T r with Q_n = R_n R_n,f^T, so that it stays close to the
+corotated matrix when the trunk bends. On fine meshes bent far from the
+factor's shape the warp is not enough (the paper-size mesh: CG iterations
+climb from 1 to ~10 per step within 2 s of the training input), so when the
+running mean of the iterations exceeds ``refresh_iterations`` the factor is
+made again at the current rotations (at most every ``refresh_min_steps``
+steps). It is also refactored when the restraint stiffness changes (a
+fault). Fixed DOFs (the clamped base) are removed from the system.
 
 Units: SI; vectors are flattened (N, 3) node arrays, DOF order (node, axis).
 """
@@ -41,6 +47,7 @@ class SolverStats:
     total_iterations: int = 0
     steps: int = 0
     factorizations: int = 0
+    refreshes: int = 0            # factorisations at the current rotations (the iterations had climbed)
     not_converged: int = 0
 
 
@@ -56,10 +63,14 @@ class ImplicitEuler:
     dt : time step h, s.
     rayleigh_mass, rayleigh_stiffness : alpha (1/s) and beta (s).
     tol : relative residual at which CG stops; max_iter : iteration cap.
+    refresh_iterations : refactor the preconditioner at the current rotations when the running mean
+        of CG iterations per step (over ~10 steps) exceeds this; refresh_min_steps : steps at least
+        between two such refreshes.
     """
 
     def __init__(self, mass, elasticity, fixed, dt: float, rayleigh_mass: float = 0.0,
-                 rayleigh_stiffness: float = 0.0, tol: float = 1e-6, max_iter: int = 100):
+                 rayleigh_stiffness: float = 0.0, tol: float = 1e-6, max_iter: int = 100,
+                 refresh_iterations: float = 4.0, refresh_min_steps: int = 20):
         if not dt > 0:
             raise ValueError(f'time step must be positive, got {dt}')
         if rayleigh_mass < 0 or rayleigh_stiffness < 0:
@@ -67,6 +78,8 @@ class ImplicitEuler:
         self.h, self.alpha, self.beta = float(dt), float(rayleigh_mass), float(rayleigh_stiffness)
         self.elasticity = elasticity
         self.tol, self.max_iter = tol, max_iter
+        self.refresh_iterations, self.refresh_min_steps = refresh_iterations, refresh_min_steps
+        self._mean_iterations, self._since_factor = 0.0, 0
         self.n = len(mass)
         self.free_nodes = np.flatnonzero(~np.asarray(fixed, bool))
         self.free = np.repeat(~np.asarray(fixed, bool), 3)
@@ -75,6 +88,7 @@ class ImplicitEuler:
         self.stats = SolverStats()
         self._dv = np.zeros(3 * self.n)
         self._K0 = elasticity.stiffness_matrix()
+        self._K_factor, self._Rn_factor = self._K0, None     # the factor's stiffness and node rotations
         self._factorize()
 
     # --- the operator A = (1 + h alpha) M + (h beta + h^2) K_R + h^2 K_s -----------------
@@ -95,11 +109,20 @@ class ImplicitEuler:
     def _factorize(self):
         diag = self._c_mass * self.m_dof + self.h * self.h * self.k_restraint
         self._diag_free = diag[self.free]
-        A0 = (self._c_stiff * self._K0 + sp.diags(diag)).tocsr()[self.free][:, self.free]
+        A = (self._c_stiff * self._K_factor + sp.diags(diag)).tocsr()[self.free][:, self.free]
         # single precision: a preconditioner needs no more, and its solves run 1.7x faster
-        self._lu = spla.splu(A0.tocsc().astype(np.float32), permc_spec='MMD_AT_PLUS_A',
+        self._lu = spla.splu(A.tocsc().astype(np.float32), permc_spec='MMD_AT_PLUS_A',
                              diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
         self.stats.factorizations += 1
+        self._since_factor = 0
+
+    def _refresh(self, Rn_free: np.ndarray) -> None:
+        """The factor made again at the element rotations of the last `forces` (and Rn_free, (F, 3, 3))."""
+        self._K_factor = self.elasticity.stiffness_matrix(self.elasticity.R)
+        self._Rn_factor = Rn_free.copy()
+        self._factorize()
+        self.stats.refreshes += 1
+        self._mean_iterations = 0.0
 
     def set_restraint(self, k_restraint: np.ndarray) -> None:
         """Set the diagonal restraint stiffness K_s (3N,), N/m, and refactor the preconditioner."""
@@ -140,7 +163,12 @@ class ImplicitEuler:
         # relative test would chase round-off.
         scale = h * (np.linalg.norm(f_el.reshape(-1)[self.free]) + np.linalg.norm(f_ext.reshape(-1)[self.free]))
         Rn = self.elasticity.node_rotations()[self.free_nodes]
-        dv = self._pcg(r0[self.free], x0[self.free], Rn, scale)
+        Q = Rn if self._Rn_factor is None else Rn @ np.transpose(self._Rn_factor, (0, 2, 1))
+        dv = self._pcg(r0[self.free], x0[self.free], Q, scale)
+        self._since_factor += 1
+        self._mean_iterations += 0.1 * (self.stats.iterations - self._mean_iterations)
+        if self._mean_iterations > self.refresh_iterations and self._since_factor >= self.refresh_min_steps:
+            self._refresh(Rn)
         self._dv[:] = 0.0
         self._dv[self.free] = dv
         v_new = v + self._dv.reshape(-1, 3)

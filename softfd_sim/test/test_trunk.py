@@ -193,3 +193,23 @@ def test_the_trunk_starts_at_rest_under_gravity():
     start = sim.end_effector()
     run(sim, [0.0, 0.0, 0.0], 0.2)
     assert np.abs(sim.end_effector() - start).max() < 1e-7, 'no start-up transient'
+
+
+def test_a_preconditioner_refreshed_at_the_bent_shape_leaves_the_motion_unchanged():
+    """Refactoring the CG preconditioner at the current rotations changes only how the step's linear
+    system is solved: the motion agrees with the never-refreshed solver to the CG tolerance."""
+    sims = [TrunkSimulator('default', solver_tol=1e-10) for _ in range(2)]
+    sims[0].solver.refresh_iterations = float('inf')      # never
+    sims[1].solver.refresh_iterations = 0.0               # whenever allowed: every 20 steps
+    tips = [[], []]
+    for k in range(120):                                  # bend hard one way, then the other
+        u = [1.0, 0.0, 0.0] if k < 60 else [0.0, 1.0, 1.0]
+        for sim, tip in zip(sims, tips):
+            sim.step(u)
+            tip.append(sim.end_effector()[:3])
+    assert sims[0].solver.stats.refreshes == 0 and sims[1].solver.stats.refreshes == 6
+    tips = np.array(tips)
+    assert np.ptp(tips[0], axis=0).max() > 2e-3           # it moved millimetres
+    np.testing.assert_allclose(tips[1], tips[0], rtol=0, atol=1e-9)
+    # the factor at the bent shape preconditions the bent trunk at least as well as the rest one
+    assert sims[1].solver.stats.total_iterations <= sims[0].solver.stats.total_iterations
