@@ -165,8 +165,10 @@ class RBFLattice:
     def check_input(self, z: np.ndarray) -> np.ndarray:
         """z (..., dim) as contiguous floats; ValueError unless finite and of the lattice's dimension."""
         z = np.ascontiguousarray(z, float)
-        if z.ndim == 0 or z.shape[-1] != self.spec.dim or not np.all(np.isfinite(z)):
-            shown = z if z.size <= 12 else f'an array of shape {z.shape} with non-finite values'
+        if z.ndim == 0 or z.shape[-1] != self.spec.dim:
+            raise ValueError(f'lattice input must be {self.spec.dim} numbers (last axis), got shape {z.shape}')
+        if not np.all(np.isfinite(z)):
+            shown = z if z.size <= 12 else f'non-finite values in an array of shape {z.shape}'
             raise ValueError(f'lattice input must be {self.spec.dim} finite numbers, got {shown}')
         return z
 

@@ -56,5 +56,9 @@ def test_bad_inputs_are_refused():
     lattice = RBFLattice(LatticeSpec(dim=2, n_per_dim=5))
     with pytest.raises(ValueError, match='2 finite numbers'):
         lattice.active(np.array([0.1, np.nan]))
+    with pytest.raises(ValueError, match=r'2 numbers \(last axis\), got shape \(3,\)'):
+        lattice.active(np.zeros(3))
+    with pytest.raises(ValueError, match=r'one lattice input \(2,\), got shape \(4, 2\)'):
+        lattice.active(np.zeros((4, 2)))
     with pytest.raises(ValueError, match='invalid lattice'):
         LatticeSpec(eta=0.0)
