@@ -161,13 +161,17 @@ def interruptible() -> None:
     signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
-def run_scenario(sc: Scenario, folder: Path, timeout: float | None = None, quiet: bool = False) -> dict:
-    """Run ``sc`` with its outputs in ``folder``; returns the result (also written to result.json)."""
+def run_scenario(sc: Scenario, folder: Path, timeout: float | None = None, quiet: bool = False,
+                 stall: float = 60.0) -> dict:
+    """Run ``sc`` with its outputs in ``folder``; returns the result (also written to result.json).
+
+    RuntimeError if the simulation's time stands still for ``stall`` s of wall time (a hung
+    pipeline; how fast it runs depends on the mesh and the machine) or the run exceeds ``timeout``
+    s of wall time (None: no limit)."""
     folder.mkdir(parents=True, exist_ok=True)
     if (folder / 'bag').exists() and sc.record:
         raise ValueError(f'{folder / "bag"} exists; refusing to overwrite a bag')
     argv = commands(sc, folder)
-    timeout = timeout or 120.0 + 10.0 * sc.duration
     processes = Processes(folder)
     # no rclpy signal handlers: Ctrl-C must raise KeyboardInterrupt here, so the finally below stops the nodes
     rclpy.init(args=['--ros-args', '-p', 'use_sim_time:=false'], signal_handler_options=SignalHandlerOptions.NO)
@@ -181,12 +185,19 @@ def run_scenario(sc: Scenario, folder: Path, timeout: float | None = None, quiet
             processes.start(name, args)
         progress = None if quiet else Progress('scenario', sc.duration, unit='sim s',
                                                extra=lambda: f'alarms {len(watcher.alarms)}')
+        last_time, last_change = watcher.sim_time, time.monotonic()
         while watcher.sim_time < sc.duration - 1e-6:
             rclpy.spin_once(watcher, timeout_sec=0.05)
             processes.check()
             if progress:
                 progress.update(watcher.sim_time)
-            if time.monotonic() - start > timeout:
+            now = time.monotonic()
+            if watcher.sim_time > last_time:
+                last_time, last_change = watcher.sim_time, now
+            elif now - last_change > stall:
+                raise RuntimeError(f'the simulation stalled: sim time {watcher.sim_time:.2f} s has not moved '
+                                   f'for {stall:g} s')
+            if timeout is not None and now - start > timeout:
                 raise RuntimeError(f'scenario did not finish within {timeout:.0f} s (sim time {watcher.sim_time:.2f} s)')
         linger = time.monotonic() + 1.0                 # the last samples and alarms still in flight
         while time.monotonic() < linger:
@@ -215,12 +226,14 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog='scenario', description=__doc__.splitlines()[0])
     ap.add_argument('scenario', help='scenario YAML file')
     ap.add_argument('--output', required=True, help='folder for result.json, logs, figures and the bag')
-    ap.add_argument('--timeout', type=float, help='wall-time limit, s (default 120 + 10 x duration)')
+    ap.add_argument('--timeout', type=float, help='wall-time limit, s (default: none)')
+    ap.add_argument('--stall', type=float, default=60.0,
+                    help='stop if the sim time stands still this long, s (default 60)')
     args = ap.parse_args(argv)
     interruptible()
     try:
         sc = Scenario.from_yaml(args.scenario)
-        out = run_scenario(sc, Path(args.output), args.timeout)
+        out = run_scenario(sc, Path(args.output), args.timeout, stall=args.stall)
     except (ValueError, FileNotFoundError, RuntimeError) as exc:
         print(f'scenario: {exc}', file=sys.stderr)
         return 2

@@ -44,3 +44,14 @@ def test_a_node_that_fails_ends_the_run_with_its_log_and_stops_the_rest(installe
     assert result.returncode == 2 and 'fd_monitor exited with code 2' in result.stderr
     assert 'broken.npz' in result.stderr                   # the node's own reason, from its log
     assert children_of(out) == []
+
+
+def test_a_stalled_simulation_ends_the_run_and_stops_every_process(installed, tmp_path):
+    """--stall 0.3: the simulator's start-up alone (mesh, factor, discovery) keeps sim time at 0 longer."""
+    path = tmp_path / 'run.yaml'
+    path.write_text(yaml.safe_dump(SCENARIO))
+    out = tmp_path / 'out'
+    result = subprocess.run([str(installed('softfd_monitor', 'scenario')), str(path), '--output', str(out),
+                             '--stall', '0.3'], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2 and 'the simulation stalled: sim time 0.00 s has not moved for 0.3 s' in result.stderr
+    assert children_of(out) == []
