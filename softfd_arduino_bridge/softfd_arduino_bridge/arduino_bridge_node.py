@@ -116,6 +116,12 @@ def main(args=None) -> int:
         rclpy.spin(node)
     except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
         pass
+    except RuntimeError:
+        # Ctrl-C shuts the context down from the signal handler; if that lands while the executor
+        # builds its wait set, rclpy raises RCLError "the given context is not valid" instead
+        # (ros2/rclpy#398, ros2/ros2cli#854): the same stop, unless the context is still fine
+        if rclpy.ok():
+            raise
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
