@@ -140,7 +140,8 @@ class TestNode:
     def call(self, client, request, timeout: float, resend_after: float = 5.0):
         """The response to ``request`` (None after ``timeout`` s), resent every ``resend_after`` s: a
         request made right after discovery can be lost before the server's reply path has matched the
-        client (then neither side ever hears of it). For idempotent services only."""
+        client (then neither side ever hears of it). For services where a repeated request does no
+        harm (a query, a refusal, a save to the same path)."""
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             future = client.call_async(request)

@@ -50,9 +50,8 @@ def test_learns_online_and_saves_on_request_and_at_shutdown(processes, ros_node,
     assert x_hat[-1].basis_id == basis.basis_id and len(x_hat[-1].x_r) == 6
     client = node.create_client(SaveModel, 'identifier/save_model')
     assert client.wait_for_service(timeout_sec=10)
-    future = client.call_async(SaveModel.Request(path=str(tmp_path / 'requested.npz')))
-    assert ros_node.spin_until(future.done, 30)
-    assert future.result().success, future.result().message
+    response = ros_node.call(client, SaveModel.Request(path=str(tmp_path / 'requested.npz')), 30)
+    assert response is not None and response.success, response
     model = ConstantModel.load(tmp_path / 'requested.npz')
     assert model.basis_id == basis.basis_id and model.metadata['online'] and len(model.nodes) > 0
     assert model.metadata['steps'] > 150
@@ -68,9 +67,8 @@ def test_save_before_averaging_is_refused_with_the_reason(processes, ros_node, i
                      '-p', f'basis_file:={tmp_path / "basis.npz"}'])
     client = ros_node.node.create_client(SaveModel, 'identifier/save_model')
     assert client.wait_for_service(timeout_sec=30)
-    future = client.call_async(SaveModel.Request(path=str(tmp_path / 'm.npz')))
-    assert ros_node.spin_until(future.done, 30)
-    assert not future.result().success and 'no averaged weights yet' in future.result().message
+    response = ros_node.call(client, SaveModel.Request(path=str(tmp_path / 'm.npz')), 30)
+    assert response is not None and not response.success and 'no averaged weights yet' in response.message
     assert not (tmp_path / 'm.npz').exists()
 
 

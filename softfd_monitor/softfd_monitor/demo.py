@@ -52,8 +52,12 @@ class Plan:
 
     @classmethod
     def quick(cls) -> 'Plan':
+        # margin 2.5: one calibration run, and with the 4 s period the live monitor's FD signal on x
+        # reached 1.0-1.4 x the thresholds of margin 1.5 in some runs (alarms at 6.03-6.05 s) where
+        # the calibration's offline replay stayed lower (the live monitor holds the newest command
+        # received, the replay the one in force at the sample's stamp: see the issue note)
         return cls(period=4.0, train_duration=16.0, passes=12, run_duration=16.0, onset=10.0, warmup=6.0,
-                   calibration_runs=1, healthy_runs=1, faults=(('segment_stuck', 0),))
+                   margin=2.5, calibration_runs=1, healthy_runs=1, faults=(('segment_stuck', 0),))
 
     def program(self) -> dict:
         return {'type': 'sine', 'amplitude': [0.6] * 3, 'offset': [0.0] * 3, 'period': [self.period] * 3,
