@@ -35,7 +35,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from softfd_identify.rbf_lattice import RBFLattice, factors, runs
+from softfd_identify.rbf_lattice import LO, RBFLattice, factors, runs
 
 
 @dataclass(frozen=True)
@@ -191,7 +191,7 @@ class RBFIdentifier:
         a, g, *runs = lattice.run_buffers(self.threads)
         sums = np.zeros((self.threads, (self.Ws.shape[1] + 8) // 8 * 8))   # a thread's own cache lines
         self._work = (a, g, sums, *runs)
-        self._constants = ((-1.0, spec.spacing, lattice.inv_eta2, lattice.a_max),
+        self._constants = ((LO, spec.spacing, lattice.inv_eta2, lattice.a_max),
                            params.K, params.dt, params.gamma * params.dt * params.P, decay,
                            (1 - decay) / lam if lam > 0 else params.dt)   # int of alpha / alpha over dt
 

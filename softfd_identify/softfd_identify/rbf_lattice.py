@@ -36,6 +36,9 @@ import numba
 import numpy as np
 
 
+LO = -1.0          # the first node's coordinate in every dimension: the lattice spans [-1, 1]^dim
+
+
 @numba.njit(cache=True, nogil=True)
 def factors(z, lo, spacing, inv_eta2, a, g):
     """Per-dimension exponents a[d, k] = (z_d - c_k)^2 / eta^2 and factors g[d, k] = exp(-a[d, k]),
@@ -187,8 +190,8 @@ class RBFLattice:
             raise ValueError(f'active() takes one lattice input ({self.spec.dim},), got shape {z.shape}')
         a, g, *rows = self._buffers
         base, first, last, product = (row[0] for row in rows)
-        factors(z, -1.0, self.spec.spacing, self.inv_eta2, a, g)
-        count = runs(z, a, g, -1.0, self.spec.spacing, self.a_max, 0, 1, base, first, last, product)
+        factors(z, LO, self.spec.spacing, self.inv_eta2, a, g)
+        count = runs(z, a, g, LO, self.spec.spacing, self.a_max, 0, 1, base, first, last, product)
         total = int((last[:count] - first[:count] + 1).sum())
         if total > len(self._idx):
             self._idx, self._s = np.empty(total, np.int64), np.empty(total)
@@ -201,7 +204,7 @@ class RBFLattice:
         return np.exp(-np.einsum('nd,nd->n', diff, diff) / self.spec.eta ** 2)
 
     def dropped_mass(self, z: np.ndarray) -> float:
-        """sum of s_i over the nodes `active` leaves out at z (exact, via the per-dimension factors)."""
-        axis = np.linspace(-1.0, 1.0, self.spec.n_per_dim)
-        total = np.prod([np.exp(-(zd - axis) ** 2 / self.spec.eta ** 2).sum() for zd in np.asarray(z, float)])
-        return float(total - self.active(z)[1].sum())
+        """sum of s_i over the nodes `active` leaves out at z (exact: the sum over all nodes is the
+        product of the per-dimension sums of the factors `active` has just computed)."""
+        kept = float(self.active(z)[1].sum())
+        return float(np.prod(self._buffers[1].sum(axis=1))) - kept
