@@ -79,6 +79,7 @@ class Elasticity:
         self._warm = False              # state holds a previous response (its eigenvectors start the next)
         self._quats = np.tile([1.0, 0.0, 0.0, 0.0], (n_el, 1))
         self._node_quats = np.tile([1.0, 0.0, 0.0, 0.0], (len(self.rest), 1))
+        self.J = np.ones(n_el)          # det F of each element at the last `forces`
         self.inverted = 0
         self.last_energy = 0.0
         self.evaluations = 0            # `forces` calls: tells a cached force whether the state is still its own
@@ -102,14 +103,15 @@ class Elasticity:
         """Internal elastic forces (N, 3), N, at configuration x (N, 3).
 
         Also updates what `stiffness_product` uses: the element rotations `R` (warm-started from the
-        previous call) and tangent states; `inverted`, the number of elements with det F <= 0; and
-        `last_energy`, the elastic energy at x, J.
+        previous call) and tangent states; `J`, each element's det F; `inverted`, the number of
+        elements with det F <= 0; and `last_energy`, the elastic energy at x, J.
         """
         self.evaluations += 1
         f = np.empty_like(self.rest)
-        self.last_energy, self.inverted = kernels.element_forces(
+        self.last_energy = kernels.element_forces(
             np.ascontiguousarray(x, float), self.tets, self.Dm_inv, self.grad_N, self.volume, self.params,
-            self.fibre, self._quats, self.R, self.state, self._warm, f, numba.get_num_threads())
+            self.fibre, self._quats, self.R, self.state, self._warm, self.J, f, numba.get_num_threads())
+        self.inverted = int(np.count_nonzero(self.J <= 0.0))
         self._warm = True
         return f
 

@@ -11,8 +11,8 @@ step's start, and the restraint springs). The first iteration is the linearised 
 
     (M + h D + h^2 (K_0 + K_s)) dv = h (f(q_n) - D v_n - h (K_0 + K_s) v_n),   v_1 = v_n + dv;
 
-then r(v_1) is evaluated (its elastic force at q_1 is the next step's start force, so this costs one
-stiffness product) and, while |r| > ``newton_tol`` times the step's force impulse
+then r(v_1) is evaluated (its elastic force at q_1 is the next step's start force, and K_0 v_1 is
+summed from the products CG made, so this costs no stiffness product) and, while |r| > ``newton_tol`` times the step's force impulse
 h (|f_el| + |f_ext|) and fewer than ``max_newton`` iterations ran, a Newton step
 (M + h alpha M + h beta K_0 + h^2 (K(q_1) + K_s)) delta = r follows (two stiffness products per CG
 iteration), with a backtracking (Armijo) line search on the incremental potential
@@ -121,16 +121,16 @@ class ImplicitEuler:
     def _c_stiff(self):
         return self.h * self.beta + self.h * self.h
 
-    def _apply(self, p_free: np.ndarray, start: np.ndarray | None = None) -> np.ndarray:
-        """A p; with ``start`` (the step's starting tangent states K_0), the Newton matrix
+    def _apply(self, p_free: np.ndarray, start: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(A p, K p); with ``start`` (the step's starting tangent states K_0), A is the Newton matrix
         c_m M + h beta K_0 + h^2 K + h^2 K_s, K the current tangent (module docstring)."""
         p = np.zeros((self.n, 3))
         p[self.free_nodes] = p_free.reshape(-1, 3)
         Kp = self.elasticity.stiffness_product(p)[self.free_nodes].reshape(-1)
         if start is None or not self.beta:
-            return self._diag_free * p_free + self._c_stiff * Kp
+            return self._diag_free * p_free + self._c_stiff * Kp, Kp
         K0p = self.elasticity.stiffness_product(p, start)[self.free_nodes].reshape(-1)
-        return self._diag_free * p_free + self.h * self.h * Kp + self.h * self.beta * K0p
+        return self._diag_free * p_free + self.h * self.h * Kp + self.h * self.beta * K0p, Kp
 
     def _factorize(self):
         diag = self._c_mass * self.m_dof + self.h * self.h * self.k_restraint
@@ -194,12 +194,18 @@ class ImplicitEuler:
         scale = h * (np.linalg.norm(f_el.reshape(-1)[self.free]) + np.linalg.norm(f_ext.reshape(-1)[self.free]))
         Rn = el.node_rotations()[self.free_nodes]
         Q = Rn if self._Rn_factor is None else Rn @ np.transpose(self._Rn_factor, (0, 2, 1))
-        dv = self._pcg(r0[self.free], x0[self.free], Q, scale)
+        dv, K_step = self._pcg(r0[self.free], x0[self.free], Q, scale, track=True)
         cg_iterations = stats.iterations
         self._dv[:] = 0.0
         self._dv[self.free] = dv
         v1 = vf + self._dv
-        x1, f1 = self._newton(x.reshape(-1), vf, v1, external, Q, scale)
+        # K_0 v_1 for the damping term, with no product of its own: K_combo = c_s K_0 (v + x0) (the
+        # coefficients of v and x0 are both h (beta + h)), and CG accumulates K_0 (dv - x0)
+        K0v1 = np.zeros_like(v1)
+        if self.beta:
+            K0v1 = K_combo / self._c_stiff
+            K0v1.reshape(-1, 3)[self.free_nodes] += K_step.reshape(-1, 3)
+        x1, f1 = self._newton(x.reshape(-1), vf, v1, K0v1, external, Q, scale)
         v1 = (x1 - x.reshape(-1)) / h
         self._dv[:] = v1 - vf                                  # the next step's CG starts from this dv
         self._since_factor += 1
@@ -210,13 +216,12 @@ class ImplicitEuler:
         self._start_force = (x1, f1, el.evaluations)
         return x1, v1.reshape(-1, 3)
 
-    def _newton(self, x, v, v1, external, Q, scale):
-        """Newton iterations with line search from the linearised step's v1 (module docstring).
-        Returns (x_1, f_el(x_1)), flattened, with the elasticity's state at x_1."""
+    def _newton(self, x, v, v1, K0v1, external, Q, scale):
+        """Newton iterations with line search from the linearised step's v1 (module docstring); K0v1 =
+        K_0 v1. Returns (x_1, f_el(x_1)), flattened, with the elasticity's state at x_1."""
         h, el, stats, free = self.h, self.elasticity, self.stats, self.free
         m = self.m_dof
         start = el.state.copy() if self.max_newton else None      # K_0, for the damping term
-        K0v1 = el.stiffness_product(v1.reshape(-1, 3)).ravel() if self.beta else np.zeros_like(v1)
 
         def evaluate(v1, K0v1):
             x1 = x + h * v1
@@ -232,7 +237,7 @@ class ImplicitEuler:
         while norm > self.newton_tol * scale and stats.newton < self.max_newton:
             stats.newton += 1
             self._dv[:] = 0.0
-            self._dv[free] = self._pcg(r[free], np.zeros(int(free.sum())), Q, scale, start)
+            self._dv[free] = self._pcg(r[free], np.zeros(int(free.sum())), Q, scale, start)[0]
             delta = self._dv.copy()
             K0d = el.stiffness_product(delta.reshape(-1, 3), start).ravel() if self.beta else np.zeros_like(delta)
             slope = r @ delta                                      # -dPhi/dalpha at 0, > 0
@@ -259,14 +264,16 @@ class ImplicitEuler:
         return x1, f1
 
     def _pcg(self, r: np.ndarray, x0: np.ndarray, Rn: np.ndarray, scale: float,
-             start: np.ndarray | None = None) -> np.ndarray:
-        """Solve A x = b by preconditioned CG from x0, given the initial residual r = b - A x0."""
+             start: np.ndarray | None = None, track: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
+        """Solve A x = b by preconditioned CG from x0, given the initial residual r = b - A x0.
+        Returns x and, with ``track``, K (x - x0) (accumulated from the products CG makes anyway)."""
         stats = self.stats
         b_norm = max(scale, np.linalg.norm(r))
+        Kx = np.zeros_like(x0) if track else None
         if b_norm == 0.0:
             stats.iterations, stats.residual = 0, 0.0
             stats.steps += 1
-            return x0.copy()
+            return x0.copy(), Kx
         x = x0.copy()
         r = r.copy()
         z = self._precondition(r, Rn)
@@ -275,9 +282,11 @@ class ImplicitEuler:
         k = 0
         res = np.linalg.norm(r) / b_norm
         while res > self.tol and k < self.max_iter:
-            Ap = self._apply(p, start)
+            Ap, Kp = self._apply(p, start)
             alpha = rz / (p @ Ap)
             x += alpha * p
+            if track:
+                Kx += alpha * Kp
             r -= alpha * Ap
             res = np.linalg.norm(r) / b_norm
             k += 1
@@ -292,7 +301,7 @@ class ImplicitEuler:
         stats.steps += 1
         if res > self.tol:
             stats.not_converged += 1
-        return x
+        return x, Kx
 
 
 def static_equilibrium(mass, elasticity, fixed, external, x0: np.ndarray, tol: float = 1e-10,

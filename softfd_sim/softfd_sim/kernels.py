@@ -51,36 +51,36 @@ def _scatter(P, vol, grad_N, tets, e, out, sign):
 
 
 @_parallel
-def element_forces(x, tets, Dm_inv, grad_N, vol, params, fibre, quats, R_out, state, warm, f_out, n_chunks):
+def element_forces(x, tets, Dm_inv, grad_N, vol, params, fibre, quats, R_out, state, warm, J_out, f_out, n_chunks):
     """Internal forces f_out (N, 3), N, at positions x (N, 3); element rotations into R_out (warm-starting
-    quats) and each element's tangent state (`materials.response`) into state (E, N_STATE), warm-started
-    from the state there when ``warm``.
+    quats), each element's tangent state (`materials.response`) into state (E, N_STATE), warm-started
+    from the state there when ``warm``, and J = det F into J_out (E,).
 
     params (E, N_PARAMS): each element's material row; fibre (E, 3): fibre directions (zeros: none).
     n_chunks: element blocks run in parallel (the number of threads).
-    Returns (elastic energy, J; the number of inverted elements, det F <= 0).
+    Returns the elastic energy, J. (Per-chunk sums and a J array rather than scalar reductions across the
+    parallel loop: with those this loop ran 1.5-2x slower, BENCHMARKS.md.)
     """
     bounds = np.linspace(0, tets.shape[0], n_chunks + 1).astype(np.int64)
     partial = np.zeros((n_chunks, f_out.shape[0], 3))
-    inverted = 0
-    energy = 0.0
+    energies = np.zeros(n_chunks)
     for t in numba.prange(n_chunks):
         F, A, P, Q = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
         H, B = np.empty((3, 3)), np.empty((3, 3))
         w, psi, pairs = np.empty(3), np.empty(3), np.empty((3, 2))
         out = partial[t]
+        energy = 0.0
         for e in range(bounds[t], bounds[t + 1]):
             _element_gradient(x, tets, Dm_inv, e, F)
-            det = (F[0, 0] * (F[1, 1] * F[2, 2] - F[1, 2] * F[2, 1])
-                   - F[0, 1] * (F[1, 0] * F[2, 2] - F[1, 2] * F[2, 0])
-                   + F[0, 2] * (F[1, 0] * F[2, 1] - F[1, 1] * F[2, 0]))
-            if det <= 0.0:
-                inverted += 1
+            J_out[e] = (F[0, 0] * (F[1, 1] * F[2, 2] - F[1, 2] * F[2, 1])
+                        - F[0, 1] * (F[1, 0] * F[2, 2] - F[1, 2] * F[2, 0])
+                        + F[0, 2] * (F[1, 0] * F[2, 1] - F[1, 1] * F[2, 0]))
             extract_rotation(F, quats[e], R_out[e], A, 30, 1e-13)
             energy += vol[e] * response(params[e], F, R_out[e], fibre[e], P, state[e], warm, w, Q, H, B, pairs, psi)
             _scatter(P, vol[e], grad_N, tets, e, out, -1.0)
+        energies[t] = energy
     f_out[:] = partial.sum(axis=0)
-    return energy, inverted
+    return energies.sum()
 
 
 @_parallel

@@ -59,8 +59,11 @@ YEOH = 1
 N_PARAMS = 6
 # per-element state a force pass leaves for the tangent products (`tangent_product`):
 #   U (9), V (9), the clamped 3x3 stretch block (9), shear and twist eigenvalues of pairs 12, 02, 01 (6),
-#   the fibre coefficients c_1 = E_f/2 (I_4 - 1), c_2 = E_f (2) and F a (3)
-N_STATE = 38
+#   the fibre coefficients c_1 = E_f/2 (I_4 - 1), c_2 = E_f (2) and F a (3), and the law (1).
+#   COROTATIONAL keeps only R (in U's place), mu and lambda (in the stretch block's first two slots):
+#   its tangent needs no SVD frame.
+N_STATE = 39
+_LAW = 38
 
 _jit = numba.njit(cache=True, nogil=True)
 
@@ -158,8 +161,8 @@ def _isotropic(p, s, psi, H, pairs):
 @_jit
 def _corotational(p, R, S, P, state):
     """The COROTATIONAL law without an eigen-solve: with S = sym(R^T F) (given; overwritten with the stress
-    sigma), P = R sigma, sigma = 2 mu (S - I) + lambda tr(S - I) I, and its tangent in the frame U = R,
-    V = I (C is isotropic: any frame will do). Returns W."""
+    sigma), P = R sigma, sigma = 2 mu (S - I) + lambda tr(S - I) I; the state keeps R, mu and lambda for
+    `tangent_product`. Returns W."""
     mu, lam = p[1], p[4]
     t = S[0, 0] + S[1, 1] + S[2, 2] - 3.0
     W = 0.5 * lam * t * t
@@ -173,13 +176,10 @@ def _corotational(p, R, S, P, state):
     for r in range(3):
         for c in range(3):
             P[r, c] = R[r, 0] * S[0, c] + R[r, 1] * S[1, c] + R[r, 2] * S[2, c]
-            state[3 * r + c] = R[r, c]                                     # U = R
-            state[9 + 3 * r + c] = 0.0                                     # V = I
-            state[18 + 3 * r + c] = lam                                    # the stretch block
-        state[9 + 4 * r] = 1.0
-        state[18 + 4 * r] += 2.0 * mu
-        state[27 + 2 * r] = 2.0 * mu
-        state[28 + 2 * r] = 0.0
+            state[3 * r + c] = R[r, c]
+    state[18] = mu
+    state[19] = lam
+    state[_LAW] = COROTATIONAL
     return W
 
 
@@ -225,16 +225,19 @@ def response(p, F, R, a, P, state, warm, w, Q, H, B, pairs, psi):
         for k in range(3):
             state[27 + 2 * k] = max(pairs[k, 0], 0.0)
             state[28 + 2 * k] = max(pairs[k, 1], 0.0)
+        state[_LAW] = YEOH
     # fibres
     Ef = p[5]
     state[33] = 0.0
     state[34] = 0.0
+    if Ef == 0.0:
+        return W
     i4 = 0.0
     for r in range(3):
         fa = F[r, 0] * a[0] + F[r, 1] * a[1] + F[r, 2] * a[2]
         state[35 + r] = fa
         i4 += fa * fa
-    if Ef > 0.0 and i4 > 1.0:
+    if i4 > 1.0:
         c1 = 0.5 * Ef * (i4 - 1.0)
         state[33] = c1
         state[34] = Ef
@@ -246,9 +249,27 @@ def response(p, F, R, a, P, state, warm, w, Q, H, B, pairs, psi):
 
 
 @_jit
-def tangent_product(state, a, G, dP, T):
-    """dP (3, 3) = the clamped tangent of the last `response` (its state) applied to dF = G (3, 3).
-    T: 3x3 scratch."""
+def _corotational_product(state, G, dP, T):
+    """dP = R (2 mu sym(R^T G) + lambda tr(R^T G) I): SOFA's corotational stiffness, rotation held fixed."""
+    mu, lam = state[18], state[19]
+    for r in range(3):
+        for c in range(3):
+            T[r, c] = state[r] * G[0, c] + state[3 + r] * G[1, c] + state[6 + r] * G[2, c]     # R^T G
+    tr = lam * (T[0, 0] + T[1, 1] + T[2, 2])
+    for r in range(3):
+        for c in range(r, 3):
+            m = mu * (T[r, c] + T[c, r])
+            T[r, c] = m
+            T[c, r] = m
+        T[r, r] += tr
+    for r in range(3):
+        for c in range(3):
+            dP[r, c] = state[3 * r] * T[0, c] + state[3 * r + 1] * T[1, c] + state[3 * r + 2] * T[2, c]
+
+
+@_jit
+def _svd_frame_product(state, G, dP, T):
+    """dP = U H(U^T G V) V^T: the clamped Hessian in the SVD frame (module docstring)."""
     # G^ = U^T G V
     for r in range(3):
         for c in range(3):
@@ -288,6 +309,16 @@ def tangent_product(state, a, G, dP, T):
             for k in range(3):
                 acc += state[3 * r + k] * T[k, c]
             dP[r, c] = acc
+
+
+@_jit
+def tangent_product(state, a, G, dP, T):
+    """dP (3, 3) = the clamped tangent of the last `response` (its state) applied to dF = G (3, 3).
+    T: 3x3 scratch."""
+    if state[_LAW] == COROTATIONAL:
+        _corotational_product(state, G, dP, T)
+    else:
+        _svd_frame_product(state, G, dP, T)
     c1, c2 = state[33], state[34]
     if c2 > 0.0:                                        # c1 (G a) a^T + c2 ((F a) . (G a)) (F a) a^T
         ga0 = G[0, 0] * a[0] + G[0, 1] * a[1] + G[0, 2] * a[2]
