@@ -4,8 +4,9 @@ These checks make a missing dependency or a mis-declared package fail here,
 at test time on every machine, instead of on a lab's full ROS install.
 """
 
-import ast
 import configparser
+import functools
+import json
 import os
 import re
 import subprocess
@@ -121,14 +122,37 @@ def test_interface_dependencies_are_declared_in_manifest_and_cmake():
         assert f'find_package({dep} REQUIRED)' in cmake
 
 
-def imported_modules(package):
+# CPython 3.11's ast.parse can raise "AST constructor recursion depth mismatch" in a process whose
+# recursion counter an earlier extension left off (python/cpython#106905; seen twice in CI, in two tests):
+# every source file is parsed once, in a fresh interpreter.
+_IMPORTS_SCRIPT = """
+import ast, json, sys
+from pathlib import Path
+found = {}
+for path in sys.argv[1:]:
     names = set()
-    for path in (REPO / package / package).rglob('*.py'):
-        for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
-            if isinstance(node, ast.Import):
-                names.update(alias.name.split('.')[0] for alias in node.names)
-            elif isinstance(node, ast.ImportFrom) and node.level == 0:
-                names.add(node.module.split('.')[0])
+    for node in ast.walk(ast.parse(Path(path).read_text(), filename=path)):
+        if isinstance(node, ast.Import):
+            names.update(alias.name.split('.')[0] for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.level == 0:
+            names.add(node.module.split('.')[0])
+    found[path] = sorted(names)
+print(json.dumps(found))
+"""
+
+
+@functools.cache
+def module_imports() -> dict:
+    """{path: set of the top-level modules it imports} for every module of the Python packages."""
+    paths = [str(path) for package in PYTHON_PACKAGES for path in sorted((REPO / package / package).rglob('*.py'))]
+    result = subprocess.run([sys.executable, '-c', _IMPORTS_SCRIPT, *paths], capture_output=True, text=True,
+                            timeout=120)
+    assert result.returncode == 0, result.stderr
+    return {Path(path): set(names) for path, names in json.loads(result.stdout).items()}
+
+
+def imported_modules(package):
+    names = set().union(*(found for path, found in module_imports().items() if path.is_relative_to(REPO / package)))
     return names - set(sys.stdlib_module_names) - {package}
 
 
@@ -165,21 +189,7 @@ def test_lock_pins_every_top_level_requirement_at_the_same_version():
 
 
 def test_core_modules_do_not_import_rclpy():
-    """Cores are plain numpy/scipy; only nodes (``*_node.py``) and ROS glue (``ros_*.py``) touch rclpy.
-
-    Parsed in a fresh interpreter: CPython 3.11's ast.parse can raise "AST constructor recursion depth
-    mismatch" in a process whose recursion counter an earlier extension left off (python/cpython#106905)."""
-    script = (
-        'import ast, sys\n'
-        'from pathlib import Path\n'
-        'for path in map(Path, sys.argv[1:]):\n'
-        '    for node in ast.walk(ast.parse(path.read_text())):\n'
-        '        names = ([a.name for a in node.names] if isinstance(node, ast.Import)\n'
-        '                 else [node.module or ""] if isinstance(node, ast.ImportFrom) else [])\n'
-        '        if any(n.split(".")[0] == "rclpy" for n in names):\n'
-        '            print(path)\n')
-    paths = [str(path) for package in PYTHON_PACKAGES for path in (REPO / package / package).rglob('*.py')
-             if not (path.name.endswith('_node.py') or path.name.startswith('ros_'))]
-    result = subprocess.run([sys.executable, '-c', script, *paths], capture_output=True, text=True, timeout=120)
-    assert result.returncode == 0, result.stderr
-    assert result.stdout == '', f'these import rclpy but are neither *_node.py nor ros_*.py modules:\n{result.stdout}'
+    """Cores are plain numpy/scipy; only nodes (``*_node.py``) and ROS glue (``ros_*.py``) touch rclpy."""
+    offenders = [str(path) for path, names in module_imports().items()
+                 if 'rclpy' in names and not (path.name.endswith('_node.py') or path.name.startswith('ros_'))]
+    assert not offenders, f'these import rclpy but are neither *_node.py nor ros_*.py modules: {offenders}'

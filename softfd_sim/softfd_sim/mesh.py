@@ -377,6 +377,67 @@ def bar_mesh(width: float, length: float, n_width: int, n_length: int) -> TetMes
                                         'quality_min': float(quality.min())})
 
 
+def tube_mesh(inner_radius: float, outer_radius: float, length: float, end_wall: float, n_theta: int = 24,
+              n_wall: int = 3, n_z: int = 24) -> TetMesh:
+    """A closed-end thick tube along z (a single segment without its neighbours), base fixed at z = 0.
+
+    The chamber (radius ``inner_radius``, from ``end_wall`` to ``length - end_wall``) is closed by solid
+    end walls; the wall (``inner_radius`` to ``outer_radius``) has ``n_wall`` element layers through its
+    thickness, ``n_theta`` around; ``n_z`` layers along the chamber. For validation against the
+    axisymmetric solution of a reinforced tube (softfd_sim/README.md); m.
+    """
+    if not (0 < inner_radius < outer_radius and 0 < 2 * end_wall < length and n_theta >= 6 and n_wall >= 1
+            and n_z >= 1):
+        raise ValueError('tube dimensions and divisions must be positive, with inner < outer radius and '
+                         '2 end_wall < length')
+    n_in = max(2, int(round(inner_radius / (outer_radius - inner_radius) * n_wall)))
+    radii = np.concatenate([np.linspace(0, inner_radius, n_in + 1)[1:],
+                            np.linspace(inner_radius, outer_radius, n_wall + 1)[1:]])
+    theta = 2 * np.pi * np.arange(n_theta) / n_theta
+    points = np.vstack([np.zeros((1, 2))] + [r * np.column_stack([np.cos(theta), np.sin(theta)]) for r in radii])
+    ring = lambda j: 1 + j * n_theta + np.arange(n_theta)            # noqa: E731 (node indices of ring j)
+    nxt = lambda a: np.roll(a, -1)                                    # noqa: E731
+    triangles = [np.column_stack([np.zeros(n_theta, int), ring(0), nxt(ring(0))])]
+    for j in range(len(radii) - 1):
+        a, b = ring(j), ring(j + 1)
+        triangles += [np.column_stack([a, b, nxt(b)]), np.column_stack([a, nxt(b), nxt(a)])]
+    triangles = np.vstack(triangles)
+    chamber = np.where(np.linalg.norm(points[triangles].mean(axis=1), axis=1) < inner_radius, 0, -1)
+    z = np.concatenate([[0.0, end_wall], np.linspace(end_wall, length - end_wall, n_z + 1)[1:], [length]])
+    solid = np.ones((len(z) - 1, len(triangles)), bool)
+    solid[1:1 + n_z, chamber >= 0] = False
+    nodes, tets, _, tri = extrude_prisms(points, triangles, triangles, z, solid)
+    used = np.unique(tets)
+    remap = -np.ones(len(nodes), int)
+    remap[used] = np.arange(len(used))
+    faces = _chamber_faces(tri, chamber, len(points), 1, 1 + n_z, remap, nodes, np.zeros((1, 2)), length / 2)
+    nodes, tets = nodes[used], remap[tets]
+    quality = tet_quality(nodes, tets)
+    return TetMesh(nodes=nodes, tets=tets, material=np.zeros(len(tets), int), chamber_faces=faces,
+                   fixed=np.isclose(nodes[:, 2], 0.0), cap_top=np.flatnonzero(np.isclose(nodes[:, 2], length)),
+                   geometry=None, info={'n_nodes': len(nodes), 'n_tets': len(tets),
+                                        'quality_min': float(quality.min())})
+
+
+def nearest_axis(points: np.ndarray, centers: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For points (K, >= 2), m: the nearest of the vertical axes through ``centers`` (C, 2), as an index
+    (K,), and the horizontal vector from that axis to each point (K, 2), m."""
+    radial = np.asarray(points)[:, None, :2] - np.asarray(centers)[None]
+    nearest = np.linalg.norm(radial, axis=2).argmin(axis=1)
+    return nearest, radial[np.arange(len(radial)), nearest]
+
+
+def hoop_directions(points: np.ndarray, centers: np.ndarray) -> np.ndarray:
+    """(K, 3) unit hoop directions (counter-clockwise about z) about each point's nearest axis
+    (`nearest_axis`); zero rows on an axis."""
+    _, r = nearest_axis(points, centers)
+    distance = np.linalg.norm(r, axis=1)
+    hoop = np.zeros((len(r), 3))
+    off = distance > 0
+    hoop[off, 0], hoop[off, 1] = -r[off, 1] / distance[off], r[off, 0] / distance[off]
+    return hoop
+
+
 def build_trunk_mesh(geometry: TrunkGeometry | None = None,
                      resolution: str | MeshResolution = 'default') -> TetMesh:
     """Mesh the trunk at a named resolution (see RESOLUTIONS) or explicit sizes.
@@ -405,7 +466,8 @@ def build_trunk_mesh(geometry: TrunkGeometry | None = None,
     used = np.unique(tets)
     remap = -np.ones(len(nodes), int)
     remap[used] = np.arange(len(used))
-    chamber_faces = _chamber_faces(tri, chamber, len(points), k_bottom, k_top, remap, nodes, geometry)
+    chamber_faces = _chamber_faces(tri, chamber, len(points), k_bottom, k_top, remap, nodes,
+                                   geometry.segment_centers(), geometry.segment_length / 2)
     nodes, tets = nodes[used], remap[tets]
 
     quality = tet_quality(nodes, tets)
@@ -424,16 +486,16 @@ def build_trunk_mesh(geometry: TrunkGeometry | None = None,
                    fixed=np.isclose(nodes[:, 2], 0.0), cap_top=top, geometry=geometry, info=info)
 
 
-def _chamber_faces(tri, chamber, P, k_bottom, k_top, remap, nodes, geometry):
+def _chamber_faces(tri, chamber, P, k_bottom, k_top, remap, nodes, centers, mid_z):
     """Triangles bounding each chamber, oriented with their normal into the chamber.
 
-    ``tri``: the cross-section triangles with vertices in the prism split's order.
+    ``tri``: the cross-section triangles with vertices in the prism split's order; ``centers`` (C, 2):
+    each chamber's axis; ``mid_z``: a height between the chambers' floor and ceiling, m.
     """
-    centers = geometry.segment_centers()
     faces = []
     # side edges of the chamber region in the cross-section: edges with exactly one chamber
     # triangle, as (earlier, later) in the split order
-    for i in range(3):
+    for i in range(len(centers)):
         mine = tri[chamber == i]
         edges = np.concatenate([mine[:, [0, 1]], mine[:, [1, 2]], mine[:, [0, 2]]])
         _, first, counts = np.unique(np.sort(edges, axis=1), axis=0, return_index=True, return_counts=True)
@@ -454,8 +516,7 @@ def _chamber_faces(tri, chamber, P, k_bottom, k_top, remap, nodes, geometry):
         p = nodes[np.concatenate(quads + [floor, ceiling])]
         normal = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
         centroid = p.mean(axis=1)
-        axis_point = np.column_stack([np.broadcast_to(centers[i], (len(p), 2)),
-                                      np.full(len(p), geometry.segment_length / 2)])
+        axis_point = np.column_stack([np.broadcast_to(centers[i], (len(p), 2)), np.full(len(p), mid_z)])
         inward = axis_point - centroid
         is_side = np.arange(len(p)) < sum(len(q) for q in quads)
         inward[is_side, 2] = 0.0          # side walls: towards the axis

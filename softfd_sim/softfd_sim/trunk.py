@@ -36,7 +36,8 @@ from softfd_sim.elasticity import Elasticity
 from softfd_sim.materials import CorotationalLinear, Material, Yeoh, bulk_modulus
 from softfd_sim.faults import STUCK_STIFFNESS, Fault, FaultSchedule, FaultType
 from softfd_sim.implicit_euler import ImplicitEuler, static_equilibrium
-from softfd_sim.mesh import MATERIAL_CAP, TetMesh, build_trunk_mesh, tet_volumes
+from softfd_sim.mesh import (MATERIAL_CAP, TetMesh, build_trunk_mesh, hoop_directions, nearest_axis,
+                            tet_volumes)
 from softfd_sim.pneumatics import (R_AIR, ChamberSurfaces, PneumaticParams, ambient_mass, gauge_pressure,
                                    mass_flow)
 from softfd_sim.rigid import kabsch
@@ -230,8 +231,7 @@ class TrunkSimulator:
     def _assign_segments(self) -> np.ndarray:
         """Segment index (0-2) of each node: the nearest segment axis; -1 for cap nodes."""
         geometry = self.mesh.geometry
-        d = np.linalg.norm(self.mesh.nodes[:, None, :2] - geometry.segment_centers()[None], axis=2)
-        seg = d.argmin(axis=1)
+        seg, _ = nearest_axis(self.mesh.nodes, geometry.segment_centers())
         seg[self.mesh.nodes[:, 2] > geometry.segment_length + 1e-9] = -1
         return seg
 
@@ -240,16 +240,11 @@ class TrunkSimulator:
         shape), in the outer ``fibre_layer`` of each segment's wall along its chamber; zero rows elsewhere."""
         m, g = self.mesh, self.mesh.geometry
         centroid = m.nodes[m.tets].mean(axis=1)
-        radial = centroid[:, None, :2] - g.segment_centers()[None]
-        nearest = np.linalg.norm(radial, axis=2).argmin(axis=1)
-        r = radial[np.arange(len(centroid)), nearest]
-        distance = np.linalg.norm(r, axis=1)
+        _, r = nearest_axis(centroid, g.segment_centers())
         z = centroid[:, 2]
-        held = ((m.material != MATERIAL_CAP) & (distance >= g.segment_width / 2 - self.material.fibre_layer)
-                & (z > g.end_wall) & (z < g.segment_length - g.end_wall))
-        hoop = np.zeros((len(r), 3))
-        hoop[held, 0], hoop[held, 1] = -r[held, 1] / distance[held], r[held, 0] / distance[held]
-        return hoop
+        outer = np.linalg.norm(r, axis=1) >= g.segment_width / 2 - self.material.fibre_layer
+        held = (m.material != MATERIAL_CAP) & outer & (z > g.end_wall) & (z < g.segment_length - g.end_wall)
+        return hoop_directions(centroid, g.segment_centers()) * held[:, None]
 
     def gripped_nodes(self, segment: int) -> np.ndarray:
         """Nodes a SEGMENT_STUCK restraint holds: the segment's outer surface over its upper two thirds."""
