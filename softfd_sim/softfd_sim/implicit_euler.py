@@ -324,7 +324,7 @@ def static_equilibrium(mass, elasticity, fixed, external, x0: np.ndarray, tol: f
     Returns the positions and the number of iterations; RuntimeError if it
     does not converge within ``max_steps``.
     """
-    solver = ImplicitEuler(mass, elasticity, fixed, dt=100.0, tol=1e-12, max_iter=500)
+    solver = ImplicitEuler(mass, elasticity, fixed, dt=100.0, tol=1e-12, max_iter=500, refresh_min_steps=1)
     x, rest = x0.copy(), np.zeros_like(x0)
     iterates, updates = [], []          # x_k and G(x_k), flattened, the last ``mixing`` + 1
     for k in range(1, max_steps + 1):

@@ -135,6 +135,12 @@ def mass_flow(u: np.ndarray, gauge: np.ndarray, params: PneumaticParams,
     return flow
 
 
+def full_inflation_pressure(params: PneumaticParams, supply: float = 1.0) -> float:
+    """The gauge pressure (Pa) a chamber settles at with its pump at full duty: the pump's flow
+    k Q_max (1 - p / (k p_stall)) equal to the leak G_leak p, so p = k p_stall / (1 + G_leak p_stall / Q_max)."""
+    return supply * params.stall_pressure / (1.0 + params.leak_conductance * params.stall_pressure / params.free_flow)
+
+
 def gauge_pressure(mass: np.ndarray, volume: np.ndarray, params: PneumaticParams) -> np.ndarray:
     """Gauge pressures (3,), Pa, of air masses (kg) in volumes (m^3), isothermal ideal gas."""
     return mass * R_AIR * params.temperature / volume - params.p_atm

@@ -105,6 +105,17 @@ class MaterialParams:
         return CorotationalLinear(young=self.cap_young, poisson=self.cap_poisson)
 
 
+def prototype_plant() -> tuple[MaterialParams, PneumaticParams]:
+    """The prototype-scale plant (issue #14; softfd_sim/README.md): Ecoflex 00-30 (Yeoh, nu = 0.45) with
+    tension-only hoop fibres of E_f = 1 MPa through each chamber's wall, pumps that stall at 50 kPa
+    (small 12 V diaphragm pumps give 40-65 kPa) and vacuum pumps relieved at -5 kPa (under more vacuum a
+    chamber the others bend the trunk over buckles and collapses until its walls would touch, which the
+    model has no contact for). Full inflation lifts the tip by about 57 mm; one chamber moves it about
+    62 mm sideways."""
+    return (MaterialParams(law='yeoh', poisson=0.45, fibre_modulus=1.0e6),
+            PneumaticParams(stall_pressure=5.0e4, vacuum_pressure=-5.0e3))
+
+
 class SimulationError(RuntimeError):
     """The simulation left its valid range (a non-finite state)."""
 
@@ -176,6 +187,18 @@ class TrunkSimulator:
     def gauge_pressure(self) -> np.ndarray:
         """(3,) chamber gauge pressures, Pa."""
         return gauge_pressure(self.air_mass, self.chamber_volume(), self.pneumatics)
+
+    def equilibrium(self, gauge, tol: float = 1e-4) -> np.ndarray:
+        """Node positions (N, 3), m, of the trunk at rest under gravity with its chambers held at the gauge
+        pressures ``gauge`` (3,), Pa (a follower load: `static_equilibrium` with mixing, stopped when an
+        iteration moves no node by more than ``tol`` of the largest displacement). Leaves the state alone."""
+        gauge = np.asarray(gauge, float).reshape(-1)
+        if gauge.shape != (3,) or not np.all(np.isfinite(gauge)):
+            raise ValueError(f'gauge must be 3 finite pressures, got {gauge}')
+        x, _ = static_equilibrium(self.node_mass, self.elasticity, self.mesh.fixed,
+                                  lambda x: self.gravity_force + self.chambers.forces(x, gauge), self._settled,
+                                  tol=tol, max_steps=200, mixing=4)
+        return x
 
     # --- outputs -------------------------------------------------------------------------------
     def end_effector(self) -> np.ndarray:
