@@ -12,8 +12,8 @@ step's start, and the restraint springs). The first iteration is the linearised 
     (M + h D + h^2 (K_0 + K_s)) dv = h (f(q_n) - D v_n - h (K_0 + K_s) v_n),   v_1 = v_n + dv;
 
 then r(v_1) is evaluated (its elastic force at q_1 is the next step's start force, and K_0 v_1 is
-summed from the products CG made, so this costs no stiffness product) and, while |r| > ``newton_tol`` times the step's force impulse
-h (|f_el| + |f_ext|) and fewer than ``max_newton`` iterations ran, a Newton step
+summed from the products CG made, so this costs no stiffness product) and, while |r| > ``newton_tol``
+times the step's force impulse h (|f_el| + |f_ext|) and fewer than ``max_newton`` iterations ran, a Newton step
 (M + h alpha M + h beta K_0 + h^2 (K(q_1) + K_s)) delta = r follows (two stiffness products per CG
 iteration), with a backtracking (Armijo) line search on the incremental potential
 

@@ -3,22 +3,15 @@ and the backward-Euler Newton iterations' stopping rule."""
 
 import numpy as np
 import pytest
-from scipy import optimize
 
 from softfd_sim.elasticity import Elasticity
 from softfd_sim.implicit_euler import ImplicitEuler, static_equilibrium
 from softfd_sim.materials import Yeoh, bulk_modulus
 from softfd_sim.mesh import bar_mesh, tet_volumes
+from uniaxial_stretch import uniaxial
 
 C = (17.0e3, -0.2e3, 0.023e3)                     # Ecoflex 00-30 (Steck et al.), Pa
 LAW = Yeoh(c1=C[0], c2=C[1], c3=C[2], bulk=bulk_modulus(2 * C[0], 0.45))
-
-
-def uniaxial_nominal_stress(law, stretch):
-    """P_11 (Pa) of the law under homogeneous uniaxial stretch with traction-free sides (root in the
-    lateral stretch: the closed form of a compressible law)."""
-    t = optimize.brentq(lambda t: law.first_piola(np.diag([t, t, stretch]))[0, 0], 0.3, 1.5, xtol=1e-14)
-    return law.first_piola(np.diag([t, t, stretch]))[2, 2]
 
 
 def traction_load(m, traction):
@@ -45,7 +38,7 @@ def test_bar_pulled_to_stretch_1_5_follows_the_uniaxial_law_within_2_percent():
     far from the clamp, the stretch is uniaxial; the nominal stress the law gives at the measured stretch
     matches the applied one within 2 % (the clamp's end effect is the error)."""
     width, length = 0.01, 0.1
-    P = uniaxial_nominal_stress(LAW, 1.5)
+    P = uniaxial(LAW, 1.5, axis=2)[0]
     m, mass, model = bar(LAW, width, length)
     load = traction_load(m, P * np.array([0.0, 0.0, 1.0]))
     x, steps = static_equilibrium(mass, model, m.fixed, lambda _x: load, m.nodes.copy(), tol=1e-9, max_steps=200)
@@ -53,7 +46,7 @@ def test_bar_pulled_to_stretch_1_5_follows_the_uniaxial_law_within_2_percent():
     lo, hi = np.isclose(z0, length / 3), np.isclose(z0, 2 * length / 3)
     stretch = (x[hi, 2].mean() - x[lo, 2].mean()) / (length / 3)
     assert stretch == pytest.approx(1.5, rel=0.05)
-    assert uniaxial_nominal_stress(LAW, stretch) == pytest.approx(P, rel=0.02)
+    assert uniaxial(LAW, stretch, axis=2)[0] == pytest.approx(P, rel=0.02)
     assert model.inverted == 0
 
 

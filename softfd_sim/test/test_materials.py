@@ -2,9 +2,9 @@
 
 import numpy as np
 import pytest
-from scipy import optimize
 
 from softfd_sim.materials import CorotationalLinear, Yeoh, bulk_modulus
+from uniaxial_stretch import uniaxial
 
 YEOH = Yeoh(c1=12e3, c2=1.5e3, c3=-20.0, bulk=bulk_modulus(24e3, 0.45))
 LAWS = {'yeoh': YEOH, 'neo-hookean': Yeoh.neo_hookean(30e3, 0.40),
@@ -129,14 +129,6 @@ def test_inverted_elements_have_a_finite_energy_and_are_pushed_back(name):
         assert W > law.energy_density(np.eye(3))
         J0 = np.linalg.det(F)
         assert np.linalg.det(F - 1e-3 * P / law.shear_modulus) > J0
-
-
-def uniaxial(law, stretch):
-    """Nominal stress P_11 (Pa) of homogeneous uniaxial stretch along x with free lateral faces."""
-    def lateral(t):
-        return law.first_piola(np.diag([stretch, t, t]))[1, 1]
-    t = optimize.brentq(lateral, 0.3, 1.5, xtol=1e-14)
-    return law.first_piola(np.diag([stretch, t, t]))[0, 0], t
 
 
 def test_uniaxial_stretch_to_1_5_follows_the_incompressible_yeoh_law():
