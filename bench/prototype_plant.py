@@ -47,7 +47,8 @@ def main():
     args = parser.parse_args()
     material, pneumatics = prototype_plant()
     new = lambda: TrunkSimulator(args.mesh, material=material, pneumatics=pneumatics)   # noqa: E731
-    steps = lambda seconds, u: [np.asarray(u, float)] * int(round(seconds / 0.01))      # noqa: E731
+    dt = new().dt
+    steps = lambda seconds, u: [np.asarray(u, float)] * int(round(seconds / dt))        # noqa: E731
     results = []
 
     sim = new()
@@ -63,7 +64,7 @@ def main():
 
     t_full, tip_full, inv, det, wall = run(sim, steps(30, [1, 1, 1]), 'full inflation')
     results.append({'case': 'full_inflation_30s', 'rise_m': float(tip_full[-1, 2]),
-                    'rise_at_s': {str(s): float(tip_full[int(s * 100) - 1, 2]) for s in (2, 4, 8, 15, 30)},
+                    'rise_at_s': {str(s): float(tip_full[int(round(s / dt)) - 1, 2]) for s in (2, 4, 8, 15, 30)},
                     'pressure_pa': sim.gauge_pressure().tolist(), 'inverted_max': inv, 'det_f_min': det,
                     'wall_s_per_sim_s': wall / 30})
     print(results[-1], flush=True)

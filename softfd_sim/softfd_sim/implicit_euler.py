@@ -218,10 +218,11 @@ class ImplicitEuler:
 
     def _newton(self, x, v, v1, K0v1, external, Q, scale):
         """Newton iterations with line search from the linearised step's v1 (module docstring); K0v1 =
-        K_0 v1. Returns (x_1, f_el(x_1)), flattened, with the elasticity's state at x_1."""
+        K_0 v1 on the free rows (the fixed rows are never used). Returns (x_1, f_el(x_1)), flattened, with
+        the elasticity's state at x_1."""
         h, el, stats, free = self.h, self.elasticity, self.stats, self.free
         m = self.m_dof
-        start = el.state.copy() if self.max_newton else None      # K_0, for the damping term
+        start = el.state.copy() if self.max_newton and self.beta else None      # K_0, for the damping term
 
         def evaluate(v1, K0v1):
             x1 = x + h * v1
@@ -317,9 +318,9 @@ def static_equilibrium(mass, elasticity, fixed, external, x0: np.ndarray, tol: f
 
     A follower load (``external`` not affine in x: a pressure on a deforming chamber) has a stiffness the
     step does not see, so the iteration converges only linearly, slowly near a limit point; ``mixing`` > 0
-    keeps that many past iterates and mixes them (Anderson acceleration: the combination of the last
-    steps whose residual, update minus iterate, is smallest in least squares), which took a pressurised
-    tube from ~180 iterations to ~25.
+    keeps the last ``mixing`` + 1 iterates (``mixing`` differences) and mixes them (Anderson acceleration:
+    the combination of the last steps whose residual, update minus iterate, is smallest in least
+    squares), which took a pressurised tube from ~180 iterations to ~25.
 
     Returns the positions and the number of iterations; RuntimeError if it
     does not converge within ``max_steps``.

@@ -58,7 +58,7 @@ def element_forces(x, tets, Dm_inv, grad_N, vol, params, fibre, quats, R_out, st
 
     params (E, N_PARAMS): each element's material row; fibre (E, 3): fibre directions (zeros: none).
     n_chunks: element blocks run in parallel (the number of threads).
-    Returns the elastic energy, J. (Per-chunk sums and a J array rather than scalar reductions across the
+    Returns the elastic energy, in joules. (Per-chunk sums and a J array rather than scalar reductions across the
     parallel loop: with those this loop ran 1.5-2x slower, BENCHMARKS.md.)
     """
     bounds = np.linspace(0, tets.shape[0], n_chunks + 1).astype(np.int64)

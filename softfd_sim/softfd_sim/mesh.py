@@ -103,7 +103,7 @@ class TetMesh:
     nodes : (N, 3) float array, rest positions, m.
     tets : (E, 4) int array, node indices, positively oriented.
     material : (E,) int array, MATERIAL_SILICONE or MATERIAL_CAP.
-    chamber_faces : list of three (F_i, 3) int arrays: the triangles bounding
+    chamber_faces : list of (F_i, 3) int arrays, one per chamber (the trunk's three): the triangles bounding
         chamber i, oriented with their normal pointing into the chamber
         (out of the solid), so pressure pushes the solid along -normal.
     fixed : (N,) bool array, nodes held at the base (z = 0).
@@ -402,7 +402,10 @@ def tube_mesh(inner_radius: float, outer_radius: float, length: float, end_wall:
         a, b = ring(j), ring(j + 1)
         triangles += [np.column_stack([a, b, nxt(b)]), np.column_stack([a, nxt(b), nxt(a)])]
     triangles = np.vstack(triangles)
-    chamber = np.where(np.linalg.norm(points[triangles].mean(axis=1), axis=1) < inner_radius, 0, -1)
+    # chamber triangles: all three vertices on or inside the chamber's ring (a centroid test would take
+    # the first wall ring's triangles too when the rings are coarse)
+    inside = np.linalg.norm(points, axis=1) <= inner_radius * (1 + 1e-9)
+    chamber = np.where(inside[triangles].all(axis=1), 0, -1)
     z = np.concatenate([[0.0, end_wall], np.linspace(end_wall, length - end_wall, n_z + 1)[1:], [length]])
     solid = np.ones((len(z) - 1, len(triangles)), bool)
     solid[1:1 + n_z, chamber >= 0] = False
@@ -413,6 +416,9 @@ def tube_mesh(inner_radius: float, outer_radius: float, length: float, end_wall:
     faces = _chamber_faces(tri, chamber, len(points), 1, 1 + n_z, remap, nodes, np.zeros((1, 2)), length / 2)
     nodes, tets = nodes[used], remap[tets]
     quality = tet_quality(nodes, tets)
+    if quality.min() <= 1e-3:
+        raise ValueError(f'tube mesh has a degenerate element (worst quality {quality.min():.3g}); '
+                         'change the divisions')
     return TetMesh(nodes=nodes, tets=tets, material=np.zeros(len(tets), int), chamber_faces=faces,
                    fixed=np.isclose(nodes[:, 2], 0.0), cap_top=np.flatnonzero(np.isclose(nodes[:, 2], length)),
                    geometry=None, info={'n_nodes': len(nodes), 'n_tets': len(tets),

@@ -71,12 +71,13 @@ class ChamberSurfaces:
 
     Parameters
     ----------
-    faces : list of three (F_i, 3) node-index arrays, normals pointing into the chamber.
+    faces : list of C (F_i, 3) node-index arrays (the trunk's three chambers), normals pointing into the chamber.
     n_nodes : number of mesh nodes N.
     """
 
     def __init__(self, faces: list, n_nodes: int):
         self.faces = np.concatenate(faces)
+        self.n_chambers = len(faces)
         self.owner = np.repeat(np.arange(len(faces)), [len(f) for f in faces])
         n_faces = len(self.faces)
         # (N, F): a third of each face's load goes to each of its nodes
@@ -89,7 +90,7 @@ class ChamberSurfaces:
         return a, 0.5 * np.cross(b - a, c - a)
 
     def volumes(self, x: np.ndarray) -> np.ndarray:
-        """(3,) volumes enclosed by the chamber surfaces at node positions x (N, 3), m^3.
+        """(C,) volumes enclosed by the chamber surfaces at node positions x (N, 3), m^3.
 
         Divergence theorem over the closed surface; normals point into the
         chamber, hence the sign: V = -(1/3) sum_faces a . (area vector).
@@ -103,7 +104,7 @@ class ChamberSurfaces:
     def volumes_and_areas(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """`volumes` and the face area vectors (F, 3), computed once for both uses in a step."""
         a, area = self._area_vectors(x)
-        return -np.bincount(self.owner, np.einsum('ij,ij->i', a, area), minlength=3) / 3.0, area
+        return -np.bincount(self.owner, np.einsum('ij,ij->i', a, area), minlength=self.n_chambers) / 3.0, area
 
     def forces_from_areas(self, area: np.ndarray, gauge: np.ndarray) -> np.ndarray:
         """`forces` from precomputed face area vectors (F, 3)."""

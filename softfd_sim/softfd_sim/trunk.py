@@ -191,7 +191,10 @@ class TrunkSimulator:
     def equilibrium(self, gauge, tol: float = 1e-4) -> np.ndarray:
         """Node positions (N, 3), m, of the trunk at rest under gravity with its chambers held at the gauge
         pressures ``gauge`` (3,), Pa (a follower load: `static_equilibrium` with mixing, stopped when an
-        iteration moves no node by more than ``tol`` of the largest displacement). Leaves the state alone."""
+        iteration moves no node by more than ``tol`` of the largest displacement), from the rest shape and
+        without stuck-segment restraints. The simulation state (x, v, air, time) is left alone; the
+        elasticity's element rotations and tangents (`R`, `state`, `J`, `inverted`) are then those of the
+        equilibrium until the next step. RuntimeError if it does not converge in 200 iterations."""
         gauge = np.asarray(gauge, float).reshape(-1)
         if gauge.shape != (3,) or not np.all(np.isfinite(gauge)):
             raise ValueError(f'gauge must be 3 finite pressures, got {gauge}')

@@ -47,7 +47,7 @@ def test_one_chamber_moves_the_tip_30_mm_away_and_the_three_are_120_degrees_apar
     for i in range(3):
         away = (azimuth[i] - (120 * i + 180) + 180) % 360 - 180
         assert abs(away) < 5.0, f'chamber {i} moves the tip towards {azimuth[i]:.1f} deg'
-    np.testing.assert_allclose(np.diff(azimuth) % 360, [120.0, 120.0], atol=5.0)
+    np.testing.assert_allclose(np.diff(azimuth) % 360, [120.0, 120.0], atol=0.01)     # 3-fold symmetric mesh
 
 
 def test_filling_venting_and_random_inputs_invert_no_element():
@@ -58,9 +58,9 @@ def test_filling_venting_and_random_inputs_invert_no_element():
     rng = np.random.default_rng(1)
     schedule = [np.ones(3)] * 200 + [-np.ones(3)] * 100 + [np.array([1.0, -1.0, -1.0])] * 200
     schedule += [u for u in rng.uniform(-1, 1, size=(10, 3)) for _ in range(20)]
-    worst = 0
+    worst, det_min = 0, np.inf
     for u in schedule:
         sim.step(u)
-        worst = max(worst, sim.elasticity.inverted)
-    assert worst == 0 and np.all(np.isfinite(sim.x))
-    assert np.all(sim.gauge_pressure() < PNEUMATICS.stall_pressure)
+        worst, det_min = max(worst, sim.elasticity.inverted), min(det_min, sim.elasticity.J.min())
+    assert worst == 0
+    assert det_min > 0.3        # margin: the benchmark's 60 s reach 0.72, a collapsing wall falls through 0

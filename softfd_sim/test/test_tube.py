@@ -123,5 +123,6 @@ def test_reinforced_tube_extends_as_the_axisymmetric_solution():
     print(f'extension {stretch - 1:.4f} (reference {stretch_ref - 1:.4f}), inner radius growth '
           f'{(radius - A) * 1e3:.3f} mm (reference {(radius_ref - A) * 1e3:.3f} mm)')
     assert stretch_ref - 1 > 0.15                          # large strain, where the laws differ from linear
+    assert stretch < stretch_ref                            # linear tetrahedra: stiff near incompressibility
     assert stretch - 1 == pytest.approx(stretch_ref - 1, rel=0.05)
     assert radius - A == pytest.approx(radius_ref - A, rel=0.08)
