@@ -433,14 +433,14 @@ def nearest_axis(points: np.ndarray, centers: np.ndarray) -> tuple[np.ndarray, n
     return nearest, radial[np.arange(len(radial)), nearest]
 
 
-def hoop_directions(points: np.ndarray, centers: np.ndarray) -> np.ndarray:
-    """(K, 3) unit hoop directions (counter-clockwise about z) about each point's nearest axis
-    (`nearest_axis`); zero rows on an axis."""
-    _, r = nearest_axis(points, centers)
-    distance = np.linalg.norm(r, axis=1)
-    hoop = np.zeros((len(r), 3))
+def hoop_directions(radial: np.ndarray) -> np.ndarray:
+    """(K, 3) unit hoop directions (counter-clockwise about z) at points whose horizontal vectors from
+    their axis are ``radial`` (K, 2), m (`nearest_axis`'s second result); zero rows on an axis."""
+    radial = np.asarray(radial, float)
+    distance = np.linalg.norm(radial, axis=1)
+    hoop = np.zeros((len(radial), 3))
     off = distance > 0
-    hoop[off, 0], hoop[off, 1] = -r[off, 1] / distance[off], r[off, 0] / distance[off]
+    hoop[off, 0], hoop[off, 1] = -radial[off, 1] / distance[off], radial[off, 0] / distance[off]
     return hoop
 
 

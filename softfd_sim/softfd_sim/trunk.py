@@ -140,7 +140,7 @@ class TrunkSimulator:
         cap = m.material == MATERIAL_CAP
         density = np.where(cap, material.cap_density, material.density)
         self.elasticity = Elasticity(m.nodes, m.tets, (material.silicone(), material.cap()), region=cap.astype(int),
-                                     fibre=self.hoop_directions() if material.fibre_modulus else None)
+                                     fibre=self.fibre_directions() if material.fibre_modulus else None)
         self.node_mass = np.bincount(m.tets.ravel(), np.repeat(density * tet_volumes(m.nodes, m.tets) / 4, 4),
                                      minlength=m.n_nodes)
         self.solver = ImplicitEuler(self.node_mass, self.elasticity, m.fixed, self.dt,
@@ -261,7 +261,7 @@ class TrunkSimulator:
         seg[self.mesh.nodes[:, 2] > geometry.segment_length + 1e-9] = -1
         return seg
 
-    def hoop_directions(self) -> np.ndarray:
+    def fibre_directions(self) -> np.ndarray:
         """(E, 3): the fibres' directions, the hoop about the element's segment axis at its centroid (rest
         shape), in the outer ``fibre_layer`` of each segment's wall along its chamber; zero rows elsewhere."""
         m, g = self.mesh, self.mesh.geometry
@@ -270,7 +270,7 @@ class TrunkSimulator:
         z = centroid[:, 2]
         outer = np.linalg.norm(r, axis=1) >= g.segment_width / 2 - self.material.fibre_layer
         held = (m.material != MATERIAL_CAP) & outer & (z > g.end_wall) & (z < g.segment_length - g.end_wall)
-        return hoop_directions(centroid, g.segment_centers()) * held[:, None]
+        return hoop_directions(r) * held[:, None]
 
     def gripped_nodes(self, segment: int) -> np.ndarray:
         """Nodes a SEGMENT_STUCK restraint holds: the segment's outer surface over its upper two thirds."""

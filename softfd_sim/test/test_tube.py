@@ -104,7 +104,7 @@ def test_reinforced_tube_extends_as_the_axisymmetric_solution():
     centroid = mesh.nodes[mesh.tets].mean(axis=1)
     in_wall = ((np.linalg.norm(centroid[:, :2], axis=1) > A) & (centroid[:, 2] > END_WALL)
                & (centroid[:, 2] < LENGTH - END_WALL))
-    fibre = hoop_directions(centroid, np.zeros((1, 2))) * in_wall[:, None]
+    fibre = hoop_directions(centroid[:, :2]) * in_wall[:, None]         # the tube's axis is z
     model = Elasticity(mesh.nodes, mesh.tets, Yeoh(c1=C1, c2=C2, c3=C3, bulk=KAPPA, fibre_modulus=FIBRE),
                        fibre=fibre)
     mass = np.bincount(mesh.tets.ravel(), np.repeat(1070 * tet_volumes(mesh.nodes, mesh.tets) / 4, 4),
