@@ -410,15 +410,10 @@ def tube_mesh(inner_radius: float, outer_radius: float, length: float, end_wall:
     solid = np.ones((len(z) - 1, len(triangles)), bool)
     solid[1:1 + n_z, chamber >= 0] = False
     nodes, tets, _, tri = extrude_prisms(points, triangles, triangles, z, solid)
-    used = np.unique(tets)
-    remap = -np.ones(len(nodes), int)
-    remap[used] = np.arange(len(used))
+    used, remap = _used_nodes(nodes, tets)
     faces = _chamber_faces(tri, chamber, len(points), 1, 1 + n_z, remap, nodes, np.zeros((1, 2)), length / 2)
     nodes, tets = nodes[used], remap[tets]
-    quality = tet_quality(nodes, tets)
-    if quality.min() <= 1e-3:
-        raise ValueError(f'tube mesh has a degenerate element (worst quality {quality.min():.3g}); '
-                         'change the divisions')
+    quality = _checked_quality(nodes, tets, 'change the divisions')
     return TetMesh(nodes=nodes, tets=tets, material=np.zeros(len(tets), int), chamber_faces=faces,
                    fixed=np.isclose(nodes[:, 2], 0.0), cap_top=np.flatnonzero(np.isclose(nodes[:, 2], length)),
                    geometry=None, info={'n_nodes': len(nodes), 'n_tets': len(tets),
@@ -468,18 +463,12 @@ def build_trunk_mesh(geometry: TrunkGeometry | None = None,
     solid[k_bottom:k_top, chamber >= 0] = False          # the chambers
     nodes, tets, layer, tri = extrude_prisms(points, triangles, tri_key, z, solid)
     material = np.where(layer >= k_cap, MATERIAL_CAP, MATERIAL_SILICONE)
-    # drop nodes no element uses (inside the chambers' layers)
-    used = np.unique(tets)
-    remap = -np.ones(len(nodes), int)
-    remap[used] = np.arange(len(used))
+    used, remap = _used_nodes(nodes, tets)          # nodes inside the chambers' layers are dropped
     chamber_faces = _chamber_faces(tri, chamber, len(points), k_bottom, k_top, remap, nodes,
                                    geometry.segment_centers(), geometry.segment_length / 2)
     nodes, tets = nodes[used], remap[tets]
 
-    quality = tet_quality(nodes, tets)
-    if quality.min() <= 1e-3:
-        raise ValueError(f'mesh generation produced a degenerate or inverted element '
-                         f'(worst quality {quality.min():.3g}); try another resolution')
+    quality = _checked_quality(nodes, tets, 'try another resolution')
     top = np.flatnonzero(np.isclose(nodes[:, 2], geometry.height))
     info = {
         'resolution': name, 'h': resolution.h, 'h_z': resolution.h_z,
@@ -490,6 +479,23 @@ def build_trunk_mesh(geometry: TrunkGeometry | None = None,
     }
     return TetMesh(nodes=nodes, tets=tets, material=material, chamber_faces=chamber_faces,
                    fixed=np.isclose(nodes[:, 2], 0.0), cap_top=top, geometry=geometry, info=info)
+
+
+def _used_nodes(nodes, tets):
+    """(used, remap): the indices of the nodes some element uses, and each old index's new one (-1: dropped)."""
+    used = np.unique(tets)
+    remap = -np.ones(len(nodes), int)
+    remap[used] = np.arange(len(used))
+    return used, remap
+
+
+def _checked_quality(nodes, tets, advice):
+    """`tet_quality`, raising ValueError (with ``advice``) on a degenerate or inverted element."""
+    quality = tet_quality(nodes, tets)
+    if quality.min() <= 1e-3:
+        raise ValueError(f'mesh generation produced a degenerate or inverted element '
+                         f'(worst quality {quality.min():.3g}); {advice}')
+    return quality
 
 
 def _chamber_faces(tri, chamber, P, k_bottom, k_top, remap, nodes, centers, mid_z):

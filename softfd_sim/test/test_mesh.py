@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from softfd_sim.mesh import (MATERIAL_CAP, RESOLUTIONS, MeshResolution, TrunkGeometry, bar_mesh,
-                             build_trunk_mesh, tet_quality, tet_volumes)
+                             build_trunk_mesh, tet_quality, tet_volumes, tube_mesh)
 from softfd_sim.pneumatics import ChamberSurfaces
 
 G = TrunkGeometry()
@@ -114,7 +114,21 @@ def test_bad_parameters_are_rejected():
         TrunkGeometry(segment_offset=0.03)
     with pytest.raises(ValueError, match='positive'):
         MeshResolution(h=0.0, h_z=0.01)
+    with pytest.raises(ValueError, match='inner < outer radius'):
+        tube_mesh(0.016, 0.010, 0.108, 0.006)
+    with pytest.raises(ValueError, match='2 end_wall < length'):
+        tube_mesh(0.010, 0.016, 0.010, 0.006)
     assert set(RESOLUTIONS) >= {'default', 'paper'}
+
+
+def test_tube_mesh_encloses_its_chamber_and_is_valid():
+    """The tube's chamber surface is closed and encloses the inscribed polygon's prism (the chamber's
+    triangles are the ones inside its ring, not the first wall ring's)."""
+    m = tube_mesh(0.010, 0.016, 0.108, 0.006, n_theta=24, n_wall=3, n_z=6)
+    assert tet_volumes(m.nodes, m.tets).min() > 0
+    polygon = 0.5 * 24 * 0.010 ** 2 * np.sin(2 * np.pi / 24)
+    volume = ChamberSurfaces(m.chamber_faces, m.n_nodes).volumes(m.nodes)
+    np.testing.assert_allclose(volume, [polygon * 0.096], rtol=1e-12)
 
 
 def test_bar_mesh_is_conforming_and_exact():

@@ -33,6 +33,12 @@ def test_full_inflation_pressure_is_where_the_pump_meets_the_leak():
     np.testing.assert_allclose(flow, 0.0, atol=1e-12 * PNEUMATICS.rho_atm * PNEUMATICS.free_flow)
 
 
+def test_equilibrium_refuses_pressures_that_are_not_three_finite_numbers(sim):
+    for bad in ([1e4, 1e4], [1e4, np.nan, 0.0]):
+        with pytest.raises(ValueError, match='gauge must be 3 finite pressures'):
+            sim.equilibrium(bad)
+
+
 def test_full_inflation_lifts_the_tip_by_50_to_70_mm(sim):
     d = tip_displacement(sim, np.full(3, P_FULL))
     assert 0.050 <= d[2] <= 0.070, f'{d[2] * 1e3:.1f} mm'
