@@ -103,7 +103,7 @@ def main():
     ax[1].set(xlabel='x (mm)', ylabel='y (mm)', title='tip over 60 s of maximal and random inputs', aspect='equal')
     ax[2].plot(t_rand, 1e3 * tip_rand[:, 2], lw=0.8)
     ax[2].set(xlabel='time (s)', ylabel='z (mm)', title='tip height, same run')
-    fig.suptitle(f'prototype plant ({args.mesh} mesh): Yeoh Ecoflex 00-30, hoop fibres, pumps stall at '
+    fig.suptitle(f'prototype plant ({args.mesh} mesh): Yeoh Ecoflex 00-30, hoop rings, pumps stall at '
                  f'{pneumatics.stall_pressure / 1e3:.0f} kPa')
     fig.tight_layout()
     fig.savefig(args.png, dpi=110)

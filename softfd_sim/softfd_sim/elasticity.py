@@ -7,7 +7,8 @@ fibres, or corotational linear) gives the first Piola stress P_e, and the nodal 
 f_a = -V_e P_e grad N_a (V_e rest volume, N_a the linear shape functions). The tangent stiffness
 K = -df/dx is applied matrix-free (`stiffness_product`) with each element's clamped, positive
 semi-definite tangent from the last `forces` call, and assembled (`stiffness_matrix`) for the
-solver's preconditioner.
+solver's preconditioner. Ring springs on the chamber walls (`softfd_sim.rings`), where given, are part
+of the same internal force, energy and tangent.
 
 Forces and products run in compiled loops (`softfd_sim.kernels`, which says why); the material law is
 written once, in `softfd_sim.materials`.
@@ -26,6 +27,7 @@ import scipy.sparse as sp
 
 from softfd_sim import kernels
 from softfd_sim.materials import N_STATE, Material, evaluate_elements, tangents
+from softfd_sim.rings import Rings
 
 
 def polar_rotation(F: np.ndarray) -> np.ndarray:
@@ -49,10 +51,11 @@ class Elasticity:
     materials : one `Material`, or a sequence of them indexed by ``region``.
     region : (E,) int, each element's index into ``materials`` (default: all 0).
     fibre : (E, 3) unit fibre directions in the rest shape (zero rows: no fibres; default: none).
+    rings : tension-only springs on mesh edges (`Rings`; default: none).
     """
 
     def __init__(self, rest: np.ndarray, tets: np.ndarray, materials: Material | Sequence[Material],
-                 region: np.ndarray | None = None, fibre: np.ndarray | None = None):
+                 region: np.ndarray | None = None, fibre: np.ndarray | None = None, rings: Rings | None = None):
         self.rest = np.asarray(rest, float)
         self.tets = np.asarray(tets, np.int64)
         n_el = len(self.tets)
@@ -83,6 +86,7 @@ class Elasticity:
         self.inverted = 0
         self.last_energy = 0.0
         self.evaluations = 0            # `forces` calls: tells a cached force whether the state is still its own
+        self.rings = rings
         self.forces(self.rest)
 
     def _edges(self, x: np.ndarray) -> np.ndarray:
@@ -95,9 +99,10 @@ class Elasticity:
         return self._edges(x) @ self.Dm_inv
 
     def energy(self, x: np.ndarray) -> float:
-        """Elastic strain energy at x (N, 3), J: sum_e V_e W(F_e) (leaves the last `forces` state alone)."""
+        """Elastic strain energy at x (N, 3), J: sum_e V_e W(F_e) and the rings' (leaves the last `forces`
+        state alone)."""
         W, _, _ = evaluate_elements(self.params, np.ascontiguousarray(self.deformation_gradient(x)), self.fibre)
-        return float(self.volume @ W)
+        return float(self.volume @ W) + (0.0 if self.rings is None else self.rings.energy(x))
 
     def forces(self, x: np.ndarray) -> np.ndarray:
         """Internal elastic forces (N, 3), N, at configuration x (N, 3).
@@ -113,15 +118,25 @@ class Elasticity:
             self.fibre, self._quats, self.R, self.state, self._warm, self.J, f, numba.get_num_threads())
         self.inverted = int(np.count_nonzero(self.J <= 0.0))
         self._warm = True
+        if self.rings is not None:
+            self.last_energy += self.rings.forces(x, f)
         return f
 
-    def stiffness_product(self, dx: np.ndarray, state: np.ndarray | None = None) -> np.ndarray:
+    def tangent_state(self) -> tuple:
+        """A copy of the tangents the last `forces` left (the elements' states, the rings' blocks), for
+        `stiffness_product` and `stiffness_matrix` after later `forces` calls."""
+        return self.state.copy(), None if self.rings is None else self.rings.blocks.copy()
+
+    def stiffness_product(self, dx: np.ndarray, state: tuple | None = None) -> np.ndarray:
         """K dx (N, 3), N, for node displacements dx (N, 3), with the tangents of the last `forces`
-        (or of ``state``, a tangent-state array (E, N_STATE) an earlier `forces` left)."""
+        (or of ``state``, a `tangent_state` kept from an earlier one)."""
+        elements, blocks = (self.state, None) if state is None else state
         out = np.empty_like(self.rest)
-        kernels.element_product(np.ascontiguousarray(dx, float), self.tets, self.Dm_inv, self.grad_N,
-                                self.volume, self.fibre, self.state if state is None else state, out,
+        dx = np.ascontiguousarray(dx, float)
+        kernels.element_product(dx, self.tets, self.Dm_inv, self.grad_N, self.volume, self.fibre, elements, out,
                                 numba.get_num_threads())
+        if self.rings is not None:
+            self.rings.product(dx, out, blocks)
         return out
 
     def node_rotations(self) -> np.ndarray:
@@ -140,11 +155,16 @@ class Elasticity:
         K = np.einsum('e,eikjl,eak,ebl->eaibj', self.volume, T, self.grad_N, self.grad_N, optimize=True)
         return K.reshape(len(self.tets), 12, 12)
 
-    def stiffness_matrix(self, state: np.ndarray | None = None) -> sp.csr_matrix:
-        """Assembled K (3N, 3N), N/m, DOF order (node, axis), from `element_stiffness` (same ``state``)."""
-        K = self.element_stiffness(state)
+    def stiffness_matrix(self, state: tuple | None = None) -> sp.csr_matrix:
+        """Assembled K (3N, 3N), N/m, DOF order (node, axis), at ``state`` (a `tangent_state`; default: the
+        rest shape, where the rings count as taut)."""
+        elements, blocks = (None, None) if state is None else state
+        K = self.element_stiffness(elements)
         dof = (3 * self.tets[:, :, None] + np.arange(3)).reshape(-1, 12)
         rows = np.repeat(dof, 12, axis=1).ravel()
         cols = np.tile(dof, (1, 12)).ravel()
         n = 3 * len(self.rest)
-        return sp.csr_matrix((K.reshape(-1), (rows, cols)), shape=(n, n))
+        matrix = sp.csr_matrix((K.reshape(-1), (rows, cols)), shape=(n, n))
+        if self.rings is not None:
+            matrix = matrix + self.rings.matrix(self.rings.rest_blocks if blocks is None else blocks)
+        return matrix

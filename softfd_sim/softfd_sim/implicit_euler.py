@@ -71,8 +71,8 @@ class ImplicitEuler:
     Parameters
     ----------
     mass : (N,) lumped nodal masses, kg.
-    elasticity : object with ``forces(x)``, ``stiffness_product(dx)``,
-        ``stiffness_matrix(state)``, ``state`` and ``node_rotations()`` (an `Elasticity`).
+    elasticity : object with ``forces(x)``, ``stiffness_product(dx, state)``,
+        ``stiffness_matrix(state)``, ``tangent_state()`` and ``node_rotations()`` (an `Elasticity`).
     fixed : (N,) bool, nodes held in place.
     dt : time step h, s.
     rayleigh_mass, rayleigh_stiffness : alpha (1/s) and beta (s).
@@ -144,7 +144,7 @@ class ImplicitEuler:
 
     def _refresh(self, Rn_free: np.ndarray) -> None:
         """The factor made again at the element tangents of the last `forces` (and Rn_free, (F, 3, 3))."""
-        self._K_factor = self.elasticity.stiffness_matrix(self.elasticity.state)
+        self._K_factor = self.elasticity.stiffness_matrix(self.elasticity.tangent_state())
         self._Rn_factor = Rn_free.copy()
         self._factorize()
         self.stats.refreshes += 1
@@ -222,7 +222,7 @@ class ImplicitEuler:
         the elasticity's state at x_1."""
         h, el, stats, free = self.h, self.elasticity, self.stats, self.free
         m = self.m_dof
-        start = el.state.copy() if self.max_newton and self.beta else None      # K_0, for the damping term
+        start = el.tangent_state() if self.max_newton and self.beta else None      # K_0, for the damping term
 
         def evaluate(v1, K0v1):
             x1 = x + h * v1

@@ -428,15 +428,33 @@ def nearest_axis(points: np.ndarray, centers: np.ndarray) -> tuple[np.ndarray, n
     return nearest, radial[np.arange(len(radial)), nearest]
 
 
-def hoop_directions(radial: np.ndarray) -> np.ndarray:
-    """(K, 3) unit hoop directions (counter-clockwise about z) at points whose horizontal vectors from
-    their axis are ``radial`` (K, 2), m (`nearest_axis`'s second result); zero rows on an axis."""
-    radial = np.asarray(radial, float)
-    distance = np.linalg.norm(radial, axis=1)
-    hoop = np.zeros((len(radial), 3))
-    off = distance > 0
-    hoop[off, 0], hoop[off, 1] = -radial[off, 1] / distance[off], radial[off, 0] / distance[off]
-    return hoop
+def hoop_edges(mesh: TetMesh, centers: np.ndarray, radius: float, tol: float = 0.01) -> tuple[np.ndarray, np.ndarray]:
+    """The hoop edges of the chambers' lateral walls, for the rings of `softfd_sim.rings`: the edges of
+    `TetMesh.chamber_faces` whose two nodes are at one height and at ``radius`` (m, to within ``tol`` of
+    it) from their nearest axis through ``centers`` (C, 2), m.
+
+    Returns (edges (K, 2) node indices, extent (K,) m): each edge's extent is the length of chamber its
+    level stands for, half the gaps to the chamber's levels above and below (the end levels: half a gap).
+    """
+    edges, extent = [], []
+    nodes = mesh.nodes
+    _, radial = nearest_axis(nodes, centers)
+    on_wall = np.abs(np.linalg.norm(radial, axis=1) - radius) <= tol * radius
+    for faces in mesh.chamber_faces:
+        e = np.unique(np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1), axis=0)
+        z = nodes[e, 2]
+        e = e[on_wall[e].all(axis=1) & (np.abs(z[:, 0] - z[:, 1]) <= 1e-9 * max(1.0, np.abs(z).max()))]
+        if not len(e):
+            continue
+        level = nodes[e[:, 0], 2]
+        levels = np.unique(level)
+        middles = 0.5 * (levels[1:] + levels[:-1])
+        span = np.r_[middles, levels[-1]] - np.r_[levels[0], middles]
+        edges.append(e)
+        extent.append(span[np.searchsorted(levels, level)])
+    if not edges:
+        return np.zeros((0, 2), np.int64), np.zeros(0)
+    return np.concatenate(edges), np.concatenate(extent)
 
 
 def build_trunk_mesh(geometry: TrunkGeometry | None = None,

@@ -9,7 +9,12 @@ For each resolution, in a fresh process (so peak memory is that case's):
 - profile: the share of step time in element forces, stiffness products,
   preconditioner solves, node rotations and the rest;
 - step response: the tip displacement after 2 s of full inflation of chamber
-  0 (lateral) and of all chambers (axial), against the 'paper' mesh.
+  0 (lateral) and of all chambers (axial), against the 'paper' mesh;
+- with ``--plant prototype`` (`prototype_plant`) also the static equilibria the
+  pumps settle at (every chamber, and chamber 0 alone, at
+  `full_inflation_pressure`): the mesh convergence at the prototype's strains;
+- with ``--beside-busy-core`` the speed stretch again with a spinning process
+  beside it: the fair share of a machine with one core taken.
 Writes the benchmark JSON of ../shared/ARCHITECTURE.md and a PNG of the tip
 responses.
 """
@@ -30,12 +35,14 @@ import numpy as np
 
 from softfd_sim.input_program import InputProgram
 from softfd_sim.mesh import RESOLUTIONS
-from softfd_sim.trunk import TrunkSimulator
+from softfd_sim.pneumatics import full_inflation_pressure
+from softfd_sim.trunk import MaterialParams, PneumaticParams, TrunkSimulator, prototype_plant
 from softfd_sim.threads import single_threaded_blas
 
 TRAINING = InputProgram.from_mapping({'type': 'sine', 'amplitude': 0.6, 'period': 8.0,
                                       'phase': [0.0, 2.0944, 4.1888]})
 STEP_INPUTS = {'lateral': [1.0, 0.0, 0.0], 'axial': [1.0, 1.0, 1.0]}
+PLANTS = {'legacy': lambda: (MaterialParams(), PneumaticParams()), 'prototype': prototype_plant}
 
 
 def write_results(path, benchmark: str, results: list, **extra) -> None:
@@ -73,22 +80,41 @@ class _Timed:
             self.totals[self.key] += time.perf_counter() - start
 
 
-def run_case(resolution: str, speed_steps: int, response_seconds: float) -> dict:
-    sim = TrunkSimulator(resolution)
-    for _ in range(20):                           # JIT warm-up and a moving start
-        sim.step(TRAINING(sim.time))
+def _timed_steps(sim: TrunkSimulator, steps: int) -> tuple[float, float, float]:
+    """(steps/s, CG iterations per step, Newton iterations per step) over ``steps`` training-input steps."""
+    stats = sim.solver.stats
+    iterations0, newton0 = stats.total_iterations, stats.total_newton
     start = time.perf_counter()
-    iterations0 = sim.solver.stats.total_iterations
-    for _ in range(speed_steps):
+    for _ in range(steps):
         sim.step(TRAINING(sim.time))
     wall = time.perf_counter() - start
-    steps_per_s = speed_steps / wall
+    return steps / wall, (stats.total_iterations - iterations0) / steps, (stats.total_newton - newton0) / steps
+
+
+def run_case(resolution: str, speed_steps: int, response_seconds: float, plant: str = 'legacy',
+             statics: bool = False, busy: bool = False) -> dict:
+    material, pneumatics = PLANTS[plant]()
+    sim = TrunkSimulator(resolution, material, pneumatics)
+    for _ in range(20):                           # JIT warm-up and a moving start
+        sim.step(TRAINING(sim.time))
+    steps_per_s, cg, newton = _timed_steps(sim, speed_steps)
     result = {
-        'mesh': resolution, 'n_nodes': sim.mesh.n_nodes, 'n_tets': sim.mesh.n_tets,
+        'mesh': resolution, 'plant': plant, 'n_nodes': sim.mesh.n_nodes, 'n_tets': sim.mesh.n_tets,
         'state_dimension': 6 * sim.mesh.n_nodes, 'dt': sim.dt, 'steps': speed_steps,
         'steps_per_s': steps_per_s, 'real_time_factor': steps_per_s * sim.dt,
-        'cg_iterations_per_step': (sim.solver.stats.total_iterations - iterations0) / speed_steps,
+        'cg_iterations_per_step': cg, 'newton_iterations_per_step': newton,
     }
+    if busy:                                      # the same stretch again beside a core-hogging process
+        hog = subprocess.Popen([sys.executable, '-c', 'while True: pass'])
+        try:
+            time.sleep(0.5)
+            busy_rate, _, _ = _timed_steps(sim, speed_steps)
+        finally:
+            hog.kill()
+            hog.wait()
+        idle_rate, _, _ = _timed_steps(sim, speed_steps)
+        result.update(busy_steps_per_s=busy_rate, idle_again_steps_per_s=idle_rate,
+                      busy_slowdown=0.5 * (steps_per_s + idle_rate) / busy_rate)
     # cost breakdown on a second stretch, with the parts timed
     totals = dict.fromkeys(('element_forces', 'stiffness_products', 'preconditioner_solves',
                             'node_rotations'), 0.0)
@@ -105,7 +131,7 @@ def run_case(resolution: str, speed_steps: int, response_seconds: float) -> dict
     result['profile_share']['other'] = 1.0 - sum(totals.values()) / wall
     # step responses
     for name, u in STEP_INPUTS.items():
-        sim = TrunkSimulator(resolution)
+        sim = TrunkSimulator(resolution, material, pneumatics)
         start_point = sim.end_effector()[:3]
         trace = []
         for _ in range(int(round(response_seconds / sim.dt))):
@@ -114,6 +140,14 @@ def run_case(resolution: str, speed_steps: int, response_seconds: float) -> dict
         trace = np.array(trace)
         result[f'{name}_trace_mm'] = (1e3 * (trace[:, 0] if name == 'lateral' else trace[:, 2])).tolist()
         result[f'tip_{name}_mm'] = result[f'{name}_trace_mm'][-1]
+    if statics:                                   # where the pumps settle: every chamber, and chamber 0 alone
+        p_full = full_inflation_pressure(pneumatics)
+        sim.reset()                               # back to the rest shape under gravity
+        rest = sim.x[sim.mesh.cap_top].mean(axis=0)
+        for name, chambers in (('axial', [1.0, 1.0, 1.0]), ('lateral', [1.0, 0.0, 0.0])):
+            x = sim.equilibrium(p_full * np.array(chambers))
+            result[f'static_{name}_mm'] = (1e3 * (x[sim.mesh.cap_top].mean(axis=0) - rest)).tolist()
+        result['static_pressure_pa'] = p_full
     result['peak_rss_mb'] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     return result
 
@@ -144,11 +178,19 @@ def main(argv=None) -> int:
                    choices=sorted(RESOLUTIONS))
     p.add_argument('--steps', type=int, default=300, help='timed steps per mesh (paper mesh: a third)')
     p.add_argument('--response-seconds', type=float, default=2.0)
+    p.add_argument('--plant', choices=sorted(PLANTS), default='legacy',
+                   help="'legacy' (corotational, the nodes' default) or 'prototype' (prototype_plant)")
+    p.add_argument('--statics', action='store_true',
+                   help='also the static equilibria at full inflation (the default with --plant prototype)')
+    p.add_argument('--beside-busy-core', action='store_true',
+                   help='time the speed stretch again beside a spinning process (fair share of a busy machine)')
     p.add_argument('--case', help=argparse.SUPPRESS)     # internal: run one case, print its JSON
     args = p.parse_args(argv)
     single_threaded_blas()
+    statics = args.statics or args.plant == 'prototype'
     if args.case:
-        print(json.dumps(run_case(args.case, args.steps, args.response_seconds)))
+        print(json.dumps(run_case(args.case, args.steps, args.response_seconds, args.plant, statics,
+                                  args.beside_busy_core)))
         return 0
     if not args.json:
         p.error('--json PATH is required')
@@ -158,7 +200,9 @@ def main(argv=None) -> int:
         print(f'[sim_bench] {mesh}: {steps} timed steps and two {args.response_seconds} s step responses ...',
               file=sys.stderr, flush=True)
         out = subprocess.run([sys.executable, '-m', 'softfd_sim.sim_bench', '--case', mesh,
-                              '--steps', str(steps), '--response-seconds', str(args.response_seconds)],
+                              '--steps', str(steps), '--response-seconds', str(args.response_seconds),
+                              '--plant', args.plant] + ['--statics'] * statics
+                             + ['--beside-busy-core'] * args.beside_busy_core,
                              capture_output=True, text=True, check=True)
         r = json.loads(out.stdout.strip().splitlines()[-1])
         results.append(r)
@@ -170,15 +214,24 @@ def main(argv=None) -> int:
         for r in results:
             for name in STEP_INPUTS:
                 r[f'tip_{name}_vs_paper'] = r[f'tip_{name}_mm'] / reference[f'tip_{name}_mm'] - 1.0
-    write_results(args.json, 'sim_bench', results)
+                if statics:
+                    r[f'static_{name}_vs_paper'] = (np.linalg.norm(r[f'static_{name}_mm'])
+                                                    / np.linalg.norm(reference[f'static_{name}_mm']) - 1.0)
+    write_results(args.json, 'sim_bench', results, plant=args.plant)
     if args.plot:
         plot(results, args.plot, results[0]['dt'])
     for r in results:
         vs = (f"  vs paper: lateral {100 * r['tip_lateral_vs_paper']:+.1f} %, "
               f"axial {100 * r['tip_axial_vs_paper']:+.1f} %") if reference else ''
         shares = ', '.join(f'{k} {100 * v:.0f} %' for k, v in r['profile_share'].items())
+        extra = ''.join(f"\n         static {name}: {np.linalg.norm(r[f'static_{name}_mm']):.1f} mm"
+                        + (f" ({100 * r[f'static_{name}_vs_paper']:+.1f} % vs paper)" if reference else '')
+                        for name in STEP_INPUTS if statics)
+        if args.beside_busy_core:
+            extra += (f"\n         beside a busy core {r['busy_steps_per_s']:.1f} steps/s: "
+                      f"{r['busy_slowdown']:.2f}x slower")
         print(f"{r['mesh']:8s} {r['n_nodes']:6d} nodes {r['steps_per_s']:7.1f} steps/s "
-              f"RTF {r['real_time_factor']:5.2f}{vs}\n         time: {shares}")
+              f"RTF {r['real_time_factor']:5.2f}{vs}\n         time: {shares}{extra}")
     return 0
 
 

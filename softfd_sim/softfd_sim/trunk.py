@@ -3,8 +3,8 @@
 M(q) v' = P(q) - F(q, v) + H(q)^T u, with
 - M: lumped mass matrix of the tetrahedral mesh (rho V_e / 4 per node);
 - F: elastic forces (`softfd_sim.elasticity`; the law `MaterialParams.law`:
-  corotational linear, the default, or hyperelastic Yeoh with hoop fibres,
-  `softfd_sim.materials`) and Rayleigh damping (`softfd_sim.implicit_euler`);
+  corotational linear, the default, or hyperelastic Yeoh, `softfd_sim.materials`;
+  the chambers' hoop rings, `softfd_sim.rings`) and Rayleigh damping (`softfd_sim.implicit_euler`);
 - P: gravity (-z, REP 103) and the restraint of a stuck segment
   (`softfd_sim.faults`);
 - H(q)^T u: the chamber pressures on the deforming chamber walls, the
@@ -36,11 +36,11 @@ from softfd_sim.elasticity import Elasticity
 from softfd_sim.materials import CorotationalLinear, Material, Yeoh, bulk_modulus
 from softfd_sim.faults import STUCK_STIFFNESS, Fault, FaultSchedule, FaultType
 from softfd_sim.implicit_euler import ImplicitEuler, static_equilibrium
-from softfd_sim.mesh import (MATERIAL_CAP, TetMesh, build_trunk_mesh, hoop_directions, nearest_axis,
-                            tet_volumes)
+from softfd_sim.mesh import MATERIAL_CAP, TetMesh, build_trunk_mesh, hoop_edges, nearest_axis, tet_volumes
 from softfd_sim.pneumatics import (R_AIR, ChamberSurfaces, PneumaticParams, ambient_mass, gauge_pressure,
                                    mass_flow)
 from softfd_sim.rigid import kabsch
+from softfd_sim.rings import Rings
 
 # Marker positions in the cap frame (origin: centre of the cap's top face, z up), m: five
 # reflective balls on 12 mm posts, placed asymmetrically so a mocap system can label them.
@@ -65,9 +65,9 @@ class MaterialParams:
 
     ``law``: 'corotational' (linear, Young's modulus ``young``) or 'yeoh' (hyperelastic, coefficients
     ``yeoh`` = (C_10, C_20, C_30), Pa); both with Poisson's ratio ``poisson`` (the small-strain bulk
-    modulus). ``fibre_modulus``: hoop fibres wound around each segment (tension only, Pa; 0: none), in
-    the elements of the outer ``fibre_layer`` (m) of its wall along the chamber, as the thread wrapped
-    on a fibre-reinforced actuator: the wall inside can thin while the fibres stop it ballooning.
+    modulus). ``ring_stiffness``: the hoop reinforcement of each chamber's lateral wall, tension-only rings
+    of line stiffness K (N/m, hoop tension per unit chamber length per unit hoop strain; 0: none), as the
+    thread wound on a fibre-reinforced actuator (`softfd_sim.rings`, which says why rings).
     """
 
     young: float = 5.0e5            # silicone Young's modulus, Pa (law 'corotational')
@@ -81,24 +81,22 @@ class MaterialParams:
     gravity: float = 9.81           # m/s^2, along -z
     law: str = 'corotational'
     yeoh: tuple = ECOFLEX_00_30     # C_10, C_20, C_30, Pa (law 'yeoh')
-    fibre_modulus: float = 0.0      # Pa
-    fibre_layer: float = 0.006      # m, the outer part of each segment's wall that holds the fibres (README)
+    ring_stiffness: float = 0.0     # N/m
 
     def __post_init__(self):
         if not (self.young > 0 and self.cap_young > 0 and self.density > 0 and self.cap_density > 0
                 and 0 <= self.poisson < 0.5 and 0 <= self.cap_poisson < 0.5
                 and self.rayleigh_mass >= 0 and self.rayleigh_stiffness >= 0 and self.gravity >= 0
                 and self.law in ('corotational', 'yeoh') and len(self.yeoh) == 3 and self.yeoh[0] > 0
-                and self.fibre_modulus >= 0 and self.fibre_layer > 0):
+                and 0 <= self.ring_stiffness < np.inf):
             raise ValueError(f'invalid material parameters: {self}')
 
     def silicone(self) -> Material:
         """The segments' material."""
         if self.law == 'yeoh':
             c1, c2, c3 = self.yeoh
-            return Yeoh(c1=c1, c2=c2, c3=c3, bulk=bulk_modulus(2 * c1, self.poisson),
-                        fibre_modulus=self.fibre_modulus)
-        return CorotationalLinear(young=self.young, poisson=self.poisson, fibre_modulus=self.fibre_modulus)
+            return Yeoh(c1=c1, c2=c2, c3=c3, bulk=bulk_modulus(2 * c1, self.poisson))
+        return CorotationalLinear(young=self.young, poisson=self.poisson)
 
     def cap(self) -> Material:
         """The cap's material (a stiff plastic: small strain, corotational linear)."""
@@ -106,14 +104,14 @@ class MaterialParams:
 
 
 def prototype_plant() -> tuple[MaterialParams, PneumaticParams]:
-    """The prototype-scale plant (issue #14; softfd_sim/README.md): Ecoflex 00-30 (Yeoh, nu = 0.45) with
-    tension-only hoop fibres of E_f = 1 MPa through each chamber's wall, pumps that stall at 50 kPa
-    (small 12 V diaphragm pumps give 40-65 kPa) and vacuum pumps relieved at -5 kPa (under more vacuum a
-    chamber the others bend the trunk over buckles and collapses until its walls would touch, which the
-    model has no contact for). Full inflation lifts the tip by about 57 mm; one chamber moves it about
-    62 mm sideways."""
-    return (MaterialParams(law='yeoh', poisson=0.45, fibre_modulus=1.0e6),
-            PneumaticParams(stall_pressure=5.0e4, vacuum_pressure=-5.0e3))
+    """The prototype-scale plant (issue #14; softfd_sim/README.md): Ecoflex 00-30 (Yeoh, nu = 0.45), each
+    chamber's wall reinforced by tension-only hoop rings of line stiffness 6 kN/m (a layer of E_f = 1 MPa,
+    6 mm thick), pumps that stall at 52.5 kPa (small 12 V diaphragm pumps give 40-65 kPa) and vacuum pumps
+    relieved at -5 kPa (under more vacuum a chamber the others bend the trunk over buckles and collapses
+    until its walls would touch, which the model has no contact for). Full inflation lifts the tip by
+    50-70 mm both on the default mesh and on the paper-size one (softfd_sim/README.md)."""
+    return (MaterialParams(law='yeoh', poisson=0.45, ring_stiffness=6.0e3),
+            PneumaticParams(stall_pressure=5.25e4, vacuum_pressure=-5.0e3))
 
 
 class SimulationError(RuntimeError):
@@ -139,8 +137,13 @@ class TrunkSimulator:
         m = self.mesh
         cap = m.material == MATERIAL_CAP
         density = np.where(cap, material.cap_density, material.density)
+        rings = None
+        if material.ring_stiffness:
+            g = m.geometry
+            rings = Rings.from_line_stiffness(m.nodes, *hoop_edges(m, g.segment_centers(), g.chamber_radius),
+                                              material.ring_stiffness)
         self.elasticity = Elasticity(m.nodes, m.tets, (material.silicone(), material.cap()), region=cap.astype(int),
-                                     fibre=self.fibre_directions() if material.fibre_modulus else None)
+                                     rings=rings)
         self.node_mass = np.bincount(m.tets.ravel(), np.repeat(density * tet_volumes(m.nodes, m.tets) / 4, 4),
                                      minlength=m.n_nodes)
         self.solver = ImplicitEuler(self.node_mass, self.elasticity, m.fixed, self.dt,
@@ -260,17 +263,6 @@ class TrunkSimulator:
         seg, _ = nearest_axis(self.mesh.nodes, geometry.segment_centers())
         seg[self.mesh.nodes[:, 2] > geometry.segment_length + 1e-9] = -1
         return seg
-
-    def fibre_directions(self) -> np.ndarray:
-        """(E, 3): the fibres' directions, the hoop about the element's segment axis at its centroid (rest
-        shape), in the outer ``fibre_layer`` of each segment's wall along its chamber; zero rows elsewhere."""
-        m, g = self.mesh, self.mesh.geometry
-        centroid = m.nodes[m.tets].mean(axis=1)
-        _, r = nearest_axis(centroid, g.segment_centers())
-        z = centroid[:, 2]
-        outer = np.linalg.norm(r, axis=1) >= g.segment_width / 2 - self.material.fibre_layer
-        held = (m.material != MATERIAL_CAP) & outer & (z > g.end_wall) & (z < g.segment_length - g.end_wall)
-        return hoop_directions(r) * held[:, None]
 
     def gripped_nodes(self, segment: int) -> np.ndarray:
         """Nodes a SEGMENT_STUCK restraint holds: the segment's outer surface over its upper two thirds."""

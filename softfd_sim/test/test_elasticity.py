@@ -116,7 +116,7 @@ def test_stiffness_product_matches_assembled_matrix(model, trunk):
     rng = np.random.default_rng(3)
     x = (trunk.nodes + 2e-4 * rng.normal(size=trunk.nodes.shape)) @ rotation([3, 1, 0], 0.7).T
     model.forces(x)
-    K = model.stiffness_matrix(model.state)
+    K = model.stiffness_matrix(model.tangent_state())
     dx = rng.normal(size=x.shape)
     Kdx = K @ dx.ravel()
     np.testing.assert_allclose(model.stiffness_product(dx).ravel(), Kdx, atol=1e-10 * np.abs(Kdx).max())

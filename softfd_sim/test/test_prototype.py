@@ -1,4 +1,4 @@
-"""The prototype-scale plant (`prototype_plant`: hyperelastic silicone, hoop fibres, 50 kPa pumps) against
+"""The prototype-scale plant (`prototype_plant`: hyperelastic silicone, hoop rings, 55 kPa pumps) against
 issue #14's targets: full inflation lifts the tip 50-70 mm, one chamber moves it >= 30 mm sideways away
 from that chamber, the three 120 deg apart within 5 deg, and no element inverts.
 

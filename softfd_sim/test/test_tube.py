@@ -1,13 +1,13 @@
-"""A hoop-reinforced thick tube under internal pressure: the FEM's extension against the axisymmetric
+"""A ring-reinforced thick tube under internal pressure: the FEM's extension against the axisymmetric
 solution (softfd_sim/README.md, "The reinforced tube"), issue #14 item 5.
 
 One segment of the trunk alone: chamber radius A = 10 mm, outer radius B = 16 mm, 108 mm long with 6 mm
-end walls, Ecoflex 00-30 (Yeoh, nu = 0.45) with tension-only hoop fibres (E_f = 1 MPa) through the wall
-along the chamber: the prototype-scale plant's material. Away from the ends a long closed tube deforms
-as r(R), z = lambda Z, so its state is one function of R and one number; minimising the potential of
-that reduced problem, finely discretised in R, is the reference. The strain energy is written out here
-again, in the principal stretches (lambda_r, lambda_theta, lambda_z) = (r', r / R, lambda), independently
-of `softfd_sim.materials`.
+end walls, Ecoflex 00-30 (Yeoh, nu = 0.45) with tension-only hoop rings of line stiffness K = 6 kN/m on
+the chamber's wall (`softfd_sim.rings`): the prototype-scale plant's reinforcement. Away from the ends a
+long closed tube deforms as r(R), z = lambda Z, so its state is one function of R and one number;
+minimising the potential of that reduced problem, finely discretised in R, is the reference. The strain
+energy is written out here again, in the principal stretches (lambda_r, lambda_theta, lambda_z) =
+(r', r / R, lambda), independently of `softfd_sim.materials` and `softfd_sim.rings`.
 """
 
 import numpy as np
@@ -17,38 +17,37 @@ from scipy.optimize import minimize
 from softfd_sim.elasticity import Elasticity
 from softfd_sim.implicit_euler import static_equilibrium
 from softfd_sim.materials import Yeoh, bulk_modulus
-from softfd_sim.mesh import hoop_directions, tet_volumes, tube_mesh
+from softfd_sim.mesh import hoop_edges, tet_volumes, tube_mesh
 from softfd_sim.pneumatics import ChamberSurfaces
-from softfd_sim.trunk import ECOFLEX_00_30
+from softfd_sim.rings import Rings
+from softfd_sim.trunk import ECOFLEX_00_30, prototype_plant
 
 A, B, LENGTH, END_WALL = 0.010, 0.016, 0.108, 0.006
-POISSON, FIBRE = 0.45, 1.0e6
+POISSON, RING = 0.45, 6.0e3
 C1, C2, C3 = ECOFLEX_00_30
 MU = 2 * C1
 KAPPA = bulk_modulus(MU, POISSON)
 LAM = KAPPA + MU / 3 - 8 * C2
 
 
-def energy_density(lr, lt, lz, fibre):
-    """The stable Yeoh law plus hoop fibres of modulus ``fibre`` (Pa) in the principal stretches: W, J/m^3,
-    and its derivatives (dW/dlr, dW/dlt, dW/dlz), Pa."""
+def energy_density(lr, lt, lz):
+    """The stable Yeoh law in the principal stretches: W, J/m^3, and its derivatives (dW/dlr, dW/dlt,
+    dW/dlz), Pa."""
     d = lr ** 2 + lt ** 2 + lz ** 2 - 3
     J = lr * lt * lz
     W = C1 * d + C2 * d ** 2 + C3 * d ** 3 - 2 * C1 * (J - 1) + LAM / 2 * (J - 1) ** 2
     df = C1 + 2 * C2 * d + 3 * C3 * d ** 2
     dJ = -2 * C1 + LAM * (J - 1)
-    taut = lt > 1
-    W = W + np.where(taut, fibre / 8 * (lt ** 2 - 1) ** 2, 0.0)
-    fibre_t = np.where(taut, fibre / 2 * (lt ** 2 - 1) * lt, 0.0)
-    return W, (2 * df * lr + dJ * lt * lz, 2 * df * lt + dJ * lr * lz + fibre_t, 2 * df * lz + dJ * lr * lt)
+    return W, (2 * df * lr + dJ * lt * lz, 2 * df * lt + dJ * lr * lz, 2 * df * lz + dJ * lr * lt)
 
 
-def axisymmetric_solution(p, fibre=FIBRE, n=80):
+def axisymmetric_solution(p, ring=RING, n=80):
     """(lambda, a): axial stretch and inner radius (m) of the long closed tube at gauge pressure p (Pa),
-    hoop fibres of modulus ``fibre`` (Pa) through the wall.
+    with hoop rings of line stiffness ``ring`` (N/m) on its inner wall.
 
-    Potential per unit rest length over 2 pi: int_A^B W(r', r/R, lambda) R dR - p a^2 lambda / 2 (the gas's
-    work on the lateral wall and the closed ends, V = pi a^2 lambda L_0), with r(R) piecewise linear on n
+    Potential per unit rest length over 2 pi: int_A^B W(r', r/R, lambda) R dR + K A / 2 (a / A - 1)^2 (the
+    rings, where taut) - p a^2 lambda / 2 (the gas's work on the lateral wall and the closed ends, V =
+    pi a^2 lambda L_0), with r(R) piecewise linear on n
     intervals (midpoint rule), in units of mu and B, minimised over the displacements (lambda - 1, r - R):
     BFGS with the gradient, then Newton steps (the Hessian by central differences of the gradient) until
     the gradient is at round-off.
@@ -56,10 +55,12 @@ def axisymmetric_solution(p, fibre=FIBRE, n=80):
     R = np.linspace(A, B, n + 1) / B
     Rm, dR = 0.5 * (R[1:] + R[:-1]), np.diff(R)
     weight = Rm * dR / MU
+    k = ring / (MU * B)                                      # the rings' stiffness in units of mu B
 
     def potential(u):
         lz, r = 1 + u[0], R + u[1:]
-        W, (Wr, Wt, Wz) = energy_density(np.diff(r) / dR, 0.5 * (r[1:] + r[:-1]) / Rm, lz, fibre)
+        W, (Wr, Wt, Wz) = energy_density(np.diff(r) / dR, 0.5 * (r[1:] + r[:-1]) / Rm, lz)
+        hoop = max(r[0] / R[0] - 1, 0.0)                     # the rings' strain, tension only
         grad = np.zeros_like(u)
         per_node = weight * (Wr / dR), weight * (Wt / (2 * Rm))
         grad[1:-1] -= per_node[0]
@@ -67,8 +68,8 @@ def axisymmetric_solution(p, fibre=FIBRE, n=80):
         grad[1:-1] += per_node[1]
         grad[2:] += per_node[1]
         grad[0] = np.sum(weight * Wz) - p / MU * r[0] ** 2 / 2
-        grad[1] -= p / MU * r[0] * lz
-        return np.sum(weight * W) - p / MU * r[0] ** 2 * lz / 2, grad
+        grad[1] += k * hoop - p / MU * r[0] * lz
+        return np.sum(weight * W) + k * R[0] / 2 * hoop ** 2 - p / MU * r[0] ** 2 * lz / 2, grad
 
     u = minimize(potential, np.zeros(n + 2), jac=True, method='BFGS', options=dict(gtol=1e-9)).x
     gradient = lambda v: potential(v)[1]                      # noqa: E731
@@ -81,11 +82,11 @@ def axisymmetric_solution(p, fibre=FIBRE, n=80):
 
 
 def test_the_reduced_problem_is_linear_elasticity_at_small_pressure():
-    """Check of the reference itself: at 1 Pa and without fibres the tube is Lame's closed-end tube (the
+    """Check of the reference itself: at 1 Pa and without rings the tube is Lame's closed-end tube (the
     axial strain, (1 - 2 nu) sigma_z / E, is 40x smaller than the hoop strain, so second-order terms show
     in it already at 50 Pa)."""
     p = 1.0
-    lz, a = axisymmetric_solution(p, fibre=0.0)
+    lz, a = axisymmetric_solution(p, ring=0.0)
     E = 2 * MU * (1 + POISSON)
     # Lame: sigma_z = p A^2 / (B^2 - A^2) uniform; sigma_r + sigma_theta = 2 sigma_z at every radius
     sz = p * A ** 2 / (B ** 2 - A ** 2)
@@ -96,17 +97,13 @@ def test_the_reduced_problem_is_linear_elasticity_at_small_pressure():
 
 
 def test_reinforced_tube_extends_as_the_axisymmetric_solution():
-    """At 25 kPa the tube extends by 25 %; the FEM (36 around, 4 through the wall) within 5 % in extension
-    (the mid-third's stretch; measured -3.6 %) and within 8 % in the inner radius's growth (a small
-    difference, 1.2 mm on 10 mm; measured -5.0 %); no element inverted."""
+    """At 25 kPa the tube extends by 18 %; the FEM (36 around, 4 through the wall) within 5 % in extension
+    (the mid-third's stretch; measured -0.8 %) and within 5 % in the inner radius's growth (a small
+    difference, 0.44 mm on 10 mm; measured -1.2 %); no element inverted. (Coarser tubes: README.)"""
     p = 2.5e4
     mesh = tube_mesh(A, B, LENGTH, END_WALL, n_theta=36, n_wall=4, n_z=12)
-    centroid = mesh.nodes[mesh.tets].mean(axis=1)
-    in_wall = ((np.linalg.norm(centroid[:, :2], axis=1) > A) & (centroid[:, 2] > END_WALL)
-               & (centroid[:, 2] < LENGTH - END_WALL))
-    fibre = hoop_directions(centroid[:, :2]) * in_wall[:, None]         # the tube's axis is z
-    model = Elasticity(mesh.nodes, mesh.tets, Yeoh(c1=C1, c2=C2, c3=C3, bulk=KAPPA, fibre_modulus=FIBRE),
-                       fibre=fibre)
+    rings = Rings.from_line_stiffness(mesh.nodes, *hoop_edges(mesh, np.zeros((1, 2)), A), RING)   # axis: z
+    model = Elasticity(mesh.nodes, mesh.tets, Yeoh(c1=C1, c2=C2, c3=C3, bulk=KAPPA), rings=rings)
     mass = np.bincount(mesh.tets.ravel(), np.repeat(1070 * tet_volumes(mesh.nodes, mesh.tets) / 4, 4),
                        minlength=mesh.n_nodes)
     chamber = ChamberSurfaces(mesh.chamber_faces, mesh.n_nodes)
@@ -125,4 +122,4 @@ def test_reinforced_tube_extends_as_the_axisymmetric_solution():
     assert stretch_ref - 1 > 0.15                          # large strain, where the laws differ from linear
     assert stretch < stretch_ref                            # linear tetrahedra: stiff near incompressibility
     assert stretch - 1 == pytest.approx(stretch_ref - 1, rel=0.05)
-    assert radius - A == pytest.approx(radius_ref - A, rel=0.08)
+    assert radius - A == pytest.approx(radius_ref - A, rel=0.05)
