@@ -20,9 +20,12 @@ positive semi-definite where taut and zero where slack, like the element tangent
 Why rings and not a fibre term in the continuum (`softfd_sim.materials` has one): with linear
 tetrahedra a stiff direction constraint in every element locks, as near incompressibility does. On the
 trunk's meshes (one or two elements through the 6 mm wall) a continuum hoop layer gave a full-inflation
-rise of 57 mm on the default mesh against 103 mm on the paper-size mesh; the rings, which constrain only
-the chamber surface's hoop edges and leave the elements free, give 48 mm against 52 mm on the 3k-node
-mesh (softfd_sim/README.md, BENCHMARKS.md).
+rise of 57 mm on the default mesh against 103 mm on the paper-size mesh (-44 %); the rings, which
+constrain only the chamber surface's hoop edges and leave the elements free, give 48 mm against 58 mm
+(-18 %, the rest the elements' own stiffness near incompressibility: softfd_sim/README.md, BENCHMARKS.md).
+
+At the rest shape (l = L_e) the tangent used is the taut one, k_e d d^T (`rest_blocks`): a preconditioner
+factorised there then already sees the rings that inflation pulls taut.
 
 Units: SI. Node arrays (N, 3).
 """
