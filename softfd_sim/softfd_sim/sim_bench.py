@@ -104,17 +104,21 @@ def run_case(resolution: str, speed_steps: int, response_seconds: float, plant: 
         'steps_per_s': steps_per_s, 'real_time_factor': steps_per_s * sim.dt,
         'cg_iterations_per_step': cg, 'newton_iterations_per_step': newton,
     }
-    if busy:                                      # the same stretch again beside a core-hogging process
-        hog = subprocess.Popen([sys.executable, '-c', 'while True: pass'])
-        try:
-            time.sleep(0.5)
-            busy_rate, _, _ = _timed_steps(sim, speed_steps)
-        finally:
-            hog.kill()
-            hog.wait()
-        idle_rate, _, _ = _timed_steps(sim, speed_steps)
-        result.update(busy_steps_per_s=busy_rate, idle_again_steps_per_s=idle_rate,
-                      busy_slowdown=0.5 * (steps_per_s + idle_rate) / busy_rate)
+    if busy:          # the same trajectory (the same work) timed twice more from rest: idle, and beside a core hog
+        rates = []
+        for hogging in (False, True):
+            twin = TrunkSimulator(resolution, material, pneumatics)
+            for _ in range(20):
+                twin.step(TRAINING(twin.time))
+            hog = subprocess.Popen([sys.executable, '-c', 'while True: pass']) if hogging else None
+            try:
+                time.sleep(0.5)
+                rates.append(_timed_steps(twin, speed_steps)[0])
+            finally:
+                if hog:
+                    hog.kill()
+                    hog.wait()
+        result.update(idle_steps_per_s=rates[0], busy_steps_per_s=rates[1], busy_slowdown=rates[0] / rates[1])
     # cost breakdown on a second stretch, with the parts timed
     totals = dict.fromkeys(('element_forces', 'stiffness_products', 'preconditioner_solves',
                             'node_rotations'), 0.0)
