@@ -430,8 +430,8 @@ def nearest_axis(points: np.ndarray, centers: np.ndarray) -> tuple[np.ndarray, n
 
 def hoop_edges(mesh: TetMesh, centers: np.ndarray, radius: float, tol: float = 0.01) -> tuple[np.ndarray, np.ndarray]:
     """The hoop edges of the chambers' lateral walls, for the rings of `softfd_sim.rings`: the edges of
-    `TetMesh.chamber_faces` whose two nodes are at one height and at ``radius`` (m, to within ``tol`` of
-    it) from their nearest axis through ``centers`` (C, 2), m.
+    the lateral (not horizontal) triangles of `TetMesh.chamber_faces` whose two nodes are at one height
+    and at ``radius`` (m, to within ``tol`` of it) from their nearest axis through ``centers`` (C, 2), m.
 
     Returns (edges (K, 2) node indices, extent (K,) m): each edge's extent is the length of chamber its
     level stands for, half the gaps to the chamber's levels above and below (the end levels: half a gap).
@@ -441,7 +441,8 @@ def hoop_edges(mesh: TetMesh, centers: np.ndarray, radius: float, tol: float = 0
     _, radial = nearest_axis(nodes, centers)
     on_wall = np.abs(np.linalg.norm(radial, axis=1) - radius) <= tol * radius
     for faces in mesh.chamber_faces:
-        e = np.unique(np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1), axis=0)
+        lateral = faces[np.ptp(nodes[faces, 2], axis=1) > 0]        # not the end walls' chords across the disc
+        e = np.unique(np.sort(lateral[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1), axis=0)
         z = nodes[e, 2]
         e = e[on_wall[e].all(axis=1) & (np.abs(z[:, 0] - z[:, 1]) <= 1e-9 * max(1.0, np.abs(z).max()))]
         if not len(e):
