@@ -54,16 +54,16 @@ class Rings:
             raise ValueError(f'need one finite stiffness >= 0 per edge: {len(self.k)} for {len(self.edges)} edges')
         if len(self.edges) and (self.edges.min() < 0 or self.edges.max() >= self.n):
             raise ValueError(f'edge node indices must be in [0, {self.n})')
-        rest = np.asarray(rest, float)
-        self.rest_length = np.linalg.norm(rest[self.edges[:, 1]] - rest[self.edges[:, 0]], axis=1)
-        if np.any(self.rest_length <= 0):
-            raise ValueError('ring edges of zero rest length')
         K = len(self.edges)
         # incidence (K, N): (D x)_e = x_j - x_i, the edge vector; forces and products scatter through its transpose
         self._D = sp.csr_matrix((np.r_[np.ones(K), -np.ones(K)], (np.r_[np.arange(K), np.arange(K)],
                                 np.r_[self.edges[:, 1], self.edges[:, 0]])), shape=(K, self.n))
         self._DT = self._D.T.tocsr()               # (its CSR transpose: 3x faster products than D.T's CSC)
-        d = self._lengths(rest)[0]
+        edge = self._D @ np.asarray(rest, float)
+        self.rest_length = np.linalg.norm(edge, axis=1)
+        if np.any(self.rest_length <= 0):
+            raise ValueError('ring edges of zero rest length')
+        d = edge / self.rest_length[:, None]
         # the tangent at rest length, taut: what a preconditioner factorised at the rest shape should see
         self.rest_blocks = self.k[:, None, None] * d[:, :, None] * d[:, None, :]
         self.blocks = self.rest_blocks.copy()      # tangent blocks (K, 3, 3) of the last `forces`, N/m

@@ -13,8 +13,8 @@ For each resolution, in a fresh process (so peak memory is that case's):
 - with ``--plant prototype`` (`prototype_plant`) also the static equilibria the
   pumps settle at (every chamber, and chamber 0 alone, at
   `full_inflation_pressure`): the mesh convergence at the prototype's strains;
-- with ``--beside-busy-core`` the speed stretch again with a spinning process
-  beside it: the fair share of a machine with one core taken.
+- with ``--beside-busy-core`` the same stretch timed twice more from rest, idle
+  and beside a spinning process: the fair share of a machine with one core taken.
 Writes the benchmark JSON of ../shared/ARCHITECTURE.md and a PNG of the tip
 responses.
 """
@@ -187,7 +187,7 @@ def main(argv=None) -> int:
     p.add_argument('--statics', action='store_true',
                    help='also the static equilibria at full inflation (the default with --plant prototype)')
     p.add_argument('--beside-busy-core', action='store_true',
-                   help='time the speed stretch again beside a spinning process (fair share of a busy machine)')
+                   help='time the speed stretch from rest idle and beside a spinning process (fair share of a busy machine)')
     p.add_argument('--case', help=argparse.SUPPRESS)     # internal: run one case, print its JSON
     args = p.parse_args(argv)
     single_threaded_blas()
