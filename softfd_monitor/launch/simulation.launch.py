@@ -22,6 +22,7 @@ def generate_launch_description():
     model = LaunchConfiguration('model_file')
     return LaunchDescription([
         DeclareLaunchArgument('mesh', default_value='default', description='default | medium | fine | paper'),
+        DeclareLaunchArgument('plant', default_value='legacy', description='legacy | prototype'),
         DeclareLaunchArgument('real_time', default_value='true', description='pace sim time to the wall clock'),
         DeclareLaunchArgument('mocap_noise_std', default_value='2.0e-5', description='m per marker coordinate'),
         DeclareLaunchArgument('program', default_value=config('softfd_sim', 'training_program.yaml')),
@@ -30,7 +31,8 @@ def generate_launch_description():
                               description='calibrate_thresholds output'),
         Node(package='softfd_sim', executable='fem_sim', name='fem_sim',
              parameters=[config('softfd_sim', 'fem_sim.yaml'),
-                         {'mesh': LaunchConfiguration('mesh'), 'real_time': LaunchConfiguration('real_time'),
+                         {'mesh': LaunchConfiguration('mesh'), 'plant': LaunchConfiguration('plant'),
+                          'real_time': LaunchConfiguration('real_time'),
                           'mocap_noise_std': LaunchConfiguration('mocap_noise_std')}]),
         Node(package='softfd_monitor', executable='mocap_state', name='mocap_state',
              parameters=[config('softfd_monitor', 'mocap_state.yaml'),

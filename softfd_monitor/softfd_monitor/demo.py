@@ -38,7 +38,10 @@ class Plan:
     """What the demo runs. Times in s of sim time; noise in m per marker coordinate."""
 
     mesh: str = 'default'
+    plant: str = 'legacy'                 # softfd_sim.trunk.PLANTS
     period: float = 8.0                   # input period (training_program.yaml)
+    amplitude: float = 0.6                # of the three sines 120 deg apart (the tip circles)
+    common_amplitude: float = 0.0         # of a term common to the chambers at period / 2 (the tip rises)
     train_duration: float = 32.0          # 4 periods; the first (start from rest) is skipped in training
     passes: int = 20
     run_duration: float = 30.0
@@ -48,6 +51,8 @@ class Plan:
     healthy_runs: int = 3
     faults: tuple = (('tube_blocked', 0), ('segment_stuck', 0), ('supply_overvoltage', 'all'))
     mocap_noise: float = 2.0e-5           # a well-calibrated optical system (docs/demo.md)
+    mocap_dropout: float = 0.0            # probability that a marker is hidden in a frame
+    mocap_latency: float = 0.0            # s
     velocity_window: float = 0.2          # mocap_state; the velocity noise must stay below vz's motion
     false_alarm_rate: float = 0.01        # per hour: the thresholds' target (calibrate_thresholds, rate rule)
     margin: float = 1.5                   # the margin rule's threshold / largest healthy FD signal, for comparison
@@ -60,20 +65,31 @@ class Plan:
         return cls(period=4.0, train_duration=16.0, passes=12, run_duration=20.0, onset=14.0, warmup=12.0,
                    calibration=(56.0,), healthy_runs=1, faults=(('segment_stuck', 0),))
 
+    def on_prototype(self) -> 'Plan':
+        """This plan on the prototype-scale plant (issue #14 item 7): an input that also extends the trunk, and
+        the mocap of a lab (0.1 mm per marker coordinate, 1 % of markers hidden, 10 ms latency)."""
+        return replace(self, plant='prototype', amplitude=0.45, common_amplitude=0.3, mocap_noise=1.0e-4,
+                       mocap_dropout=0.01, mocap_latency=0.01)
+
     @property
     def block(self) -> float:
         """Block length of the threshold calibration's maxima: one input period, so each block sees a whole cycle."""
         return self.period
 
     def program(self) -> dict:
-        return {'type': 'sine', 'amplitude': [0.6] * 3, 'offset': [0.0] * 3, 'period': [self.period] * 3,
-                'phase': [0.0, 2.0944, 4.1888]}
+        circle = {'amplitude': [self.amplitude] * 3, 'period': [self.period] * 3, 'phase': [0.0, 2.0944, 4.1888]}
+        if not self.common_amplitude:
+            return {'type': 'sine', 'offset': [0.0] * 3, **circle}
+        circle['period'] = self.period
+        return {'type': 'sines', 'offset': [0.0] * 3,
+                'terms': [circle, {'amplitude': self.common_amplitude, 'period': self.period / 2}]}
 
     def scenario(self, seed: int, duration: float, model: str | None, faults=(), record=(), thresholds=None) -> dict:
         doc = {'seed': seed, 'duration': duration, 'input': self.program(),
-               'mocap': {'noise_std': self.mocap_noise, 'dropout_rate': 0.0, 'latency': 0.0},
+               'mocap': {'noise_std': self.mocap_noise, 'dropout_rate': self.mocap_dropout,
+                         'latency': self.mocap_latency},
                'mocap_state': {'velocity_window': self.velocity_window, 'max_gap': self.velocity_window},
-               'mesh': self.mesh, 'model': model,
+               'mesh': self.mesh, 'plant': self.plant, 'model': model,
                'faults': [{'type': t, 'segment': s, 'at': self.onset} for t, s in faults]}
         if record:
             doc['record'] = list(record)
@@ -108,19 +124,20 @@ class Demo:
         from softfd_sim.input_program import InputProgram
         from softfd_sim.progress import Progress
         from softfd_sim.threads import single_threaded_blas
-        from softfd_sim.trunk import TrunkSimulator
+        from softfd_sim.trunk import TrunkSimulator, plant
         path = self.folder / 'training_snapshots.npz'
         if path.exists():
             print(f'{path} exists: reused')
             return path
         single_threaded_blas()
-        sim = TrunkSimulator(self.plan.mesh, dt=0.01)
+        sim = TrunkSimulator(self.plan.mesh, *plant(self.plan.plant), dt=0.01)
         progress = Progress('sim_snapshots', self.plan.train_duration / 0.01)
         program = InputProgram.from_mapping(self.plan.program())
         arrays = snapshots.record(sim, program, self.plan.train_duration, 2, progress)
         progress.close()
         snapshots.save(path, arrays, {'source': 'demo', 'program': program.source, 'mesh': sim.mesh.info,
-                                      'duration': self.plan.train_duration, 'every': 2})
+                                      'plant': self.plan.plant, 'material': sim.material.__dict__,
+                                      'pneumatics': sim.pneumatics.__dict__, 'duration': self.plan.train_duration, 'every': 2})
         return path
 
     def pod(self, snapshots_path: Path) -> Path:
@@ -255,9 +272,10 @@ class Demo:
         nrmse = ', '.join(f'{v:.3f}' for v in summary['evaluation_nrmse'])
         text = [
             '# softfd demo report', '',
-            f'Mesh `{p.mesh}`, input period {p.period:g} s, training run {p.train_duration:g} s x {p.passes} passes, '
+            f'Plant `{p.plant}`, mesh `{p.mesh}`, input period {p.period:g} s, training run {p.train_duration:g} s x {p.passes} passes, '
             f'runs of {p.run_duration:g} s with the fault at {p.onset:g} s, warm-up {p.warmup:g} s, mocap noise '
-            f'{p.mocap_noise * 1e3:g} mm per marker coordinate. Thresholds: {summary["thresholds_note"]}; the '
+            f'{p.mocap_noise * 1e3:g} mm per marker coordinate ({p.mocap_dropout:.0%} of markers hidden, latency '
+            f'{p.mocap_latency * 1e3:g} ms). Thresholds: {summary["thresholds_note"]}; the '
             f'margin rule ({p.margin:g} x the largest healthy FD signal) is predicted to give '
             f'{_rate(summary["rules"]["margin"]["predicted_rate_per_hour"])} false alarms per hour. '
             'Method: docs/demo.md.', '',
@@ -279,7 +297,8 @@ class Demo:
 
     def execute(self) -> dict:
         total = 8
-        t = self.step(1, total, f'simulating the training run ({self.plan.train_duration:g} s, mesh {self.plan.mesh})')
+        t = self.step(1, total, f'simulating the training run ({self.plan.train_duration:g} s, plant {self.plan.plant}, '
+                                f'mesh {self.plan.mesh})')
         snaps = self.simulate_training()
         self.timing['simulate'] = time.monotonic() - t
         t = self.step(2, total, 'POD basis')
@@ -316,10 +335,14 @@ def main(argv=None) -> int:
     ap.add_argument('--output', default='demo_output', help='folder for everything it writes')
     ap.add_argument('--paper', action='store_true', help='the paper-size mesh (9273 nodes; about 15x slower)')
     ap.add_argument('--quick', action='store_true', help='a shortened plan (CI)')
+    ap.add_argument('--plant', choices=('legacy', 'prototype'), default='legacy',
+                    help="the simulated plant: 'prototype' also extends the trunk and adds a lab's mocap noise")
     args = ap.parse_args(argv)
     plan = Plan.quick() if args.quick else Plan()
     if args.paper:
         plan = replace(plan, mesh='paper')
+    if args.plant == 'prototype':
+        plan = plan.on_prototype()
     from softfd_monitor.ros_scenario import interruptible
     interruptible()
     start = time.monotonic()

@@ -179,7 +179,7 @@ def commands(sc: Scenario, folder: Path) -> dict[str, list[str]]:
     out['excitation'] = [executable('softfd_identify', 'excitation'), *sim, '-p', f'program:={folder / "program.yaml"}',
                          '-p', f'duration:={sc.duration}']
     m = sc.mocap
-    out['fem_sim'] = [executable('softfd_sim', 'fem_sim'), '--ros-args', '-p', f'mesh:={sc.mesh}',
+    out['fem_sim'] = [executable('softfd_sim', 'fem_sim'), '--ros-args', '-p', f'mesh:={sc.mesh}', '-p', f'plant:={sc.plant}',
                       '-p', f'duration:={sc.duration}', '-p', f'seed:={sc.seed}',
                       '-p', f'mocap_noise_std:={float(m["noise_std"])}', '-p', f'mocap_dropout_rate:={float(m["dropout_rate"])}',
                       '-p', f'mocap_latency:={float(m["latency"])}', '-p', f'fault_schedule:={folder / "faults.yaml"}',

@@ -16,6 +16,7 @@ and optionally
     monitor: {warmup: 10.0, window_length: 1.5, observer_gain: 2.0}   # fd_monitor parameters
     mocap_state: {velocity_window: 0.2}                                 # mocap_state parameters
     mesh: default                # fem_sim mesh
+    plant: legacy                # fem_sim plant (softfd_sim.trunk.PLANTS)
     record: [actuator_cmd, end_effector]   # topics recorded to <output folder>/bag
 
 Relative paths are relative to the scenario file. Unknown keys and invalid
@@ -38,9 +39,10 @@ from softfd_monitor.fault_detector import FAULT, MONITORING
 from softfd_sim.faults import SEGMENT_ALL, Fault, parse_faults
 from softfd_sim.input_program import InputProgram
 from softfd_sim.mesh import RESOLUTIONS
+from softfd_sim.trunk import PLANTS
 
 REQUIRED = ('seed', 'duration', 'input', 'mocap', 'model', 'faults')
-OPTIONAL = ('thresholds', 'monitor', 'mocap_state', 'mesh', 'record')
+OPTIONAL = ('thresholds', 'monitor', 'mocap_state', 'mesh', 'plant', 'record')
 MOCAP_KEYS = {'noise_std': 0.0, 'dropout_rate': 0.0, 'latency': 0.0}
 MONITOR_KEYS = ('warmup', 'resume_warmup', 'window_length', 'observer_gain', 'stale_timeout')
 MOCAP_STATE_KEYS = ('velocity_window', 'max_fit_residual', 'min_markers', 'max_gap', 'stale_timeout')
@@ -77,6 +79,7 @@ class Scenario:
     monitor: dict = field(default_factory=dict)
     mocap_state: dict = field(default_factory=dict)
     mesh: str = 'default'
+    plant: str = 'legacy'
     record: list = field(default_factory=list)
     source: str = ''
 
@@ -123,6 +126,9 @@ class Scenario:
         mesh = doc.get('mesh', 'default')
         if mesh not in RESOLUTIONS:
             raise ValueError(f'mesh must be one of {", ".join(sorted(RESOLUTIONS))}, got {mesh!r}')
+        plant = doc.get('plant', 'legacy')
+        if plant not in PLANTS:
+            raise ValueError(f'plant must be one of {", ".join(sorted(PLANTS))}, got {plant!r}')
         record = doc.get('record') or []
         if not isinstance(record, list) or not all(isinstance(t, str) and t for t in record):
             raise ValueError(f'record must be a list of topic names, got {record!r}')
@@ -131,7 +137,7 @@ class Scenario:
         resolve = lambda p: Path(p) if Path(p).is_absolute() else base / p   # noqa: E731
         return cls(seed, duration, program, mocap, resolve(model) if model else None, faults,
                    resolve(thresholds) if isinstance(thresholds, str) else thresholds, monitor, mocap_state, mesh,
-                   record, source)
+                   plant, record, source)
 
     @classmethod
     def from_yaml(cls, path) -> 'Scenario':

@@ -7,18 +7,35 @@ import signal
 import subprocess
 from pathlib import Path
 
+import numpy as np
+import pytest
+
 from softfd_monitor.demo import Demo, Plan
 from softfd_monitor.scenario import Scenario
 
 
 def test_every_scenario_the_plan_writes_is_valid(tmp_path):
-    for plan in (Plan(), Plan.quick()):
+    for plan in (Plan(), Plan.quick(), Plan().on_prototype(), Plan.quick().on_prototype()):
         docs = [plan.scenario(0, plan.train_duration, None, record=('actuator_cmd', 'end_effector')),
                 plan.scenario(1, plan.run_duration, 'model.npz', record=('actuator_cmd',)),
                 *[plan.scenario(2, plan.run_duration, 'model.npz', [f], thresholds='th.yaml') for f in plan.faults]]
         for doc in docs:
             sc = Scenario.from_mapping(doc, tmp_path)
             assert sc.duration > max((f.onset for f in sc.faults), default=0) > plan.warmup or not sc.faults
+            assert sc.plant == plan.plant and sc.mocap['dropout_rate'] == plan.mocap_dropout
+
+
+def test_the_prototype_plan_extends_the_trunk_with_a_common_term():
+    """On the prototype plant the chambers' summed command moves (the trunk extends), on the legacy plan it
+    stays constant; both keep the input period and |u| <= 1."""
+    from softfd_sim.input_program import InputProgram
+    t = np.linspace(0.0, 8.0, 401)
+    for plan, swing in ((Plan(), 0.0), (Plan().on_prototype(), 6 * 0.3)):
+        program = InputProgram.from_mapping(plan.program())
+        u = np.array([program(x) for x in t])
+        assert np.ptp(u.sum(axis=1)) == pytest.approx(swing, abs=1e-3)
+        assert np.abs(u).max() <= 1.0
+        np.testing.assert_allclose(program(3.1 + plan.period), program(3.1), atol=1e-12)
 
 
 def test_table_marks_misses_and_paper_delays(tmp_path):

@@ -22,6 +22,14 @@ def test_a_valid_file_loads_with_paths_relative_to_it(tmp_path):
     assert (sc.faults[0].type, sc.faults[0].segment, sc.faults[0].onset) == (FaultType.TUBE_BLOCKED, 0, 18.0)
     assert sc.fault_document() == {'faults': [{'type': 'tube_blocked', 'segment': 0, 'magnitude': 1.0, 'at': 18.0}]}
     assert sc.monitor == {'warmup': 8.0}
+    assert sc.plant == 'legacy'
+
+
+def test_the_scenario_plant_reaches_fem_sim(tmp_path):
+    from softfd_monitor.ros_scenario import commands
+    sc = Scenario.from_mapping({**GOOD, 'plant': 'prototype'}, tmp_path)
+    argv = commands(sc, tmp_path)['fem_sim']
+    assert argv[argv.index('plant:=prototype') - 1] == '-p'
 
 
 @pytest.mark.parametrize('change, message', [
@@ -39,6 +47,7 @@ def test_a_valid_file_loads_with_paths_relative_to_it(tmp_path):
     ({'thresholds': [1.0, 1.0, 1.0, 1.0, 1.0, -1.0]}, r'thresholds\[5\] must be in'),
     ({'monitor': {'window': 2.0}}, r'monitor: unknown key\(s\) window'),
     ({'mesh': 'huge'}, 'mesh must be one of'),
+    ({'plant': 'real'}, 'plant must be one of legacy, prototype'),
     ({'record': 'end_effector'}, 'record must be a list of topic names'),
     ({'model': None, 'thresholds': 'th.yaml'}, 'thresholds and monitor need a model'),
 ])

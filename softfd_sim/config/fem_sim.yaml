@@ -2,6 +2,7 @@
 fem_sim:
   ros__parameters:
     mesh: default            # default (1k nodes, real time) | medium | fine | paper (9.3k nodes)
+    plant: legacy            # legacy (7 mm stroke) | prototype (Yeoh silicone, ringed chambers, 60 mm)
     dt: 0.01                 # s, implicit Euler step
     real_time: false         # false: as fast as the machine allows (/clock drives everyone)
     real_time_factor: 1.0    # with real_time: sim seconds per wall second

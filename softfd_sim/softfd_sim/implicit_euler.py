@@ -25,14 +25,27 @@ is symmetric positive definite and delta a descent direction. Backward Euler is 
 stable for the linear part and dissipates energy in the high modes, which is what lets dt = 10 ms run
 meshes whose stiffest element modes are far above 1/dt.
 
+The criterion, measured (softfd_sim/README.md, "Time integration"): ``newton_tol`` = 3e-2. On the
+prototype plant under the training input the linearised step alone leaves a median residual of ~5e-3 and
+moves the tip by at most 0.26 mm from steps solved to 1e-4 over 8 s, while backward Euler's own error (dt
+10 ms against 5 ms) is 1.4 mm: Newton at 1e-3 ran 0.8 iterations per step and cost 1.8x for a correction
+5x below the scheme's truncation error. At 3e-2 it runs where the linearisation is poor (0.05 iterations
+per step there, on fast inflation; a bar released from 40 % stretch, test_large_strain), the tip stays
+within 0.23 mm of the converged steps, at 1.04x the cost of the linearised step alone. (The Newton matrix
+keeps the exact h beta K_0: with the current tangent in its place, one product per CG iteration fewer,
+that released bar still had a residual of 0.18 after 8 iterations.)
+
 The linear systems are solved by preconditioned conjugate gradients, the operator applied
 matrix-free. The preconditioner is a sparse LU factor of the same matrix at the element tangents of its
 factorisation (at first the rest shape), warped by the per-node rotations since then,
 P^-1 r = Q_n A_f^-1 Q_n^T r with Q_n = R_n R_n,f^T, so that it stays close to the current matrix when
-the trunk bends. On fine meshes bent far from the factor's shape the warp is not enough (the
-paper-size mesh: CG iterations climb from 1 to ~10 per step within 2 s of the training input), so
-when the running mean of the iterations exceeds ``refresh_iterations`` the factor is made again at the
-current tangents (at most every ``refresh_min_steps`` steps). It is also refactored when the restraint
+the trunk bends. Where the tangent changes with more than rotation the warp is not enough (the
+paper-size mesh bent far: CG iterations climb from 1 to ~10 per step within 2 s of the training input;
+a hyperelastic plant stretched: ~3 on the default mesh), so when the running mean of the iterations
+exceeds ``refresh_iterations`` (1.5) the factor is made again at the current tangents (at most every
+``refresh_min_steps`` steps). On the prototype plant, default mesh, training input: threshold 4 gave
+2.9 CG iterations per step and 30.3 steps/s, 2 gave 2.2 and 34.1, 1.5 gave 2.0 and 35.6 (1.18x), a
+refresh every ~40 steps at ~75 ms each; 1.2 with refreshes every 10 steps at most, 38.8 (BENCHMARKS.md). It is also refactored when the restraint
 stiffness changes (a fault). Fixed DOFs (the clamped base) are removed from the system.
 
 Units: SI; vectors are flattened (N, 3) node arrays, DOF order (node, axis).
@@ -86,7 +99,7 @@ class ImplicitEuler:
 
     def __init__(self, mass, elasticity, fixed, dt: float, rayleigh_mass: float = 0.0,
                  rayleigh_stiffness: float = 0.0, tol: float = 1e-6, max_iter: int = 100,
-                 refresh_iterations: float = 4.0, refresh_min_steps: int = 20, newton_tol: float = 1e-3,
+                 refresh_iterations: float = 1.5, refresh_min_steps: int = 20, newton_tol: float = 3e-2,
                  max_newton: int = 4):
         if not dt > 0:
             raise ValueError(f'time step must be positive, got {dt}')

@@ -5,7 +5,7 @@ files. Deterministic learning needs a recurrent NN input trajectory (paper
 Section IV-B); periodic programs (sine) give one.
 
     input:
-      type: sine               # sine | constant | steps | chirp
+      type: sine               # sine | constant | steps | chirp | sines
       amplitude: [0.6, 0.6, 0.6]   # per segment, in units of u (|u| <= 1); or one number for all
       offset:    [0.0, 0.0, 0.0]
       period:    [8.0, 8.0, 8.0]   # s
@@ -14,12 +14,21 @@ Section IV-B); periodic programs (sine) give one.
       # chirp only: period sweeps from period to period_end over sweep_time (s)
       period_end: [2.0, 2.0, 2.0]
       sweep_time: 60.0
+      # sines only: a sum of sine terms, each with its own period (one number) and per-segment
+      # amplitude and phase; a term common to the three segments moves the chamber volume, so z
+      terms: [{amplitude: [0.45, 0.45, 0.45], period: 8.0, phase: [0.0, 2.0944, 4.1888]},
+              {amplitude: 0.3, period: 4.0}]
 
     sine:     u_i = offset_i + amplitude_i sin(2 pi t / period_i + phase_i)
     constant: u_i = offset_i
     steps:    u = the u of the last step with at <= t (offset before the first)
     chirp:    u_i = offset_i + amplitude_i sin(phase_i + 2 pi (f0 t + (f1 - f0) t^2 / (2 T))),
               f0 = 1 / period_i, f1 = 1 / period_end_i, T = sweep_time (then f1 held)
+    sines:    u_i = offset_i + sum_k amplitude_ki sin(2 pi t / period_k + phase_ki)
+
+``sines`` extends the shared schema of ../shared/ARCHITECTURE.md (docs/file_formats.md): three sines
+120 deg apart sum to a constant volume, so the trunk circles but hardly rises; the prototype-scale
+training input adds a term common to the three chambers.
 
 The result is clipped to [-1, 1]. Unknown keys, wrong lengths, non-finite or
 out-of-range values raise ValueError naming the key.
@@ -32,13 +41,15 @@ from dataclasses import dataclass, field
 import numpy as np
 import yaml
 
-TYPES = ('sine', 'constant', 'steps', 'chirp')
+TYPES = ('sine', 'constant', 'steps', 'chirp', 'sines')
 _KEYS = {
     'sine': {'type', 'amplitude', 'offset', 'period', 'phase'},
     'constant': {'type', 'offset'},
     'steps': {'type', 'offset', 'steps'},
     'chirp': {'type', 'amplitude', 'offset', 'period', 'phase', 'period_end', 'sweep_time'},
+    'sines': {'type', 'offset', 'terms'},
 }
+_TERM_KEYS = {'amplitude', 'period', 'phase'}
 
 
 def _vector(spec: dict, key: str, default, positive: bool = False) -> np.ndarray:
@@ -67,6 +78,7 @@ class InputProgram:
     sweep_time: float = 1.0
     step_times: np.ndarray = field(default_factory=lambda: np.zeros(0))
     step_values: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    terms: tuple = ()               # sines: ((amplitude (3,), period s, phase (3,)), ...)
     source: dict = field(default_factory=dict)
 
     @classmethod
@@ -90,6 +102,26 @@ class InputProgram:
             if kw['period_end'] is None or not isinstance(sweep, (int, float)) or not sweep > 0:
                 raise ValueError('a chirp input needs input.period_end and input.sweep_time > 0')
             kw['sweep_time'] = float(sweep)
+        if kind == 'sines':
+            terms = spec.get('terms')
+            if not isinstance(terms, list) or not terms:
+                raise ValueError('a sines input needs input.terms, a list of {amplitude, period, phase}')
+            parsed = []
+            for k, term in enumerate(terms):
+                name = f'terms[{k}]'
+                if not isinstance(term, dict) or 'period' not in term or set(term) - _TERM_KEYS:
+                    raise ValueError(f'input.{name} must be a mapping with a period and only the keys '
+                                     f'{", ".join(sorted(_TERM_KEYS))}')
+                def entry(key, default, positive=False):       # named input.terms[k].key in errors
+                    return _vector({f'{name}.{key}': term.get(key, default)}, f'{name}.{key}', default, positive)
+                period = entry('period', None, True)
+                if not np.all(period == period[0]):
+                    raise ValueError(f'input.{name}.period must be one number (s), got {term["period"]!r}')
+                amplitude = entry('amplitude', 0.0)
+                if np.any(np.abs(amplitude) > 1):
+                    raise ValueError(f'input.{name}.amplitude must lie in [-1, 1] (units of u)')
+                parsed.append((amplitude, float(period[0]), entry('phase', 0.0)))
+            kw['terms'] = tuple(parsed)
         if kind == 'steps':
             steps = spec.get('steps')
             if not isinstance(steps, list) or not steps:
@@ -130,6 +162,8 @@ class InputProgram:
             u = self.offset
         elif self.type == 'sine':
             u = self.offset + self.amplitude * np.sin(2 * np.pi * t / self.period + self.phase)
+        elif self.type == 'sines':
+            u = self.offset + sum(a * np.sin(2 * np.pi * t / period + phase) for a, period, phase in self.terms)
         elif self.type == 'chirp':
             f0, f1, T = 1 / self.period, 1 / self.period_end, self.sweep_time
             tt = min(t, T)

@@ -420,6 +420,19 @@ def tube_mesh(inner_radius: float, outer_radius: float, length: float, end_wall:
                                         'quality_min': float(quality.min())})
 
 
+def surface_faces(mesh: TetMesh) -> np.ndarray:
+    """The outer surface (F, 3): the faces of one tetrahedron only, without the chambers' walls, oriented with
+    their normal pointing out of the solid (for pictures; the chambers are `TetMesh.chamber_faces`)."""
+    local = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])     # each tet's faces, outward for +volume
+    faces = mesh.tets[:, local].reshape(-1, 3)
+    _, index, counts = np.unique(np.sort(faces, axis=1), axis=0, return_index=True, return_counts=True)
+    boundary = faces[np.sort(index[counts == 1])]
+    if mesh.chamber_faces:
+        walls = {tuple(f) for f in np.sort(np.concatenate(mesh.chamber_faces), axis=1)}
+        boundary = boundary[[tuple(f) not in walls for f in np.sort(boundary, axis=1)]]
+    return boundary
+
+
 def nearest_axis(points: np.ndarray, centers: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """For points (K, >= 2), m: the nearest of the vertical axes through ``centers`` (C, 2), as an index
     (K,), and the horizontal vector from that axis to each point (K, 2), m."""

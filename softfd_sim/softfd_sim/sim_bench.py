@@ -36,13 +36,12 @@ import numpy as np
 from softfd_sim.input_program import InputProgram
 from softfd_sim.mesh import RESOLUTIONS
 from softfd_sim.pneumatics import full_inflation_pressure
-from softfd_sim.trunk import MaterialParams, PneumaticParams, TrunkSimulator, prototype_plant
+from softfd_sim.trunk import PLANTS, TrunkSimulator, plant as named_plant
 from softfd_sim.threads import single_threaded_blas
 
 TRAINING = InputProgram.from_mapping({'type': 'sine', 'amplitude': 0.6, 'period': 8.0,
                                       'phase': [0.0, 2.0944, 4.1888]})
 STEP_INPUTS = {'lateral': [1.0, 0.0, 0.0], 'axial': [1.0, 1.0, 1.0]}
-PLANTS = {'legacy': lambda: (MaterialParams(), PneumaticParams()), 'prototype': prototype_plant}
 
 
 def write_results(path, benchmark: str, results: list, **extra) -> None:
@@ -93,7 +92,7 @@ def _timed_steps(sim: TrunkSimulator, steps: int) -> tuple[float, float, float]:
 
 def run_case(resolution: str, speed_steps: int, response_seconds: float, plant: str = 'legacy',
              statics: bool = False, busy: bool = False) -> dict:
-    material, pneumatics = PLANTS[plant]()
+    material, pneumatics = named_plant(plant)
     sim = TrunkSimulator(resolution, material, pneumatics)
     for _ in range(20):                           # JIT warm-up and a moving start
         sim.step(TRAINING(sim.time))

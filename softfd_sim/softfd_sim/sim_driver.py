@@ -21,7 +21,7 @@ from softfd_sim.faults import Fault, FaultType
 from softfd_sim.mesh import RESOLUTIONS
 from softfd_sim.mocap_model import MocapModel
 from softfd_sim.rigid import matrix_to_quaternion
-from softfd_sim.trunk import TrunkSimulator
+from softfd_sim.trunk import PLANTS, TrunkSimulator, plant
 
 MARKER_LABELS = tuple(f'cap_{i}' for i in range(5))
 
@@ -31,6 +31,7 @@ class DriverConfig:
     """fem_sim's parameters (SI units); `validate` names any that is wrong."""
 
     mesh: str = 'default'
+    plant: str = 'legacy'             # softfd_sim.trunk.PLANTS: 'prototype' or 'legacy'
     dt: float = 0.01
     command_timeout: float = 0.25
     mocap_noise_std: float = 0.0
@@ -42,6 +43,8 @@ class DriverConfig:
     def validate(self) -> None:
         if self.mesh not in RESOLUTIONS:
             raise ValueError(f'parameter mesh: {self.mesh!r} is not one of {", ".join(sorted(RESOLUTIONS))}')
+        if self.plant not in PLANTS:
+            raise ValueError(f'parameter plant: {self.plant!r} is not one of {", ".join(sorted(PLANTS))}')
         if not (np.isfinite(self.dt) and 1e-4 <= self.dt <= 0.05):
             raise ValueError(f'parameter dt: {self.dt} s is outside [0.0001, 0.05]')
         if not (np.isfinite(self.command_timeout) and self.command_timeout > 0):
@@ -75,7 +78,7 @@ class SimDriver:
         self.config = config
         self.mocap = MocapModel(config.mocap_noise_std, config.mocap_dropout_rate, config.mocap_latency,
                                 config.seed)
-        self.sim = TrunkSimulator(config.mesh, dt=config.dt)
+        self.sim = TrunkSimulator(config.mesh, *plant(config.plant), dt=config.dt)
         self.projector = None
         if config.basis_file:
             arrays, _, basis_id = basis_file.load(config.basis_file)

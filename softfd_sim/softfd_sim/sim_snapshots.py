@@ -13,7 +13,7 @@ from softfd_sim import snapshots
 from softfd_sim.input_program import InputProgram
 from softfd_sim.mesh import RESOLUTIONS
 from softfd_sim.progress import Progress
-from softfd_sim.trunk import TrunkSimulator
+from softfd_sim.trunk import PLANTS, TrunkSimulator, plant
 from softfd_sim.threads import single_threaded_blas
 
 
@@ -23,6 +23,7 @@ def parse_args(argv=None):
     p.add_argument('--duration', type=float, required=True, help='simulated time, s')
     p.add_argument('--every', type=int, default=1, help='keep every N-th step (default 1)')
     p.add_argument('--mesh', default='default', choices=sorted(RESOLUTIONS), help='mesh resolution')
+    p.add_argument('--plant', default='legacy', choices=sorted(PLANTS), help='the plant (softfd_sim.trunk.PLANTS)')
     p.add_argument('--dt', type=float, default=0.01, help='time step, s (default 0.01)')
     p.add_argument('--output', required=True, help='snapshot .npz to write')
     return p.parse_args(argv)
@@ -33,7 +34,7 @@ def main(argv=None) -> int:
     single_threaded_blas()
     try:
         program = InputProgram.from_yaml(args.program)
-        sim = TrunkSimulator(args.mesh, dt=args.dt)
+        sim = TrunkSimulator(args.mesh, *plant(args.plant), dt=args.dt)
     except ValueError as exc:
         print(f'sim_snapshots: {exc}', file=sys.stderr)
         return 2
@@ -50,7 +51,7 @@ def main(argv=None) -> int:
     wall = time.monotonic() - start
     digest = snapshots.save(args.output, arrays, {
         'source': 'sim_snapshots', 'program': program.source, 'duration': args.duration,
-        'every': args.every, 'dt': args.dt, 'mesh': sim.mesh.info, 'wall_time': wall,
+        'every': args.every, 'dt': args.dt, 'mesh': sim.mesh.info, 'plant': args.plant, 'wall_time': wall,
         'material': sim.material.__dict__, 'pneumatics': sim.pneumatics.__dict__})
     print(f'wrote {len(arrays["t"])} snapshots of n = {arrays["q"].shape[1]} to {args.output} '
           f'(content {digest[:12]}, {args.duration / wall:.1f}x real time)')

@@ -114,6 +114,22 @@ def prototype_plant() -> tuple[MaterialParams, PneumaticParams]:
             PneumaticParams(stall_pressure=5.25e4, vacuum_pressure=-5.0e3))
 
 
+def legacy_plant() -> tuple[MaterialParams, PneumaticParams]:
+    """The plant of sessions 1-7: corotational linear silicone (E = 500 kPa, nu = 0.40), unreinforced
+    chambers, pumps stalling at 100 kPa; the tip moves 7 mm at full inflation (issue #14)."""
+    return MaterialParams(), PneumaticParams()
+
+
+PLANTS = {'prototype': prototype_plant, 'legacy': legacy_plant}
+
+
+def plant(name: str) -> tuple[MaterialParams, PneumaticParams]:
+    """The named plant's (material, pneumatics): 'prototype' or 'legacy'; ValueError for another name."""
+    if name not in PLANTS:
+        raise ValueError(f'plant must be one of {", ".join(sorted(PLANTS))}, got {name!r}')
+    return PLANTS[name]()
+
+
 class SimulationError(RuntimeError):
     """The simulation left its valid range (a non-finite state)."""
 

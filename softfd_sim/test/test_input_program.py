@@ -32,6 +32,22 @@ def test_constant_and_steps():
     np.testing.assert_array_equal(steps(7.0), [0, -1, 0])
 
 
+def test_sines_sum_their_terms_and_a_common_term_moves_the_total():
+    """Three sines 120 deg apart sum to a constant (the trunk's volume stays put); a common term at twice
+    the frequency makes the sum oscillate with three times its amplitude, and the period stays 8 s."""
+    circle = {'amplitude': 0.45, 'period': 8.0, 'phase': [0.0, 2 * np.pi / 3, 4 * np.pi / 3]}
+    p = InputProgram.from_mapping({'type': 'sines', 'offset': 0.1, 'terms': [circle, {'amplitude': 0.3, 'period': 4.0}]})
+    t = np.linspace(0.0, 8.0, 801)
+    u = np.array([p(x) for x in t])
+    expected = 0.1 + 0.45 * np.sin(2 * np.pi * t[:, None] / 8 + np.array(circle['phase'])) \
+        + 0.3 * np.sin(2 * np.pi * t[:, None] / 4)
+    np.testing.assert_allclose(u, expected, atol=1e-12)
+    np.testing.assert_allclose(u.sum(axis=1), 0.3 + 0.9 * np.sin(2 * np.pi * t / 4), atol=1e-12)
+    np.testing.assert_allclose(p(11.3), p(3.3), atol=1e-12)
+    alone = InputProgram.from_mapping({'type': 'sines', 'terms': [circle]})
+    assert np.ptp([alone(x).sum() for x in t]) < 1e-12
+
+
 def test_chirp_sweeps_frequency():
     p = InputProgram.from_mapping({'type': 'chirp', 'amplitude': 1.0, 'period': 10.0, 'period_end': 1.0,
                                    'sweep_time': 20.0})
@@ -59,6 +75,13 @@ def test_yaml_file_round_trip(tmp_path):
     ({'type': 'steps', 'steps': [{'at': 2, 'u': 0}, {'at': 1, 'u': 0}]}, 'increasing order'),
     ({'type': 'steps', 'steps': [{'at': 0, 'v': 0}]}, r'input.steps\[0\] must be a mapping'),
     ({'type': 'chirp', 'period': 2.0}, 'needs input.period_end and input.sweep_time'),
+    ({'type': 'sines'}, 'needs input.terms'),
+    ({'type': 'sines', 'terms': [{'amplitude': 0.5}]}, r'input.terms\[0\] must be a mapping with a period'),
+    ({'type': 'sines', 'terms': [{'period': 4, 'phase': 0, 'offset': 1}]}, r'input.terms\[0\] must be a mapping'),
+    ({'type': 'sines', 'terms': [{'period': 4}, {'period': [4, 2, 4]}]}, r'input.terms\[1\].period must be one number'),
+    ({'type': 'sines', 'terms': [{'period': -4}]}, r'input.terms\[0\].period must be > 0'),
+    ({'type': 'sines', 'terms': [{'period': 4, 'amplitude': [0, 2, 0]}]}, r'input.terms\[0\].amplitude must lie'),
+    ({'type': 'sines', 'terms': [{'period': 4, 'phase': [0, 1]}]}, r'input.terms\[0\].phase must be a number or'),
 ])
 def test_invalid_programs_are_rejected_naming_the_key(spec, message):
     with pytest.raises(ValueError, match=message):

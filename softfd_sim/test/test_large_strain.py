@@ -51,26 +51,31 @@ def test_bar_pulled_to_stretch_1_5_follows_the_uniaxial_law_within_2_percent():
 
 
 def test_newton_iterations_bring_the_step_residual_below_the_tolerance():
-    """A bar released from 40 % stretch (a violent first step: the bar's axial mode has omega h ~ 1.5):
-    the linearised step alone leaves a residual above 1e-3 of the force impulse; with up to 8 Newton
-    iterations every step ends below it, and the motion is that of a tight solve."""
+    """A bar released from 40 % stretch (a violent first step: the bar's axial mode has omega h ~ 1.5): the
+    linearised step alone leaves a residual above the default criterion (3e-2 of the force impulse, where
+    Newton starts) and above 1e-3; with Newton iterations every step ends below the tolerance it was given,
+    and the motion approaches that of a tight solve."""
     m, mass, model = bar(LAW, n_length=10)
     stretched = m.nodes * [1, 1, 1.4]
     results = {}
-    for name, max_newton, tol in (('linear', 0, 1e-3), ('newton', 8, 1e-3), ('tight', 30, 1e-9)):
+    for name, max_newton, tol in (('linear', 0, None), ('default', 8, None), ('newton', 8, 1e-3),
+                                  ('tight', 30, 1e-9)):
         model = Elasticity(m.nodes, m.tets, LAW)
         solver = ImplicitEuler(mass, model, m.fixed, dt=0.01, rayleigh_mass=0.1, rayleigh_stiffness=0.01,
-                               tol=1e-10, max_newton=max_newton, newton_tol=tol)
+                               tol=1e-10, max_newton=max_newton, **({} if tol is None else {'newton_tol': tol}))
         x, v, residuals = stretched.copy(), np.zeros_like(stretched), []
         for _ in range(5):
             x, v = solver.step(x, v, lambda _x: np.zeros_like(_x))
             residuals.append(solver.stats.newton_residual)
-        results[name] = (x, np.array(residuals), solver.stats)
-    assert results['linear'][1].max() > 1e-3
-    assert results['newton'][1].max() <= 1e-3 and results['newton'][2].total_newton > 0
-    assert results['newton'][2].newton_not_converged == 0
+        results[name] = (x, np.array(residuals), solver.stats, solver.newton_tol)
+    assert results['default'][3] == 3e-2
+    assert results['linear'][1].max() > 3e-2
+    for name in ('default', 'newton'):
+        _, residuals, stats, tol = results[name]
+        assert residuals.max() <= tol and stats.total_newton > 0 and stats.newton_not_converged == 0
     tight = results['tight'][0]
-    err = {k: np.abs(results[k][0] - tight).max() for k in ('linear', 'newton')}
+    err = {k: np.abs(results[k][0] - tight).max() for k in ('linear', 'default', 'newton')}
+    assert err['newton'] < err['default'] < err['linear']
     assert err['newton'] < 0.2 * err['linear']
 
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from softfd_sim.mesh import (MATERIAL_CAP, RESOLUTIONS, MeshResolution, TrunkGeometry, bar_mesh,
-                             build_trunk_mesh, tet_quality, tet_volumes, tube_mesh)
+                             build_trunk_mesh, surface_faces, tet_quality, tet_volumes, tube_mesh)
 from softfd_sim.pneumatics import ChamberSurfaces
 
 G = TrunkGeometry()
@@ -45,6 +45,23 @@ def test_mesh_is_conforming(mesh):
     boundary_faces = {tuple(f) for f in unique[counts == 1]}
     assert all(tuple(f) in boundary_faces for f in chamber), 'chamber walls must be mesh boundary faces'
     assert boundary.sum() > len(chamber)
+
+
+def test_surface_faces_close_the_solid_and_its_chambers(mesh):
+    """The outer surface is closed (every edge in two of its faces) and outward: by the divergence theorem
+    it encloses the solid's volume plus the chambers' (whose walls, oriented into the chambers, enclose
+    minus theirs)."""
+    outer = surface_faces(mesh)
+    edges = np.sort(outer[:, [[0, 1], [1, 2], [2, 0]]].reshape(-1, 2), axis=1)
+    assert set(np.unique(edges, axis=0, return_counts=True)[1]) == {2}
+
+    def enclosed(faces):
+        p = mesh.nodes[faces]
+        return np.einsum('fi,fi->', p[:, 0], np.cross(p[:, 1], p[:, 2])) / 6.0
+
+    chambers = -sum(enclosed(f) for f in mesh.chamber_faces)
+    assert chambers > 0
+    assert enclosed(outer) == pytest.approx(tet_volumes(mesh.nodes, mesh.tets).sum() + chambers, rel=1e-9)
 
 
 @pytest.mark.parametrize('i', range(3))

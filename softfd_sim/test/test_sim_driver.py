@@ -79,8 +79,17 @@ def test_reduced_state_projection_and_size_check(tmp_path):
         SimDriver(DriverConfig(basis_file=str(path)))
 
 
+def test_the_plant_parameter_picks_the_trunk_model():
+    """'legacy' is corotational linear without rings; 'prototype' Yeoh silicone with ringed chambers."""
+    legacy, prototype = SimDriver(DriverConfig()).sim, SimDriver(DriverConfig(plant='prototype')).sim
+    assert legacy.material.law == 'corotational' and legacy.elasticity.rings is None
+    assert prototype.material.law == 'yeoh' and len(prototype.elasticity.rings.edges) == 324
+    assert prototype.pneumatics.stall_pressure == 5.25e4
+
+
 def test_bad_configuration_names_the_parameter():
-    for config, name in ((DriverConfig(mesh='huge'), 'mesh'), (DriverConfig(dt=0.5), 'dt'),
+    for config, name in ((DriverConfig(mesh='huge'), 'mesh'), (DriverConfig(plant='real'), 'parameter plant'),
+                         (DriverConfig(dt=0.5), 'dt'),
                          (DriverConfig(command_timeout=0), 'command_timeout'),
                          (DriverConfig(mocap_noise_std=-1), 'noise_std')):
         with pytest.raises(ValueError, match=name):
