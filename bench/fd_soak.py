@@ -3,9 +3,10 @@
     ./softfd exec python bench/fd_soak.py --demo demo_output --output soak [--healthy 600 300 300 300 300] \
         [--seeds 5] --json bench/results/fd_soak.json
 
-Uses a demo's model and thresholds (``demo --output demo_output`` first). Every run goes through
+Uses a demo's model and thresholds (``demo --output demo_output`` first) and the plan that demo ran (its
+``demo.json``: plant, input, mocap noise, velocity window, warm-up). Every run goes through
 `ros_scenario.run_scenario` (fem_sim, mocap_state, fd_monitor, excitation as processes over DDS, sim time
-as fast as the machine allows), with the demo's plan (input, mocap noise, velocity window, warm-up):
+as fast as the machine allows):
 
 - healthy runs of the given durations, each with its own seed: false alarms, gaps and samples lost;
 - ``--seeds`` runs of each fault mode, with seeds, onsets (anywhere from the warm-up's end + one period to
@@ -72,18 +73,17 @@ def main(argv=None) -> int:
                     help='durations of the healthy runs, s of sim time')
     ap.add_argument('--seeds', type=int, default=5, help='runs per fault mode')
     ap.add_argument('--fault-duration', type=float, default=30.0)
-    ap.add_argument('--quick', action='store_true', help="the demo's quick plan (4 s period)")
     ap.add_argument('--json', help='benchmark JSON to write')
     args = ap.parse_args(argv)
     interruptible()
     demo_folder = Path(args.demo).resolve()
     model, thresholds = demo_folder / 'model.npz', demo_folder / 'thresholds.yaml'
-    for f in (model, thresholds):
+    for f in (model, thresholds, demo_folder / 'demo.json'):
         if not f.exists():
             print(f'fd_soak: {f} missing: run the demo first', file=sys.stderr)
             return 2
     calibration = json.loads((demo_folder / 'calibration.json').read_text())
-    plan = Plan.quick() if args.quick else Plan()
+    plan = Plan.from_dict(json.loads((demo_folder / 'demo.json').read_text())['plan'])
     runner = Demo(plan, Path(args.output))
     start = time.monotonic()
     healthy = []

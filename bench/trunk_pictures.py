@@ -24,6 +24,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
 
+from softfd_monitor.demo import Plan  # noqa: E402
 from softfd_sim.input_program import InputProgram  # noqa: E402
 from softfd_sim.mesh import surface_faces  # noqa: E402
 from softfd_sim.pneumatics import full_inflation_pressure  # noqa: E402
@@ -32,8 +33,7 @@ from softfd_sim.sim_bench import TRAINING, write_results  # noqa: E402
 from softfd_sim.trunk import TrunkSimulator, plant  # noqa: E402
 
 # the demo's prototype-scale training input (softfd_monitor.demo.Plan.on_prototype)
-PROTOTYPE_TRAINING = InputProgram.from_mapping({'type': 'sines', 'terms': [
-    {'amplitude': 0.45, 'period': 8.0, 'phase': [0.0, 2.0944, 4.1888]}, {'amplitude': 0.3, 'period': 4.0}]})
+PROTOTYPE_TRAINING = InputProgram.from_mapping(Plan().program())
 LIGHT = np.array([0.4, -0.6, 0.7]) / np.linalg.norm([0.4, -0.6, 0.7])
 
 
@@ -71,8 +71,9 @@ def draw_shapes(sim: TrunkSimulator, shapes: dict, path: Path) -> dict:
         ax.set_ylim(1e3 * lo[1], 1e3 * hi[1])
         ax.set_zlim(0.0, 1e3 * hi[2])
         ax.set_box_aspect(hi - np.array([lo[0], lo[1], 0.0]))
-        ax.view_init(elev=12, azim=-60)
         tip = x[sim.mesh.cap_top].mean(axis=0) - tip0
+        bent = np.hypot(tip[0], tip[1]) > 5e-3             # seen from the side of its bend
+        ax.view_init(elev=12, azim=np.degrees(np.arctan2(tip[1], tip[0])) - 90 if bent else -60)
         tips[label] = (1e3 * tip).tolist()
         ax.set_title(f'{label}\ntip {1e3 * tip[0]:+.1f}, {1e3 * tip[1]:+.1f}, {1e3 * tip[2]:+.1f} mm', fontsize=9)
         ax.set_xlabel('x (mm)', fontsize=8)

@@ -22,9 +22,9 @@ def generate_launch_description():
     model = LaunchConfiguration('model_file')
     return LaunchDescription([
         DeclareLaunchArgument('mesh', default_value='default', description='default | medium | fine | paper'),
-        DeclareLaunchArgument('plant', default_value='legacy', description='legacy | prototype'),
+        DeclareLaunchArgument('plant', default_value='prototype', description='prototype | legacy'),
         DeclareLaunchArgument('real_time', default_value='true', description='pace sim time to the wall clock'),
-        DeclareLaunchArgument('mocap_noise_std', default_value='2.0e-5', description='m per marker coordinate'),
+        DeclareLaunchArgument('mocap_noise_std', default_value='1.0e-4', description='m per marker coordinate'),
         DeclareLaunchArgument('program', default_value=config('softfd_sim', 'training_program.yaml')),
         DeclareLaunchArgument('model_file', default_value='', description='model .npz: also start fd_monitor'),
         DeclareLaunchArgument('thresholds_file', default_value=config('softfd_monitor', 'fd_monitor.yaml'),

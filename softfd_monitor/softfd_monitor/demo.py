@@ -24,7 +24,7 @@ import argparse
 import json
 import sys
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -38,10 +38,11 @@ class Plan:
     """What the demo runs. Times in s of sim time; noise in m per marker coordinate."""
 
     mesh: str = 'default'
-    plant: str = 'legacy'                 # softfd_sim.trunk.PLANTS
-    period: float = 8.0                   # input period (training_program.yaml)
-    amplitude: float = 0.6                # of the three sines 120 deg apart (the tip circles)
-    common_amplitude: float = 0.0         # of a term common to the chambers at period / 2 (the tip rises)
+    plant: str = 'prototype'              # softfd_sim.trunk.PLANTS
+    period: float = 8.0                   # input period
+    offset: float = 0.2                   # of every chamber's command
+    amplitude: float = 0.4                # of three sines 120 deg apart (the tip circles), at period / 2
+    common_amplitude: float = 0.4         # of a sine common to the chambers at the period (the trunk extends)
     train_duration: float = 32.0          # 4 periods; the first (start from rest) is skipped in training
     passes: int = 20
     run_duration: float = 30.0
@@ -50,9 +51,9 @@ class Plan:
     calibration: tuple = (30.0, 30.0, 240.0)   # healthy runs (s) the thresholds are calibrated on
     healthy_runs: int = 3
     faults: tuple = (('tube_blocked', 0), ('segment_stuck', 0), ('supply_overvoltage', 'all'))
-    mocap_noise: float = 2.0e-5           # a well-calibrated optical system (docs/demo.md)
-    mocap_dropout: float = 0.0            # probability that a marker is hidden in a frame
-    mocap_latency: float = 0.0            # s
+    mocap_noise: float = 1.0e-4           # a lab's optical system (docs/demo.md)
+    mocap_dropout: float = 0.01           # probability that a marker is hidden in a frame
+    mocap_latency: float = 0.01           # s
     velocity_window: float = 0.2          # mocap_state; the velocity noise must stay below vz's motion
     false_alarm_rate: float = 0.01        # per hour: the thresholds' target (calibrate_thresholds, rate rule)
     margin: float = 1.5                   # the margin rule's threshold / largest healthy FD signal, for comparison
@@ -65,11 +66,19 @@ class Plan:
         return cls(period=4.0, train_duration=16.0, passes=12, run_duration=20.0, onset=14.0, warmup=12.0,
                    calibration=(56.0,), healthy_runs=1, faults=(('segment_stuck', 0),))
 
-    def on_prototype(self) -> 'Plan':
-        """This plan on the prototype-scale plant (issue #14 item 7): an input that also extends the trunk, and
-        the mocap of a lab (0.1 mm per marker coordinate, 1 % of markers hidden, 10 ms latency)."""
-        return replace(self, plant='prototype', amplitude=0.45, common_amplitude=0.3, mocap_noise=1.0e-4,
-                       mocap_dropout=0.01, mocap_latency=0.01)
+    def on_legacy(self) -> 'Plan':
+        """This plan on the 7 mm plant of sessions 1-7, as its demo ran (issue #14: old plant beside new): the
+        paper's three sines (the chambers' total volume constant) and a well-calibrated mocap (0.02 mm, no
+        dropouts, no latency)."""
+        return replace(self, plant='legacy', offset=0.0, amplitude=0.6, common_amplitude=0.0, mocap_noise=2.0e-5,
+                       mocap_dropout=0.0, mocap_latency=0.0)
+
+    @classmethod
+    def from_dict(cls, values: dict) -> 'Plan':
+        """The plan a demo ran, from its ``demo.json`` (``plan``: the fields, lists for tuples; other keys ignored)."""
+        def frozen(v):
+            return tuple(frozen(x) for x in v) if isinstance(v, list) else v
+        return cls(**{f.name: frozen(values[f.name]) for f in fields(cls) if f.name in values})
 
     @property
     def block(self) -> float:
@@ -77,12 +86,14 @@ class Plan:
         return self.period
 
     def program(self) -> dict:
-        circle = {'amplitude': [self.amplitude] * 3, 'period': [self.period] * 3, 'phase': [0.0, 2.0944, 4.1888]}
+        """The input: without a common term, the paper's three sines at the period; with one, the sines at half
+        the period plus the common sine at the period (the tip circles twice while the trunk extends and
+        shortens once; docs/demo.md)."""
+        circle = {'amplitude': [self.amplitude] * 3, 'phase': [0.0, 2.0944, 4.1888]}
         if not self.common_amplitude:
-            return {'type': 'sine', 'offset': [0.0] * 3, **circle}
-        circle['period'] = self.period
-        return {'type': 'sines', 'offset': [0.0] * 3,
-                'terms': [circle, {'amplitude': self.common_amplitude, 'period': self.period / 2}]}
+            return {'type': 'sine', 'offset': [self.offset] * 3, 'period': [self.period] * 3, **circle}
+        return {'type': 'sines', 'offset': [self.offset] * 3,
+                'terms': [{**circle, 'period': self.period / 2}, {'amplitude': self.common_amplitude, 'period': self.period}]}
 
     def scenario(self, seed: int, duration: float, model: str | None, faults=(), record=(), thresholds=None) -> dict:
         doc = {'seed': seed, 'duration': duration, 'input': self.program(),
@@ -335,14 +346,14 @@ def main(argv=None) -> int:
     ap.add_argument('--output', default='demo_output', help='folder for everything it writes')
     ap.add_argument('--paper', action='store_true', help='the paper-size mesh (9273 nodes; about 15x slower)')
     ap.add_argument('--quick', action='store_true', help='a shortened plan (CI)')
-    ap.add_argument('--plant', choices=('legacy', 'prototype'), default='legacy',
-                    help="the simulated plant: 'prototype' also extends the trunk and adds a lab's mocap noise")
+    ap.add_argument('--plant', choices=('prototype', 'legacy'), default='prototype',
+                    help="the simulated plant; 'legacy': the 7 mm plant with the paper's sines and 0.02 mm mocap")
     args = ap.parse_args(argv)
     plan = Plan.quick() if args.quick else Plan()
     if args.paper:
         plan = replace(plan, mesh='paper')
-    if args.plant == 'prototype':
-        plan = plan.on_prototype()
+    if args.plant == 'legacy':
+        plan = plan.on_legacy()
     from softfd_monitor.ros_scenario import interruptible
     interruptible()
     start = time.monotonic()

@@ -16,7 +16,7 @@ and optionally
     monitor: {warmup: 10.0, window_length: 1.5, observer_gain: 2.0}   # fd_monitor parameters
     mocap_state: {velocity_window: 0.2}                                 # mocap_state parameters
     mesh: default                # fem_sim mesh
-    plant: legacy                # fem_sim plant (softfd_sim.trunk.PLANTS)
+    plant: prototype             # fem_sim plant (softfd_sim.trunk.PLANTS: prototype | legacy)
     record: [actuator_cmd, end_effector]   # topics recorded to <output folder>/bag
 
 Relative paths are relative to the scenario file. Unknown keys and invalid
@@ -79,7 +79,7 @@ class Scenario:
     monitor: dict = field(default_factory=dict)
     mocap_state: dict = field(default_factory=dict)
     mesh: str = 'default'
-    plant: str = 'legacy'
+    plant: str = 'prototype'
     record: list = field(default_factory=list)
     source: str = ''
 
@@ -126,7 +126,7 @@ class Scenario:
         mesh = doc.get('mesh', 'default')
         if mesh not in RESOLUTIONS:
             raise ValueError(f'mesh must be one of {", ".join(sorted(RESOLUTIONS))}, got {mesh!r}')
-        plant = doc.get('plant', 'legacy')
+        plant = doc.get('plant', 'prototype')
         if plant not in PLANTS:
             raise ValueError(f'plant must be one of {", ".join(sorted(PLANTS))}, got {plant!r}')
         record = doc.get('record') or []

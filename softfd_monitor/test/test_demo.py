@@ -15,7 +15,7 @@ from softfd_monitor.scenario import Scenario
 
 
 def test_every_scenario_the_plan_writes_is_valid(tmp_path):
-    for plan in (Plan(), Plan.quick(), Plan().on_prototype(), Plan.quick().on_prototype()):
+    for plan in (Plan(), Plan.quick(), Plan().on_legacy(), Plan.quick().on_legacy()):
         docs = [plan.scenario(0, plan.train_duration, None, record=('actuator_cmd', 'end_effector')),
                 plan.scenario(1, plan.run_duration, 'model.npz', record=('actuator_cmd',)),
                 *[plan.scenario(2, plan.run_duration, 'model.npz', [f], thresholds='th.yaml') for f in plan.faults]]
@@ -25,12 +25,18 @@ def test_every_scenario_the_plan_writes_is_valid(tmp_path):
             assert sc.plant == plan.plant and sc.mocap['dropout_rate'] == plan.mocap_dropout
 
 
+def test_a_plan_survives_the_demo_json(tmp_path):
+    """fd_soak runs the plan a demo ran: Plan.from_dict of demo.json's plan (JSON lists back to tuples)."""
+    for plan in (Plan(), Plan.quick().on_legacy()):
+        assert Plan.from_dict(json.loads(json.dumps({**plan.__dict__, 'block': plan.block}))) == plan
+
+
 def test_the_prototype_plan_extends_the_trunk_with_a_common_term():
-    """On the prototype plant the chambers' summed command moves (the trunk extends), on the legacy plan it
+    """On the prototype plant the chambers' summed command moves (the trunk extends), on the legacy plant it
     stays constant; both keep the input period and |u| <= 1."""
     from softfd_sim.input_program import InputProgram
     t = np.linspace(0.0, 8.0, 401)
-    for plan, swing in ((Plan(), 0.0), (Plan().on_prototype(), 6 * 0.3)):
+    for plan, swing in ((Plan().on_legacy(), 0.0), (Plan(), 6 * 0.4)):
         program = InputProgram.from_mapping(plan.program())
         u = np.array([program(x) for x in t])
         assert np.ptp(u.sum(axis=1)) == pytest.approx(swing, abs=1e-3)
@@ -57,8 +63,12 @@ def test_table_marks_misses_and_paper_delays(tmp_path):
 
 
 def test_quick_demo_end_to_end(installed, tmp_path):
+    """On the legacy plant: the prototype plant's quick demo took 990 s on this 2-core machine (passed, in
+    BENCHMARKS.md), the legacy one 523 s inside the suite, and CI has 30 min for the whole suite (23 min with
+    this test); the prototype plan's scenario files are checked above."""
     out = tmp_path / 'demo'
-    proc = subprocess.Popen([str(installed('softfd_monitor', 'demo')), '--quick', '--output', str(out)],
+    proc = subprocess.Popen([str(installed('softfd_monitor', 'demo')), '--quick', '--plant', 'legacy',
+                             '--output', str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         stdout, stderr = proc.communicate(timeout=1800)

@@ -22,7 +22,7 @@ def test_a_valid_file_loads_with_paths_relative_to_it(tmp_path):
     assert (sc.faults[0].type, sc.faults[0].segment, sc.faults[0].onset) == (FaultType.TUBE_BLOCKED, 0, 18.0)
     assert sc.fault_document() == {'faults': [{'type': 'tube_blocked', 'segment': 0, 'magnitude': 1.0, 'at': 18.0}]}
     assert sc.monitor == {'warmup': 8.0}
-    assert sc.plant == 'legacy'
+    assert sc.plant == 'prototype'
 
 
 def test_the_scenario_plant_reaches_fem_sim(tmp_path):

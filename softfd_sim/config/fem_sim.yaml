@@ -2,15 +2,15 @@
 fem_sim:
   ros__parameters:
     mesh: default            # default (1k nodes, real time) | medium | fine | paper (9.3k nodes)
-    plant: legacy            # legacy (7 mm stroke) | prototype (Yeoh silicone, ringed chambers, 60 mm)
+    plant: prototype         # prototype (Yeoh silicone, ringed chambers, 60 mm) | legacy (the 7 mm plant)
     dt: 0.01                 # s, implicit Euler step
     real_time: false         # false: as fast as the machine allows (/clock drives everyone)
     real_time_factor: 1.0    # with real_time: sim seconds per wall second
     duration: 0.0            # s of sim time, then hold still; 0: run until stopped
     command_timeout: 0.25    # s without a valid actuator_cmd: pumps off, valves closed
-    mocap_noise_std: 0.0     # m, Gaussian noise per marker coordinate
-    mocap_dropout_rate: 0.0  # probability that a marker is hidden in a frame
-    mocap_latency: 0.0       # s between capture and delivery (stamps stay capture times)
+    mocap_noise_std: 1.0e-4  # m, Gaussian noise per marker coordinate (optical systems: 0.02-0.15 mm)
+    mocap_dropout_rate: 0.01 # probability that a marker is hidden in a frame
+    mocap_latency: 0.01      # s between capture and delivery (stamps stay capture times)
     seed: 0                  # of the mocap noise and dropouts
     basis_file: ""           # POD basis .npz: publish reduced_state (state feedback)
     frame_id: softfd_base

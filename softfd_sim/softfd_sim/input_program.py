@@ -16,8 +16,8 @@ Section IV-B); periodic programs (sine) give one.
       sweep_time: 60.0
       # sines only: a sum of sine terms, each with its own period (one number) and per-segment
       # amplitude and phase; a term common to the three segments moves the chamber volume, so z
-      terms: [{amplitude: [0.45, 0.45, 0.45], period: 8.0, phase: [0.0, 2.0944, 4.1888]},
-              {amplitude: 0.3, period: 4.0}]
+      terms: [{amplitude: [0.4, 0.4, 0.4], period: 4.0, phase: [0.0, 2.0944, 4.1888]},
+              {amplitude: 0.4, period: 8.0}]
 
     sine:     u_i = offset_i + amplitude_i sin(2 pi t / period_i + phase_i)
     constant: u_i = offset_i

@@ -31,12 +31,12 @@ class DriverConfig:
     """fem_sim's parameters (SI units); `validate` names any that is wrong."""
 
     mesh: str = 'default'
-    plant: str = 'legacy'             # softfd_sim.trunk.PLANTS: 'prototype' or 'legacy'
+    plant: str = 'prototype'          # softfd_sim.trunk.PLANTS: 'prototype' or 'legacy'
     dt: float = 0.01
     command_timeout: float = 0.25
-    mocap_noise_std: float = 0.0
-    mocap_dropout_rate: float = 0.0
-    mocap_latency: float = 0.0
+    mocap_noise_std: float = 1.0e-4   # m per marker coordinate, a lab's optical system (0.02-0.15 mm)
+    mocap_dropout_rate: float = 0.01  # markers hidden per frame
+    mocap_latency: float = 0.01       # s from capture to delivery
     seed: int = 0
     basis_file: str = ''
 

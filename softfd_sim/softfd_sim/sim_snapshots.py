@@ -23,7 +23,7 @@ def parse_args(argv=None):
     p.add_argument('--duration', type=float, required=True, help='simulated time, s')
     p.add_argument('--every', type=int, default=1, help='keep every N-th step (default 1)')
     p.add_argument('--mesh', default='default', choices=sorted(RESOLUTIONS), help='mesh resolution')
-    p.add_argument('--plant', default='legacy', choices=sorted(PLANTS), help='the plant (softfd_sim.trunk.PLANTS)')
+    p.add_argument('--plant', default='prototype', choices=sorted(PLANTS), help='the plant (softfd_sim.trunk.PLANTS)')
     p.add_argument('--dt', type=float, default=0.01, help='time step, s (default 0.01)')
     p.add_argument('--output', required=True, help='snapshot .npz to write')
     return p.parse_args(argv)

@@ -15,7 +15,12 @@ cap's top surface, with its velocity: a fixed linear selection of nodes, as
 in the paper. The five mocap markers sit on posts on the cap; their
 positions follow the cap's rigid pose (a least-squares fit of its top nodes).
 
-Defaults (documented in softfd_sim/README.md with their sources):
+Two plants (`PLANTS`, `plant(name)`): ``prototype`` (`prototype_plant`: Yeoh silicone, ringed chambers, the
+prototype's stroke of tens of millimetres), which fem_sim, the scenario files and the demo run by default,
+and ``legacy``, the parameter classes' own defaults below (the 7 mm plant of sessions 1-7, which most unit
+tests use: its physics is linear and its steps cheap).
+
+Legacy defaults (documented in softfd_sim/README.md with their sources):
 silicone E = 500 kPa, nu = 0.40, rho = 1070 kg/m^3 (SOFA soft-robot scenes
 use E 450-600 kPa, nu 0.3-0.45). Linear tetrahedra lock volumetrically as
 nu approaches 0.5: at nu = 0.45 the 1k-node mesh bends 13 % less than the

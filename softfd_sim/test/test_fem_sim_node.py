@@ -18,7 +18,8 @@ def last(store):
 
 
 def test_fem_sim_runs_bends_and_takes_faults(processes, ros_node, installed):
-    sim = processes.start([str(installed('softfd_sim', 'fem_sim')), '--ros-args', '-p', 'duration:=60.0'])
+    sim = processes.start([str(installed('softfd_sim', 'fem_sim')), '--ros-args', '-p', 'duration:=60.0',
+                           '-p', 'mocap_dropout_rate:=0.0'])
     node = ros_node.node
     got = {name: [] for name in ('clock', 'markers', 'truth', 'state', 'faults')}
     node.create_subscription(Clock, '/clock', last(got['clock']), 1)

@@ -80,8 +80,8 @@ def test_reduced_state_projection_and_size_check(tmp_path):
 
 
 def test_the_plant_parameter_picks_the_trunk_model():
-    """'legacy' is corotational linear without rings; 'prototype' Yeoh silicone with ringed chambers."""
-    legacy, prototype = SimDriver(DriverConfig()).sim, SimDriver(DriverConfig(plant='prototype')).sim
+    """'prototype' (the default) is Yeoh silicone with ringed chambers; 'legacy' corotational linear without rings."""
+    legacy, prototype = SimDriver(DriverConfig(plant='legacy')).sim, SimDriver(DriverConfig()).sim
     assert legacy.material.law == 'corotational' and legacy.elasticity.rings is None
     assert prototype.material.law == 'yeoh' and len(prototype.elasticity.rings.edges) == 324
     assert prototype.pneumatics.stall_pressure == 5.25e4
