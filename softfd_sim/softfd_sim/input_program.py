@@ -65,6 +65,11 @@ def _vector(spec: dict, key: str, default, positive: bool = False) -> np.ndarray
     return arr
 
 
+def _term_vector(term: dict, name: str, key: str, default, positive: bool = False) -> np.ndarray:
+    """`_vector` of one key of a sines term, named input.<name>.<key> in its errors."""
+    return _vector({f'{name}.{key}': term.get(key, default)}, f'{name}.{key}', default, positive)
+
+
 @dataclass(frozen=True)
 class InputProgram:
     """A validated input program; call it with a time (s) to get u (3,)."""
@@ -112,15 +117,13 @@ class InputProgram:
                 if not isinstance(term, dict) or 'period' not in term or set(term) - _TERM_KEYS:
                     raise ValueError(f'input.{name} must be a mapping with a period and only the keys '
                                      f'{", ".join(sorted(_TERM_KEYS))}')
-                def entry(key, default, positive=False):       # named input.terms[k].key in errors
-                    return _vector({f'{name}.{key}': term.get(key, default)}, f'{name}.{key}', default, positive)
-                period = entry('period', None, True)
+                period = _term_vector(term, name, 'period', None, True)
                 if not np.all(period == period[0]):
                     raise ValueError(f'input.{name}.period must be one number (s), got {term["period"]!r}')
-                amplitude = entry('amplitude', 0.0)
+                amplitude = _term_vector(term, name, 'amplitude', 0.0)
                 if np.any(np.abs(amplitude) > 1):
                     raise ValueError(f'input.{name}.amplitude must lie in [-1, 1] (units of u)')
-                parsed.append((amplitude, float(period[0]), entry('phase', 0.0)))
+                parsed.append((amplitude, float(period[0]), _term_vector(term, name, 'phase', 0.0)))
             kw['terms'] = tuple(parsed)
         if kind == 'steps':
             steps = spec.get('steps')
