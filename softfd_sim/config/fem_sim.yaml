@@ -1,7 +1,7 @@
 # fem_sim parameters (SI units). ros2 run softfd_sim fem_sim --ros-args --params-file <this file>
 fem_sim:
   ros__parameters:
-    mesh: default            # default (1k nodes, real time) | medium | fine | paper (9.3k nodes)
+    mesh: default            # default (1k nodes) | medium | fine | paper (9.3k nodes)
     plant: prototype         # prototype (Yeoh silicone, ringed chambers, 60 mm) | legacy (the 7 mm plant)
     dt: 0.01                 # s, implicit Euler step
     real_time: false         # false: as fast as the machine allows (/clock drives everyone)

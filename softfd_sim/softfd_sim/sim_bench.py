@@ -182,7 +182,7 @@ def main(argv=None) -> int:
     p.add_argument('--steps', type=int, default=300, help='timed steps per mesh (paper mesh: a third)')
     p.add_argument('--response-seconds', type=float, default=2.0)
     p.add_argument('--plant', choices=sorted(PLANTS), default='legacy',
-                   help="'legacy' (corotational, the nodes' default) or 'prototype' (prototype_plant)")
+                   help="'legacy' (corotational, the 7 mm plant) or 'prototype' (prototype_plant, the nodes' default)")
     p.add_argument('--statics', action='store_true',
                    help='also the static equilibria at full inflation (the default with --plant prototype)')
     p.add_argument('--beside-busy-core', action='store_true',
