@@ -39,7 +39,7 @@ from softfd_monitor.fault_detector import FAULT, MONITORING
 from softfd_sim.faults import SEGMENT_ALL, Fault, parse_faults
 from softfd_sim.input_program import InputProgram
 from softfd_sim.mesh import RESOLUTIONS
-from softfd_sim.trunk import PLANTS
+from softfd_sim.trunk import plant
 
 REQUIRED = ('seed', 'duration', 'input', 'mocap', 'model', 'faults')
 OPTIONAL = ('thresholds', 'monitor', 'mocap_state', 'mesh', 'plant', 'record')
@@ -126,9 +126,8 @@ class Scenario:
         mesh = doc.get('mesh', 'default')
         if mesh not in RESOLUTIONS:
             raise ValueError(f'mesh must be one of {", ".join(sorted(RESOLUTIONS))}, got {mesh!r}')
-        plant = doc.get('plant', 'prototype')
-        if plant not in PLANTS:
-            raise ValueError(f'plant must be one of {", ".join(sorted(PLANTS))}, got {plant!r}')
+        plant_name = doc.get('plant', 'prototype')
+        plant(plant_name)                          # ValueError naming the plants there are
         record = doc.get('record') or []
         if not isinstance(record, list) or not all(isinstance(t, str) and t for t in record):
             raise ValueError(f'record must be a list of topic names, got {record!r}')
@@ -137,7 +136,7 @@ class Scenario:
         resolve = lambda p: Path(p) if Path(p).is_absolute() else base / p   # noqa: E731
         return cls(seed, duration, program, mocap, resolve(model) if model else None, faults,
                    resolve(thresholds) if isinstance(thresholds, str) else thresholds, monitor, mocap_state, mesh,
-                   plant, record, source)
+                   plant_name, record, source)
 
     @classmethod
     def from_yaml(cls, path) -> 'Scenario':

@@ -21,7 +21,7 @@ from softfd_sim.faults import Fault, FaultType
 from softfd_sim.mesh import RESOLUTIONS
 from softfd_sim.mocap_model import MocapModel
 from softfd_sim.rigid import matrix_to_quaternion
-from softfd_sim.trunk import PLANTS, TrunkSimulator, plant
+from softfd_sim.trunk import TrunkSimulator, plant
 
 MARKER_LABELS = tuple(f'cap_{i}' for i in range(5))
 
@@ -43,8 +43,10 @@ class DriverConfig:
     def validate(self) -> None:
         if self.mesh not in RESOLUTIONS:
             raise ValueError(f'parameter mesh: {self.mesh!r} is not one of {", ".join(sorted(RESOLUTIONS))}')
-        if self.plant not in PLANTS:
-            raise ValueError(f'parameter plant: {self.plant!r} is not one of {", ".join(sorted(PLANTS))}')
+        try:
+            plant(self.plant)
+        except ValueError as exc:
+            raise ValueError(f'parameter {exc}') from None
         if not (np.isfinite(self.dt) and 1e-4 <= self.dt <= 0.05):
             raise ValueError(f'parameter dt: {self.dt} s is outside [0.0001, 0.05]')
         if not (np.isfinite(self.command_timeout) and self.command_timeout > 0):
