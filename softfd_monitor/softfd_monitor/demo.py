@@ -146,9 +146,8 @@ class Demo:
         program = InputProgram.from_mapping(self.plan.program())
         arrays = snapshots.record(sim, program, self.plan.train_duration, 2, progress)
         progress.close()
-        snapshots.save(path, arrays, {'source': 'demo', 'program': program.source, 'mesh': sim.mesh.info,
-                                      'plant': self.plan.plant, 'material': sim.material.__dict__,
-                                      'pneumatics': sim.pneumatics.__dict__, 'duration': self.plan.train_duration, 'every': 2})
+        snapshots.save(path, arrays, {'source': 'demo', 'program': program.source, 'plant': self.plan.plant,
+                                      'duration': self.plan.train_duration, 'every': 2, **snapshots.sim_metadata(sim)})
         return path
 
     def pod(self, snapshots_path: Path) -> Path:

@@ -51,8 +51,7 @@ def main(argv=None) -> int:
     wall = time.monotonic() - start
     digest = snapshots.save(args.output, arrays, {
         'source': 'sim_snapshots', 'program': program.source, 'duration': args.duration,
-        'every': args.every, 'dt': args.dt, 'mesh': sim.mesh.info, 'plant': args.plant, 'wall_time': wall,
-        'material': sim.material.__dict__, 'pneumatics': sim.pneumatics.__dict__})
+        'every': args.every, 'plant': args.plant, 'wall_time': wall, **snapshots.sim_metadata(sim)})
     print(f'wrote {len(arrays["t"])} snapshots of n = {arrays["q"].shape[1]} to {args.output} '
           f'(content {digest[:12]}, {args.duration / wall:.1f}x real time)')
     return 0

@@ -45,6 +45,12 @@ def record(sim: TrunkSimulator, program: InputProgram, duration: float, every: i
     return out
 
 
+def sim_metadata(sim: TrunkSimulator) -> dict:
+    """What a snapshot file records of the simulator that made it: step, mesh, material and pneumatics."""
+    return {'dt': sim.dt, 'mesh': sim.mesh.info, 'material': sim.material.__dict__,
+            'pneumatics': sim.pneumatics.__dict__}
+
+
 def save(path, arrays: dict, metadata: dict) -> str:
     """Write a snapshot file; returns its content hash."""
     return npz_io.save(path, KIND, VERSION, {name: arrays[name] for name in ARRAYS}, metadata)
