@@ -54,7 +54,7 @@ class Plan:
     mocap_noise: float = 1.0e-4           # a lab's optical system (docs/demo.md)
     mocap_dropout: float = 0.01           # probability that a marker is hidden in a frame
     mocap_latency: float = 0.01           # s
-    velocity_window: float = 0.2          # mocap_state; the velocity noise must stay below vz's motion
+    velocity_window: float = 0.05         # mocap_state, s: what every demo measured ran with (docs/demo.md)
     false_alarm_rate: float = 0.01        # per hour: the thresholds' target (calibrate_thresholds, rate rule)
     margin: float = 1.5                   # the margin rule's threshold / largest healthy FD signal, for comparison
 
@@ -99,7 +99,7 @@ class Plan:
         doc = {'seed': seed, 'duration': duration, 'input': self.program(),
                'mocap': {'noise_std': self.mocap_noise, 'dropout_rate': self.mocap_dropout,
                          'latency': self.mocap_latency},
-               'mocap_state': {'velocity_window': self.velocity_window, 'max_gap': self.velocity_window},
+               'mocap_state': {'velocity_window': self.velocity_window},
                'mesh': self.mesh, 'plant': self.plant, 'model': model,
                'faults': [{'type': t, 'segment': s, 'at': self.onset} for t, s in faults]}
         if record:

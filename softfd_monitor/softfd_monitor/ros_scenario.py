@@ -12,7 +12,8 @@ reaches the duration, stops every process it started (also on error or
 Ctrl-C), and writes into the output folder: ``result.json`` (the scenario
 result, `scenario.result`), ``status.npz`` (the fd_status series),
 ``residuals.png`` (residuals against thresholds, onsets and detections
-marked), the processes' logs, and the bag if recording. The result also
+marked), the processes' logs, the parameter files of mocap_state and
+fd_monitor (what they ran with), and the bag if recording. The result also
 has ``gaps`` and ``samples_lost`` as mocap_state and fd_monitor counted them
 (their last /diagnostics, waited for after the end).
 """
@@ -157,22 +158,53 @@ class Watcher(Node):
         self.spinner.spin_once(timeout_sec=timeout)
 
 
+def ros_parameters(path: Path, node: str) -> dict:
+    """The ros__parameters a parameter file gives ``node`` (its ``/**`` entry, then its own); ValueError if none."""
+    doc = yaml.safe_load(Path(path).read_text()) or {}
+    entries = [doc[k]['ros__parameters'] for k in ('/**', node, f'/{node}')
+               if isinstance(doc.get(k), dict) and isinstance(doc[k].get('ros__parameters'), dict)]
+    if not entries:
+        raise ValueError(f'{path}: no ros__parameters for {node}')
+    return {k: v for entry in entries for k, v in entry.items()}
+
+
+def node_parameters(folder: Path, node: str, *layers: dict) -> Path:
+    """Write ``folder/<node>.params.yaml`` with the parameters of ``layers``, a later layer winning.
+
+    Everything a node of the run gets goes through this one file under the node's name, because rcl
+    lets a node-named entry of a ``--params-file`` win over any ``-p name:=value`` (a ``/**``
+    wildcard) on the command line, whatever the order: a ``-p`` after the shipped config file would
+    be silently ignored. Kept in the run folder: what each node ran with.
+    """
+    merged = {k: v for layer in layers for k, v in layer.items()}
+    out = folder / f'{node}.params.yaml'
+    out.write_text(yaml.safe_dump({node: {'ros__parameters': merged}}, sort_keys=False))
+    return out
+
+
+#: fd_monitor parameters its thresholds were calibrated with: a scenario may not run them otherwise
+CALIBRATED = ('window_length', 'observer_gain')
+
+
 def commands(sc: Scenario, folder: Path) -> dict[str, list[str]]:
     """The argv of each node the scenario needs, in start order (fem_sim last)."""
     sim = ['--ros-args', '-p', 'use_sim_time:=true']
     (folder / 'program.yaml').write_text(yaml.safe_dump({'input': sc.program.source}))
     (folder / 'faults.yaml').write_text(yaml.safe_dump(sc.fault_document()))
-    out = {'mocap_state': [executable('softfd_monitor', 'mocap_state'), *sim, '--params-file',
-                           share('softfd_monitor', 'config', 'mocap_state.yaml'),
-                           *[a for k, v in sc.mocap_state.items() for a in ('-p', f'{k}:={v}')]]}
+    shipped = ros_parameters(share('softfd_monitor', 'config', 'mocap_state.yaml'), 'mocap_state')
+    params = node_parameters(folder, 'mocap_state', shipped, {'use_sim_time': True}, sc.mocap_state)
+    out = {'mocap_state': [executable('softfd_monitor', 'mocap_state'), '--ros-args', '--params-file', str(params)]}
     if sc.model is not None:
-        argv = [executable('softfd_monitor', 'fd_monitor'), *sim, '-p', f'model_file:={sc.model}']
-        if isinstance(sc.thresholds, Path):
-            argv += ['--params-file', str(sc.thresholds)]
-        elif sc.thresholds is not None:
-            argv += ['-p', f'thresholds:={ros_list(sc.thresholds)}']
-        argv += [a for k, v in sc.monitor.items() for a in ('-p', f'{k}:={float(v)}')]
-        out['fd_monitor'] = argv
+        calibrated = ros_parameters(sc.thresholds, 'fd_monitor') if isinstance(sc.thresholds, Path) else {}
+        for key in CALIBRATED:
+            if key in sc.monitor and key in calibrated and float(sc.monitor[key]) != float(calibrated[key]):
+                raise ValueError(f'monitor.{key} {sc.monitor[key]:g} differs from the {calibrated[key]:g} the '
+                                 f'thresholds in {sc.thresholds} were calibrated with')
+        given = {'thresholds': [float(x) for x in sc.thresholds]} if isinstance(sc.thresholds, list) else {}
+        params = node_parameters(folder, 'fd_monitor', calibrated, given,
+                                 {'use_sim_time': True, 'model_file': str(sc.model)},
+                                 {k: float(v) for k, v in sc.monitor.items()})
+        out['fd_monitor'] = [executable('softfd_monitor', 'fd_monitor'), '--ros-args', '--params-file', str(params)]
     if sc.record:
         out['record'] = [executable('softfd_identify', 'record'), *sim, '-p', f'topics:={ros_list(sc.record)}',
                          '-p', f'output:={folder / "bag"}']

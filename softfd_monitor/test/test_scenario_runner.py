@@ -81,3 +81,49 @@ def test_no_sample_is_lost_beside_a_busy_core(installed, tmp_path):
     out = json.loads((tmp_path / 'out' / 'result.json').read_text())
     assert out['gaps'] == {'mocap_state': 0, 'fd_monitor': 0}, out
     assert out['samples_lost'] == {'mocap_state': 0, 'fd_monitor': 0}
+
+
+def scenario_with_monitor(tmp_path, **extra):
+    from test_fault_detector import zero_model
+    from softfd_monitor.scenario import Scenario
+    zero_model().save(tmp_path / 'model.npz')
+    (tmp_path / 'thresholds.yaml').write_text(yaml.safe_dump({'fd_monitor': {'ros__parameters': {
+        'thresholds': [1e-3, 2e-3, 3e-3, 4e-3, 5e-3, 6e-3], 'window_length': 1.5, 'observer_gain': 2.0,
+        'warmup': 10.0}}}))
+    return Scenario.from_mapping({**SCENARIO, 'model': 'model.npz', 'thresholds': 'thresholds.yaml', **extra},
+                                 tmp_path)
+
+
+def test_the_scenarios_parameters_are_what_the_nodes_run_with(installed, processes, ros_node, tmp_path):
+    """A scenario's mocap_state and monitor settings override the shipped config and the thresholds file in
+    the running nodes (rcl lets a node-named entry of a parameter file win over any -p on the command
+    line: the runner once passed -p after the shipped config, and mocap_state ran its 0.05 s window)."""
+    from rcl_interfaces.srv import GetParameters
+    from softfd_monitor.ros_scenario import commands
+    sc = scenario_with_monitor(tmp_path, mocap_state={'velocity_window': 0.2, 'max_gap': 0.25},
+                               monitor={'warmup': 7.0})
+    (tmp_path / 'run').mkdir()
+    argv = commands(sc, tmp_path / 'run')
+    expected = {'mocap_state': {'velocity_window': 0.2, 'max_gap': 0.25, 'min_markers': 3, 'use_sim_time': True},
+                'fd_monitor': {'warmup': 7.0, 'window_length': 1.5, 'use_sim_time': True,
+                               'model_file': str(tmp_path / 'model.npz'),
+                               'thresholds': [1e-3, 2e-3, 3e-3, 4e-3, 5e-3, 6e-3]}}
+    for node, want in expected.items():
+        proc = processes.start(argv[node])
+        client = ros_node.node.create_client(GetParameters, f'/{node}/get_parameters')
+        assert client.wait_for_service(timeout_sec=30), processes.output(proc)
+        response = ros_node.call(client, GetParameters.Request(names=list(want)), 30)
+        assert response is not None, processes.output(proc)
+        got = {}
+        for name, v in zip(want, response.values):
+            got[name] = {1: v.bool_value, 2: v.integer_value, 3: v.double_value, 4: v.string_value,
+                         8: list(v.double_array_value)}[v.type]
+        assert got == want, node
+
+
+def test_a_scenario_may_not_run_the_monitor_otherwise_than_its_thresholds_were_calibrated(installed, tmp_path):
+    from softfd_monitor.ros_scenario import commands
+    sc = scenario_with_monitor(tmp_path, monitor={'window_length': 1.0})
+    with pytest.raises(ValueError, match=r'monitor.window_length 1 differs from the 1.5 the thresholds in '
+                                         r'.*thresholds.yaml were calibrated with'):
+        commands(sc, tmp_path)
