@@ -6,7 +6,7 @@ fd_monitor:
     model_file: ""              # model .npz written by train (required)
     thresholds: [.inf, .inf, .inf, .inf, .inf, .inf]   # rho_bar_i; inf: channel not used
     window_length: 1.5          # s, T of the L1 norm (paper: 1.5 s)
-    observer_gain: 2.0          # K_y = -gain C_r^-1 (paper: 2)
+    observer_gain: 8.0          # K_y = -gain C_r^-1, 1/s (paper: 2; docs/fault_detection.md section 6)
     warmup: 10.0                # s after start without decisions (observer, window, robot start-up)
     resume_warmup: 3.0          # s after a gap longer than max_bridge, or a re-arm
     stale_timeout: 0.2          # s without a valid end_effector sample: STALE (no decision)

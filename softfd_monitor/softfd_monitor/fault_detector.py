@@ -57,7 +57,7 @@ class DetectorConfig:
 
     thresholds: tuple = (np.inf,) * 6      # rho_bar_i, m and m/s
     window_length: float = 1.5             # T, s (the paper: 1.5 s)
-    observer_gain: float = 2.0             # K_y = -gain C_r^-1 (the paper: 2)
+    observer_gain: float = 8.0             # K_y = -gain C_r^-1, 1/s (the paper: 2; why 8: docs/fault_detection.md)
     warmup: float = 10.0                   # s after start: observer transient + window fill + robot start-up
     resume_warmup: float = 3.0             # s after a restart (a gap longer than max_bridge) or a re-arm
     stale_timeout: float = 0.2             # s without a valid sample -> STALE

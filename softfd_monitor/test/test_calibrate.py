@@ -30,7 +30,7 @@ def test_thresholds_are_the_margin_over_the_healthy_peak_after_warmup(tmp_path):
     healthy_bag(tmp_path / 'b', 2e-3)
     out = tmp_path / 'thresholds.yaml'
     assert calibrate.main([str(tmp_path / 'model.npz'), str(tmp_path / 'a'), str(tmp_path / 'b'), '--rule', 'margin',
-                           '--margin', '2', '--warmup', '4', '--output', str(out), '--json', str(tmp_path / 'r.json')]) == 0
+                           '--margin', '2', '--warmup', '4', '--observer-gain', '2', '--output', str(out), '--json', str(tmp_path / 'r.json')]) == 0
     params = yaml.safe_load(out.read_text())['fd_monitor']['ros__parameters']
     report = json.loads((tmp_path / 'r.json').read_text())
     # x_bar' = -2 (x_bar - y): the error of A sin t is (-s / (s + 2)) y, amplitude A / sqrt(5); the L1 norm
