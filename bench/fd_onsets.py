@@ -15,8 +15,9 @@ thresholds calibrated as the demo does (rate rule, the demo's calibration bags),
 - the detector's delay (the live node's code, replayed with the commands by stamp);
 - the exact model's delay: the first time the FD signal of the true outputs, ||y_fault - y_healthy||_1
   over T, exceeds a threshold. That is a detector whose model is exact, run open loop on noise-free
-  measurements, at the same thresholds: where it is slow, the fault has not yet changed the output
-  enough for any model to see it at these thresholds.
+  measurements, at the same thresholds: a reference for how much of a delay is the fault's own
+  slowness to change the output rather than the model's error (not a strict bound: the observer's
+  output injection reacts to how fast y departs from the model and can be a little faster).
 
 Writes the benchmark JSON and a PNG (delay against onset per mode, the faulty segment's command beside).
 """
@@ -226,13 +227,13 @@ def main(argv=None) -> int:
             for onset in onsets:
                 branch = branches[(kind, float(onset))]
                 t_d, _ = replay(model, config, joined(healthy, branch, onset), dt)
-                delays.append(None if t_d is None else round(t_d - onset, 3))
+                delays.append(None if t_d is None else round(float(t_d - onset), 3))
                 e = exact_model_delay(healthy, branch, onset, th, config.window_length, dt)
-                exact.append(None if e is None else round(e, 3))
+                exact.append(None if e is None else round(float(e), 3))
             r['delays'][kind], r['exact_model_delays'][kind] = delays, exact
             seen = [d for d in delays if d is not None]
             r['summary'][kind] = {'onsets': len(onsets), 'detected': len(seen),
-                                  'early': sum(d < 0 for d in seen),
+                                  'early': int(sum(d < 0 for d in seen)),
                                   'median': float(np.median(seen)) if seen else None,
                                   'worst': max(seen) if len(seen) == len(onsets) else None,
                                   'exact_model_worst': max((e for e in exact if e is not None), default=None),

@@ -87,7 +87,9 @@ def test_commands_reach_the_right_pins_and_telemetry_reports_them(device):
         link.set_command([-1.0, 0.0, 1.0])
         assert device.wait_for(lambda: segment_outputs(device, 2)[0] == 1.0, 5)      # 255: a plain HIGH
         assert segment_outputs(device, 0) == (0.0, 1.0, 1.0) and segment_outputs(device, 1) == (0.0, 0.0, 0.0)
-        assert device.wait_for(lambda: telemetry(link) is not None and telemetry(link).u_applied == (-1.0, 0.0, 1.0), 2)
+        # 10 s of the MCU's time: the harness paces it to the wall clock, and a host starved on a loaded machine
+        # reads the telemetry late (2 s failed once with five heavy processes on two cores)
+        assert device.wait_for(lambda: telemetry(link) is not None and telemetry(link).u_applied == (-1.0, 0.0, 1.0), 10)
         s = link.status()
         assert s.telemetry.valves_open == (True, False, True) and not s.telemetry.watchdog_tripped
         assert s.telemetry.firmware == (1, 0)
@@ -196,9 +198,10 @@ def test_the_node_drives_the_firmware_and_stops_the_pumps(device, processes, ros
     assert states[-1].source == ActuatorState.SOURCE_HARDWARE
     assert list(states[-1].valve_state) == [ActuatorState.VALVE_CLOSED, ActuatorState.VALVE_CLOSED,
                                             ActuatorState.VALVE_OPEN]
-    # commands stop: the host sends zeros after command_timeout (0.25 s)
-    ros_node.spin_for(0.6)
-    assert segment_outputs(device, 2) == (0.0, 0.0, 0.0)
+    # commands stop: the host sends zeros after command_timeout (0.25 s), and had it not, the firmware's own
+    # watchdog stops the pumps after 250 ms of its time: judged in the MCU's time (a fixed 0.6 s of wall time
+    # failed once with the node starved on a loaded machine)
+    assert device.wait_for(lambda: segment_outputs(device, 2) == (0.0, 0.0, 0.0), 1.0)
     pub.publish(ActuatorCommand(u=[0.0, 0.0, -0.6]))
     pub.publish(ActuatorCommand(u=[float('nan'), 0.0, 0.0]))       # rejected, not sent
     ros_node.spin_for(0.1)
