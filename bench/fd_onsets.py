@@ -39,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from softfd_identify import training_data
+from softfd_identify.training_data import Samples
 from softfd_identify.model import ConstantModel
 from softfd_monitor.calibrate import calibrate
 from softfd_monitor.demo import PAPER_DELAY, Plan
@@ -131,21 +132,17 @@ def joined(healthy: dict, branch: dict, onset: float) -> dict:
 
 
 def replay(model, config: DetectorConfig, s: dict, dt: float) -> tuple[float | None, np.ndarray]:
-    """(stamp of the first alarm or None, the largest FD signal / threshold per channel while monitoring)."""
+    """(stamp of the first alarm or None, the largest FD signal / threshold per channel while monitoring).
+
+    `FaultDetector.run`, the offline replay calibration uses; u_applied over the step that ended at t is
+    the command stamped at the step's start, as fem_sim applies it."""
     det = FaultDetector(model, config)
-    # u_applied over the step that ended at t: the command stamped at the step's start, as fem_sim applies it
-    events = sorted([(t - dt, 0, k) for k, t in enumerate(s['t'])] + [(t, 1, k) for k, t in enumerate(s['t_y'])])
+    statuses = det.run(Samples(s['t'] - dt, s['u']), Samples(s['t_y'], s['y']))
     peak = np.zeros(len(det.thresholds))
-    for t, kind, k in events:
-        if kind == 0:
-            det.command(t, s['u'][k])
-            continue
-        status = det.sample(t, s['y'][k])
-        if status is None:
-            continue
+    for status in statuses:
         if status.state == FAULT:
-            return t, peak
-        if t >= config.warmup:
+            return status.t, peak
+        if status.t >= config.warmup:
             peak = np.maximum(peak, status.residual / det.thresholds)
     return None, peak
 
