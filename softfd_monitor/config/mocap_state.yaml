@@ -17,7 +17,8 @@ mocap_state:
     mocap_to_base_rotation: [0.0, 0.0, 0.0, 1.0]  # quaternion x y z w
     max_fit_residual: 0.002          # m, RMS; above it the worst marker is dropped and the fit redone
     min_markers: 3
-    velocity_window: 0.05            # s; velocity delay about half of it
+    velocity_window: 0.05            # s; velocity delay about half of it. Monitor with the window the
+                                     # training bags were recorded with: the model learned its lag
     max_gap: 0.1                     # s between frames before the velocity history restarts
     capture_frames: 50               # complete frames averaged when capturing the template
     stale_timeout: 0.2               # s without a valid pose: /diagnostics STALE

@@ -30,7 +30,7 @@ def generate_launch_description():
                          {'port': LaunchConfiguration('port')}]),
         Node(package='softfd_monitor', executable='mocap_state', name='mocap_state',
              parameters=[config('softfd_monitor', 'mocap_state.yaml'),
-                         {'input': LaunchConfiguration('mocap_input'), 'velocity_window': 0.2}]),
+                         {'input': LaunchConfiguration('mocap_input')}]),
         Node(package='softfd_monitor', executable='fd_monitor', name='fd_monitor',
              parameters=[config('softfd_monitor', 'fd_monitor.yaml'), LaunchConfiguration('thresholds_file'),
                          {'model_file': LaunchConfiguration('model_file')}]),

@@ -26,7 +26,7 @@ def generate_launch_description():
         DeclareLaunchArgument('use_sim_time', default_value='false', description='true when replaying a bag'),
         Node(package='softfd_monitor', executable='mocap_state', name='mocap_state',
              parameters=[config('softfd_monitor', 'mocap_state.yaml'),
-                         {'input': LaunchConfiguration('mocap_input'), 'velocity_window': 0.2,
+                         {'input': LaunchConfiguration('mocap_input'),
                           'use_sim_time': LaunchConfiguration('use_sim_time')}]),
         Node(package='softfd_monitor', executable='fd_monitor', name='fd_monitor',
              parameters=[config('softfd_monitor', 'fd_monitor.yaml'), LaunchConfiguration('thresholds_file'),

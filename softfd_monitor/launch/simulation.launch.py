@@ -36,7 +36,7 @@ def generate_launch_description():
                           'mocap_noise_std': LaunchConfiguration('mocap_noise_std')}]),
         Node(package='softfd_monitor', executable='mocap_state', name='mocap_state',
              parameters=[config('softfd_monitor', 'mocap_state.yaml'),
-                         {'use_sim_time': True, 'velocity_window': 0.2}]),
+                         {'use_sim_time': True}]),
         Node(package='softfd_identify', executable='excitation', name='excitation',
              parameters=[{'use_sim_time': True, 'program': LaunchConfiguration('program')}]),
         Node(package='softfd_monitor', executable='fd_monitor', name='fd_monitor',

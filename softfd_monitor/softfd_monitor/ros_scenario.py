@@ -171,10 +171,13 @@ def ros_parameters(path: Path, node: str) -> dict:
 def node_parameters(folder: Path, node: str, *layers: dict) -> Path:
     """Write ``folder/<node>.params.yaml`` with the parameters of ``layers``, a later layer winning.
 
-    Everything a node of the run gets goes through this one file under the node's name, because rcl
-    lets a node-named entry of a ``--params-file`` win over any ``-p name:=value`` (a ``/**``
-    wildcard) on the command line, whatever the order: a ``-p`` after the shipped config file would
-    be silently ignored. Kept in the run folder: what each node ran with.
+    Everything a node of the run gets goes through this one file under the node's name, because the
+    command line's precedence is not the order of its arguments: rcl keeps one entry per node key
+    (``/**`` for every ``-p name:=value``, ``mocap_state`` for a file's node-named section) in the order
+    each key first appears, and rclpy applies the entries in that order. A ``-p use_sim_time:=true``
+    before the shipped config file put every later ``-p`` into an entry the file's section then overrode: the
+    runner's ``-p velocity_window:=0.2`` after the file was silently ignored. Kept in the run folder:
+    what each node ran with.
     """
     merged = {k: v for layer in layers for k, v in layer.items()}
     out = folder / f'{node}.params.yaml'

@@ -1,16 +1,24 @@
 """The shipped launch files (``launch`` cannot run here): every Node they start names an installed package and
-executable, and every parameter they set is one the node really declares (asked over DDS from the running node)."""
+executable, every parameter they set is one the node really declares, and the node runs with the value the
+file means, the last of its parameter files and dicts that sets it (asked over DDS from the running node).
+
+The nodes are started with the arguments launch_ros gives them (launch_ros/actions/node.py, Jazzy): each
+parameter file as ``--params-file``, each dict written to a temporary file under ``/**`` (a Node given no
+``namespace``), in the order listed. rclpy takes a node's entries in the order each key (``/**``,
+``mocap_state``) first appears on the command line, a later entry's value replacing an earlier one, so a
+dict placed after a file whose entry is node-named does override it; this test checks that it holds."""
 
 import importlib.util
 import sys
 import types
 from pathlib import Path
 
-import numpy as np
 import pytest
-from rcl_interfaces.srv import ListParameters
+import yaml
+from rcl_interfaces.srv import GetParameters, ListParameters
+from rclpy.parameter import parameter_value_to_python
 
-from softfd_monitor.ros_scenario import executable
+from softfd_monitor.ros_scenario import executable, ros_parameters
 from test_fault_detector import zero_model
 
 LAUNCH_FILES = sorted((Path(__file__).parents[2]).glob('softfd_*/launch/*.launch.py'))
@@ -65,26 +73,40 @@ def test_there_are_launch_files():
     assert {p.name for p in LAUNCH_FILES} >= {'simulation.launch.py', 'monitoring.launch.py', 'hardware.launch.py'}
 
 
+def launch_value(value):
+    """A substituted string as launch_ros passes it: parsed as YAML ('true' -> True, '1.0e-4' -> 1e-4)."""
+    return yaml.safe_load(value) if isinstance(value, str) else value
+
+
+def python_value(value):
+    """A ParameterValue as YAML gives it (arrays as lists)."""
+    v = parameter_value_to_python(value)
+    return list(v) if not isinstance(v, (bool, int, float, str)) else v
+
+
 @pytest.mark.parametrize('path', LAUNCH_FILES, ids=lambda p: p.name)
-def test_nodes_and_parameters_exist(path, monkeypatch, processes, ros_node, tmp_path):
+def test_nodes_run_with_the_parameters_the_launch_file_sets(path, monkeypatch, processes, ros_node, tmp_path):
     rec = load(path, monkeypatch)
     assert rec.nodes
     model = tmp_path / 'model.npz'
     zero_model().save(model)
     defaults = {**{k: v for k, v in rec.arguments.items() if v is not None}, 'model_file': str(model)}
-    for node in rec.nodes:
+    for i, node in enumerate(rec.nodes):
         exe = executable(node['package'], node['executable'])        # raises if not installed
-        argv, names = [exe, '--ros-args', '-r', f'__node:={node["name"]}'], set()
-        for p in node['parameters']:
+        argv, expected, names = [exe, '--ros-args', '-r', f'__node:={node["name"]}'], {}, set()
+        for j, p in enumerate(node['parameters']):
             if isinstance(p, dict):
-                for key, value in p.items():
-                    value = defaults[value.name] if isinstance(value, rec.LaunchConfiguration) else value
-                    names.add(key)
-                    argv += ['-p', f'{key}:={str(value).lower() if isinstance(value, bool) else value}']
+                layer = {key: launch_value(defaults[v.name]) if isinstance(v, rec.LaunchConfiguration) else v
+                         for key, v in p.items()}
+                names |= set(layer)
+                p = tmp_path / f'launch_params_{i}_{j}.yaml'
+                p.write_text(yaml.safe_dump({'/**': {'ros__parameters': layer}}))
             else:
                 p = defaults[p.name] if isinstance(p, rec.LaunchConfiguration) else p
                 assert Path(p).exists(), f'{path.name}: parameter file {p} does not exist'
-                argv += ['--params-file', str(p)]
+                layer = ros_parameters(Path(p), node['name'])
+            expected.update(layer)
+            argv += ['--params-file', str(p)]
         proc = processes.start(argv)
         client = ros_node.node.create_client(ListParameters, f'/{node["name"]}/list_parameters')
         assert client.wait_for_service(timeout_sec=30), processes.output(proc)
@@ -92,4 +114,10 @@ def test_nodes_and_parameters_exist(path, monkeypatch, processes, ros_node, tmp_
         assert response is not None, processes.output(proc)
         declared = set(response.result.names)
         assert names <= declared, f'{path.name}: {node["executable"]} does not declare {sorted(names - declared)}'
+        client = ros_node.node.create_client(GetParameters, f'/{node["name"]}/get_parameters')
+        keys = sorted(set(expected) & declared)
+        response = ros_node.call(client, GetParameters.Request(names=keys), 30)
+        assert response is not None, processes.output(proc)
+        got = {k: python_value(v) for k, v in zip(keys, response.values)}
+        assert got == {k: expected[k] for k in keys}, f'{path.name}: {node["name"]}'
         processes.stop_all()

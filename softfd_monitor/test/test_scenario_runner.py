@@ -96,8 +96,9 @@ def scenario_with_monitor(tmp_path, **extra):
 
 def test_the_scenarios_parameters_are_what_the_nodes_run_with(installed, processes, ros_node, tmp_path):
     """A scenario's mocap_state and monitor settings override the shipped config and the thresholds file in
-    the running nodes (rcl lets a node-named entry of a parameter file win over any -p on the command
-    line: the runner once passed -p after the shipped config, and mocap_state ran its 0.05 s window)."""
+    the running nodes (rcl orders a node's parameter entries by where each key, /** or the node's name,
+    first appears on the command line: the runner once passed -p use_sim_time:=true, then the shipped
+    config, then -p velocity_window:=0.2, and mocap_state ran the config's 0.05 s)."""
     from rcl_interfaces.srv import GetParameters
     from softfd_monitor.ros_scenario import commands
     sc = scenario_with_monitor(tmp_path, mocap_state={'velocity_window': 0.2, 'max_gap': 0.25},
