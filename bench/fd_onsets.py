@@ -45,6 +45,7 @@ from softfd_monitor.calibrate import calibrate
 from softfd_monitor.demo import PAPER_DELAY, Plan
 from softfd_monitor.end_effector import EndEffectorEstimator, EstimatorConfig
 from softfd_monitor.fault_detector import FAULT, DetectorConfig, FaultDetector
+from softfd_monitor.l1_window import SlidingL1Norm
 from softfd_sim.faults import SEGMENT_ALL, Fault, FaultType
 from softfd_sim.input_program import InputProgram
 from softfd_sim.sim_bench import write_results
@@ -149,14 +150,16 @@ def replay(model, config: DetectorConfig, s: dict, dt: float) -> tuple[float | N
 
 def exact_model_delay(healthy: dict, branch: dict, onset: float, thresholds: np.ndarray, T: float,
                       dt: float) -> float | None:
-    """First time after the onset that the window mean of |y_true fault - y_true healthy| exceeds a threshold."""
+    """First time after the onset that the FD signal of y_true fault - y_true healthy (the detector's own
+    `SlidingL1Norm` over T; zero before the branch starts) exceeds a threshold."""
     i = np.searchsorted(healthy['t'], branch['t'][0] - 1e-9)
     n = min(len(branch['t']), len(healthy['t']) - i)
-    diff = np.abs(branch['y_true'][:n] - healthy['y_true'][i:i + n])
-    w = int(round(T / dt))
-    c = np.cumsum(np.vstack([np.zeros((w, diff.shape[1])), diff]), axis=0)
-    over = np.flatnonzero(np.any((c[w:] - c[:-w]) / w > thresholds, axis=1))
-    return float(branch['t'][over[0]] - onset) if len(over) else None
+    norm = SlidingL1Norm(T, len(thresholds))
+    norm.update(branch['t'][0] - dt, np.zeros(len(thresholds)))
+    for t, r in zip(branch['t'][:n], branch['y_true'][:n] - healthy['y_true'][i:i + n]):
+        if np.any(norm.update(t, r) > thresholds):
+            return float(t - onset)
+    return None
 
 
 def plot(path: Path, modes: list, onsets: np.ndarray, results: dict, healthy: dict, plan: Plan) -> None:

@@ -18,7 +18,7 @@ import time
 import numpy as np
 
 from softfd_sim.pneumatics import full_inflation_pressure
-from softfd_sim.progress import Progress
+from tqdm import tqdm
 from softfd_sim.sim_bench import write_results
 from softfd_sim.trunk import TrunkSimulator, prototype_plant
 
@@ -28,14 +28,11 @@ def run(sim, commands, label):
     smallest det F, and the wall time."""
     tip, worst, det_min = np.empty((len(commands), 3)), 0, np.inf
     start = sim.end_effector()[:3]
-    progress = Progress(label, len(commands) * sim.dt, unit='sim s')
     wall = time.perf_counter()
-    for k, u in enumerate(commands):
+    for k, u in enumerate(tqdm(commands, desc=label, unit='sim s', unit_scale=sim.dt, mininterval=1.0)):
         sim.step(u)
         tip[k] = sim.end_effector()[:3] - start
         worst, det_min = max(worst, sim.elasticity.inverted), min(det_min, sim.elasticity.J.min())
-        progress.update((k + 1) * sim.dt)
-    progress.close()
     return sim.dt * np.arange(1, len(commands) + 1), tip, worst, det_min, time.perf_counter() - wall
 
 

@@ -25,7 +25,7 @@ ALL_PACKAGES = ['softfd_msgs', *PYTHON_PACKAGES]
 ROSDEP_KEYS = {
     'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'yaml': 'python3-yaml',
     'matplotlib': 'python3-matplotlib', 'serial': 'python3-serial', 'numba': 'python3-numba',
-    'threadpoolctl': 'python3-threadpoolctl',
+    'threadpoolctl': 'python3-threadpoolctl', 'tqdm': 'python3-tqdm',
 }
 # Imports with no rosdep key: they must be pinned in requirements.in instead
 # (see docs/development.md, "Dependencies").

@@ -25,7 +25,7 @@ from softfd_identify.pod import PODBasis
 from softfd_identify.rbf_lattice import LatticeSpec
 from softfd_identify.trainer import TrainConfig, Trainer
 from softfd_sim.npz_io import FileFormatError
-from softfd_sim.progress import Progress
+from tqdm import tqdm
 
 
 def parse_args(argv=None):
@@ -82,13 +82,13 @@ def main(argv=None) -> int:
                              identifier=IdentifierParams(args.K, 1.0, args.gamma, args.sigma, args.dt))
         series = training_data.load(args.data, args.dt, use_state=True, basis=basis)
         trainer = Trainer(basis, config, threads=args.threads)
-        progress = Progress('train', trainer.total_steps(series))
+        steps = trainer.total_steps(series)
         start = time.monotonic()
-        trainer.fit(series, progress)
-        progress.close()
+        with tqdm(total=steps, desc='train', unit='steps', mininterval=1.0) as progress:
+            trainer.fit(series, progress)
         wall = time.monotonic() - start
         model = trainer.model({'sources': [str(p) for p in args.data], 'basis_file': str(args.basis),
-                               'wall_time': wall, 'steps_per_s': progress.done / max(wall, 1e-9)})
+                               'wall_time': wall, 'steps_per_s': steps / max(wall, 1e-9)})
     except (ValueError, FileNotFoundError, FileFormatError) as exc:
         print(f'train: {exc}', file=sys.stderr)
         return 2
@@ -97,7 +97,7 @@ def main(argv=None) -> int:
     used = trainer.series
     print(f'train: {len(used)} stretch(es) of data, {sum(s.duration for s in used):.1f} s '
           f'x {config.passes} passes '
-          f'in {wall:.1f} s ({progress.done / max(wall, 1e-9):.0f} steps/s); |x_hat - x| / x_scale first pass '
+          f'in {wall:.1f} s ({steps / max(wall, 1e-9):.0f} steps/s); |x_hat - x| / x_scale first pass '
           f'{np.mean(error[0] / basis.x_scale):.4f}, last {np.mean(error[-1] / basis.x_scale):.4f}; '
           f'{len(model.nodes)} nodes stored')
     print(f'wrote {args.output} (model {model_id[:12]})')

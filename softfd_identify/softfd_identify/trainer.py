@@ -99,7 +99,8 @@ class Trainer:
         return self.config.passes * sum(len(s.t) for s in skip_start(series, self.config.skip))
 
     def fit(self, series: list[Series], progress=None) -> 'Trainer':
-        """Train on ``series`` (each with u (s, m) and y (s, p), and x_r for state feedback)."""
+        """Train on ``series`` (each with u (s, m) and y (s, p), and x_r for state feedback); ``progress``:
+        a bar (`tqdm`) told ``update(n)`` per chunk of n steps, or None."""
         cfg, basis = self.config, self.basis
         series = skip_start(series, cfg.skip)
         self._check(series)
@@ -123,7 +124,7 @@ class Trainer:
                         self._record_last_pass(s, k, x_in, x_hat)
                     done += len(x_hat)
                     if progress is not None:
-                        progress.update(done)
+                        progress.update(len(x_hat))
                 count += len(s.t)
             self.history.pass_error.append(error / count)
         return self

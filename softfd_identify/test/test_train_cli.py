@@ -43,7 +43,7 @@ def test_pipeline_writes_a_model_that_tracks_its_data(sim_files, capsys):
     assert result['model_id'] == model.model_id and result['samples'] == 400
     # on its own training data the observer-driven model tracks the tip position closely
     assert max(result['observer']['nrmse'][:2]) < 0.1
-    assert '[train] 100.0%' in capsys.readouterr().err          # progress line
+    assert 'train: 100%' in capsys.readouterr().err          # progress line
 
 
 def test_corrupt_basis_exits_2_and_leaves_the_old_model(sim_files, tmp_path, capsys):

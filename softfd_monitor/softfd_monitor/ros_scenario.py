@@ -40,7 +40,7 @@ from softfd_msgs.msg import FaultAlarm, FaultStatus
 
 from softfd_monitor import scenario as scenario_core
 from softfd_monitor.scenario import Scenario
-from softfd_sim.progress import Progress
+from tqdm import tqdm
 from softfd_sim.ros_qos import CLOCK, LATCHED, STREAM
 from softfd_sim.ros_time import to_seconds
 
@@ -257,14 +257,16 @@ def run_scenario(sc: Scenario, folder: Path, timeout: float | None = None, quiet
                                                                 processes.check):
                 raise RuntimeError('nodes did not come up within 60 s: ' + ', '.join(argv))
             processes.start(name, args)
-        progress = None if quiet else Progress('scenario', sc.duration, unit='sim s',
-                                               extra=lambda: f'alarms {len(watcher.alarms)}')
+        progress = tqdm(total=sc.duration, desc='scenario', unit='sim s', disable=quiet, mininterval=1.0,
+                        bar_format='{l_bar}{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}, '
+                                   '{rate_fmt}{postfix}]')
         last_time, last_change = watcher.sim_time, time.monotonic()
         while watcher.sim_time < sc.duration - 1e-6:
             watcher.spin(0.05)
             processes.check()
-            if progress:
-                progress.update(watcher.sim_time)
+            if watcher.sim_time > progress.n:
+                progress.update(watcher.sim_time - progress.n)
+                progress.set_postfix_str(f'alarms {len(watcher.alarms)}', refresh=False)
             now = time.monotonic()
             if watcher.sim_time > last_time:
                 last_time, last_change = watcher.sim_time, now
@@ -280,8 +282,7 @@ def run_scenario(sc: Scenario, folder: Path, timeout: float | None = None, quiet
                 time.monotonic() < end + 5.0 and any(watcher.diagnostics.get(n, (0,))[0] < end + 0.5
                                                      for n in counting)):
             watcher.spin(0.05)
-        if progress:
-            progress.close()
+        progress.close()
     finally:
         processes.stop_all()
         watcher.spinner.shutdown()

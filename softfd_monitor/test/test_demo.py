@@ -80,7 +80,7 @@ def test_quick_demo_end_to_end(installed, tmp_path):
     (fault,) = [r for r in summary['rows'] if r['fault'] != 'none']
     assert fault['onset'] < fault['detected_at'] < fault['onset'] + 5.0
     assert summary['false_alarms_total'] == 0 and summary['healthy_runs'] == 1
-    for step in ('=== [1/8]', '=== [4/8]', '=== [8/8]', '[train] 100.0%'):
+    for step in ('=== [1/8]', '=== [4/8]', '=== [8/8]', 'train: 100%'):
         assert step in stdout + stderr
     report = (out / 'report.md').read_text()
     images = re.findall(r'!\[[^]]*\]\(([^)]+)\)', report)

@@ -12,7 +12,7 @@ import time
 from softfd_sim import snapshots
 from softfd_sim.input_program import InputProgram
 from softfd_sim.mesh import RESOLUTIONS
-from softfd_sim.progress import Progress
+from tqdm import tqdm
 from softfd_sim.trunk import PLANTS, TrunkSimulator, plant
 from softfd_sim.threads import single_threaded_blas
 
@@ -40,14 +40,12 @@ def main(argv=None) -> int:
         return 2
     n_steps = int(round(args.duration / args.dt))
     start = time.monotonic()
-    progress = Progress('sim_snapshots', n_steps,
-                        extra=lambda: f'RTF {sim.time / max(time.monotonic() - start, 1e-9):.1f}')
     try:
-        arrays = snapshots.record(sim, program, args.duration, args.every, progress)
+        with tqdm(total=n_steps, desc='sim_snapshots', unit='sim s', unit_scale=args.dt, mininterval=1.0) as progress:
+            arrays = snapshots.record(sim, program, args.duration, args.every, progress)
     except ValueError as exc:
-        print(f'\nsim_snapshots: {exc}', file=sys.stderr)
+        print(f'sim_snapshots: {exc}', file=sys.stderr)
         return 2
-    progress.close()
     wall = time.monotonic() - start
     digest = snapshots.save(args.output, arrays, {
         'source': 'sim_snapshots', 'program': program.source, 'duration': args.duration,

@@ -14,7 +14,6 @@ import numpy as np
 
 from softfd_sim import npz_io
 from softfd_sim.input_program import InputProgram
-from softfd_sim.progress import Progress
 from softfd_sim.trunk import TrunkSimulator
 
 KIND, VERSION = 'snapshots', 1
@@ -22,8 +21,10 @@ ARRAYS = ('t', 'u', 'y', 'q', 'v', 'q_rest', 'ee_nodes')
 
 
 def record(sim: TrunkSimulator, program: InputProgram, duration: float, every: int = 1,
-           progress: Progress | None = None) -> dict:
-    """Run ``program`` for ``duration`` s from the simulator's current state; return the snapshot arrays."""
+           progress=None) -> dict:
+    """Run ``program`` for ``duration`` s from the simulator's current state; return the snapshot arrays.
+
+    ``progress``: a bar (`tqdm`) told ``update(1)`` per step, or None."""
     if not duration > 0 or every < 1:
         raise ValueError('duration must be > 0 and every >= 1')
     n_steps = int(round(duration / sim.dt))
@@ -41,7 +42,7 @@ def record(sim: TrunkSimulator, program: InputProgram, duration: float, every: i
             out['q'][k], out['v'][k] = sim.x.reshape(-1), sim.v.reshape(-1)
             k += 1
         if progress is not None:
-            progress.update(step)
+            progress.update(1)
     return out
 
 
