@@ -1,0 +1,199 @@
+"""False alarms over long healthy monitoring: the demo's plant simulated once, many mocap noise draws.
+
+    ./softfd exec python bench/fd_healthy.py --demo demo_output --duration 1800 --seeds 1 2 3 4 \
+        --plant-cache /tmp/plant_1800.npz --json bench/results/fd_healthy.json
+
+The simulated trunk is deterministic: a healthy run's truth depends on the input alone, and what
+differs from one run to the next is the mocap's noise and hidden markers. So this simulates the
+demo's plan once for ``--duration`` s (`SimDriver`, fem_sim's simulator and watchdog, with the true
+markers of every step kept; cached in ``--plant-cache``), then per seed draws the mocap
+(`MocapModel`, the plan's noise and dropout rate), estimates y (`EndEffectorEstimator`, mocap_state's
+code, the plan's velocity window) and replays the detector (`FaultDetector.run`, the offline replay
+calibration uses, commands by stamp) with the demo's model and the thresholds file's ``thresholds``,
+``window_length``, ``observer_gain`` and ``warmup``. What the nodes add, the transport (samples lost,
+gaps, arrival order), is measured through them (`bench/fd_soak.py`, docs/fault_detection.md section 1).
+
+Per seed: the monitored time; every false alarm, i.e. every rising crossing of a threshold by an FD
+signal after the warm-up (the live node latches the first and is re-armed by hand: the count here is
+what re-arming at once would have shown), with its time, channel and ratio; the largest FD signal /
+threshold per channel; the blocks (the thresholds file's block length) whose maximum crossed a
+threshold, the observed rate beside the rate the thresholds file predicts. And the plant's own
+repeatability: per input period, the largest distance of the true tip from the same instant of the
+first period after the warm-up. Writes the JSON and a PNG (the largest ratio per block against time,
+per seed; the plant's departure per period beside).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+from tqdm import tqdm
+
+from softfd_identify.model import ConstantModel
+from softfd_identify.training_data import Samples
+from softfd_monitor.calibrate import healthy_signals
+from softfd_monitor.demo import Plan
+from softfd_monitor.end_effector import EndEffectorEstimator, EstimatorConfig
+from softfd_monitor.fault_detector import DetectorConfig
+from softfd_monitor.ros_scenario import ros_parameters
+from softfd_sim.input_program import InputProgram
+from softfd_sim.mocap_model import MocapModel
+from softfd_sim.sim_bench import write_results
+from softfd_sim.sim_driver import MARKER_LABELS, DriverConfig, SimDriver
+from softfd_sim.trunk import DEFAULT_MARKERS
+
+
+def simulate_plant(plan: Plan, duration: float, cache: Path | None) -> dict:
+    """t (k,), u_applied (k, 3) over the step ending at t, y_true (k, 6), markers (k, K, 3): noise-free;
+    solver (k, 4): each step's CG iterations, Newton iterations, final relative residual, refreshes so far."""
+    if cache is not None and cache.exists():
+        data = dict(np.load(cache))
+        if data['t'][-1] >= duration - 1e-6 and str(data['plan']) == json.dumps(plan.__dict__, sort_keys=True):
+            k = np.searchsorted(data['t'], duration + 1e-9)
+            print(f'[fd_healthy] plant from {cache} ({data["t"][-1]:.0f} s cached)', flush=True)
+            return {key: v[:k] for key, v in data.items() if key != 'plan'}
+    driver = SimDriver(DriverConfig(mesh=plan.mesh, plant=plan.plant, mocap_noise_std=0.0,
+                                    mocap_dropout_rate=0.0, mocap_latency=0.0))
+    program = InputProgram.from_mapping(plan.program())
+    n = int(round(duration / driver.config.dt))
+    out = {'t': np.empty(n), 'u': np.empty((n, 3)), 'y_true': np.empty((n, 6)),
+           'markers': np.empty((n, len(DEFAULT_MARKERS), 3)), 'solver': np.empty((n, 4))}
+    sim = driver.sim
+    stats = sim.solver.stats
+    for k in tqdm(range(n), desc='plant', unit='sim s', unit_scale=driver.config.dt, mininterval=2.0):
+        driver.command(program(sim.time))
+        r = driver.step()
+        out['t'][k], out['u'][k], out['y_true'][k] = r.time, r.u_applied, r.y
+        out['markers'][k] = sim.markers(sim.cap_pose())
+        out['solver'][k] = stats.iterations, stats.newton, stats.newton_residual, stats.refreshes
+    if cache is not None:
+        np.savez(cache, plan=json.dumps(plan.__dict__, sort_keys=True), **out)
+    return out
+
+
+def measured(plan: Plan, plant: dict, seed: int) -> Samples:
+    """The end-effector samples mocap_state would publish from one draw of the mocap."""
+    mocap = MocapModel(plan.mocap_noise, plan.mocap_dropout, 0.0, seed)
+    est = EndEffectorEstimator(EstimatorConfig(template=DEFAULT_MARKERS, velocity_window=plan.velocity_window))
+    t_y, y = [], []
+    for t, markers in zip(plant['t'], plant['markers']):
+        mocap.capture(t, markers)
+        for frame in mocap.deliver(t):
+            e = est.update_markers(frame.stamp, MARKER_LABELS, frame.positions, frame.visible)
+            if not isinstance(e, str) and e.valid and e.velocity_valid:
+                t_y.append(e.stamp)
+                y.append(np.r_[e.position, e.velocity])
+    return Samples(np.asarray(t_y), np.asarray(y))
+
+
+def crossings(t: np.ndarray, ratio: np.ndarray) -> list[dict]:
+    """Every rising crossing of 1 by any channel's ratio (k, p): time, channel (1-based) and ratio."""
+    over = ratio > 1.0
+    rising = over & ~np.vstack([np.zeros((1, over.shape[1]), bool), over[:-1]])
+    return [{'t': float(t[k]), 'channel': f'y{i + 1}', 'ratio': float(ratio[k, i])}
+            for k, i in zip(*np.nonzero(rising))]
+
+
+def plant_departure(plan: Plan, plant: dict) -> np.ndarray:
+    """Per whole input period after the warm-up: max |tip(t) - tip(t - k period)| over it vs the first, m."""
+    dt = plant['t'][1] - plant['t'][0]
+    n = int(round(plan.period / dt))
+    first = int(np.ceil(plan.warmup / plan.period)) * n
+    p = plant['y_true'][first:, :3]
+    periods = p[:len(p) // n * n].reshape(-1, n, 3)
+    return np.linalg.norm(periods - periods[0], axis=2).max(axis=1)
+
+
+def plot(path: Path, plan: Plan, results: list, departure: np.ndarray, block: float) -> None:
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    fig, (a, b) = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
+    for r in results:
+        t = np.asarray(r['block_start']) + block / 2
+        a.plot(t, r['block_max_ratio'], '.-', lw=0.8, ms=3, label=f'seed {r["seed"]}')
+    a.axhline(1.0, color='k', lw=1)
+    a.set_ylabel('largest FD signal / threshold\nper block (any channel)')
+    a.legend(fontsize=8, ncol=4)
+    start = np.ceil(plan.warmup / plan.period) * plan.period
+    b.plot(start + plan.period * (np.arange(len(departure)) + 0.5), departure * 1e3, '.-')
+    b.set_ylabel('plant: tip vs first period\n(mm, largest per period)')
+    b.set_xlabel('sim time (s)')
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    ap.add_argument('--demo', type=Path, required=True, help='a demo folder (demo.json, model.npz, thresholds.yaml)')
+    ap.add_argument('--thresholds', type=Path, help='thresholds file (default: the demo\'s thresholds.yaml)')
+    ap.add_argument('--duration', type=float, default=1800.0, help='simulated time per run, s')
+    ap.add_argument('--seeds', type=int, nargs='+', default=[1, 2, 3, 4])
+    ap.add_argument('--plant-cache', type=Path, help='npz of the simulated plant, made once and reused')
+    ap.add_argument('--json', type=Path, default=Path('bench/results/fd_healthy.json'))
+    args = ap.parse_args(argv)
+    plan = Plan.from_dict(json.loads((args.demo / 'demo.json').read_text())['plan'])
+    if args.duration < plan.warmup + 2 * plan.period:
+        ap.error(f'--duration must be at least the warm-up and two input periods, {plan.warmup + 2 * plan.period:g} s')
+    thresholds_file = args.thresholds or args.demo / 'thresholds.yaml'
+    p = ros_parameters(thresholds_file, 'fd_monitor')
+    config = DetectorConfig(thresholds=tuple(p['thresholds']), window_length=p['window_length'],
+                            observer_gain=p['observer_gain'], warmup=p['warmup'])
+    note = p.get('thresholds_note', '')
+    block = float(re.search(r'blocks of ([0-9.]+) s', note).group(1)) if 'blocks of' in note else plan.block
+    predicted = float(re.search(r'predicted ([0-9.e+-]+) false alarms/h', note).group(1)) \
+        if 'predicted' in note else None
+    model = ConstantModel.load(args.demo / 'model.npz')
+    start = time.monotonic()
+    plant = simulate_plant(plan, args.duration, args.plant_cache)
+    plant_wall = time.monotonic() - start
+    u = Samples(plant['t'] - (plant['t'][1] - plant['t'][0]), plant['u'])
+    th = np.asarray(config.thresholds)
+    results = []
+    for seed in args.seeds:
+        y = measured(plan, plant, seed)
+        [(t, signal)] = healthy_signals(model, [(u, y)], config)
+        ratio = signal / th
+        index = np.floor((t - t[0]) / block).astype(int)
+        n_blocks = int((t[-1] - t[0]) // block)
+        block_max = np.array([ratio[index == k].max() for k in range(n_blocks)])
+        alarms = crossings(t, ratio)
+        results.append({'seed': seed, 'monitored_s': float(t[-1] - t[0]), 'samples': len(t),
+                        'false_alarms': len(alarms), 'alarms': alarms,
+                        'peak_ratio': ratio.max(axis=0).tolist(),
+                        'blocks': n_blocks, 'blocks_over': int(np.sum(block_max > 1.0)),
+                        'block_start': (t[0] + block * np.arange(n_blocks)).tolist(),
+                        'block_max_ratio': block_max.tolist()})
+        first = f', first at {alarms[0]["t"]:.2f} s on {alarms[0]["channel"]}' if alarms else ''
+        print(f'[fd_healthy] seed {seed}: {t[-1] - t[0]:.0f} s monitored, {len(alarms)} false alarm(s){first}; '
+              f'peak ratio {ratio.max():.2f}; {results[-1]["blocks_over"]}/{n_blocks} blocks over', flush=True)
+    hours = sum(r['monitored_s'] for r in results) / 3600.0
+    blocks_over = sum(r['blocks_over'] for r in results)
+    departure = plant_departure(plan, plant)
+    summary = {'monitored_h': hours, 'false_alarms': sum(r['false_alarms'] for r in results),
+               'blocks_over': blocks_over, 'observed_rate_per_h': blocks_over / hours,
+               'predicted_rate_per_h': predicted, 'block_s': block,
+               'plant_departure_mm': {'median': float(np.median(departure) * 1e3),
+                                      'max': float(departure.max() * 1e3),
+                                      'periods_over_0.5mm': int(np.sum(departure > 5e-4))}}
+    print(f'[fd_healthy] {hours:.2f} h monitored: {summary["false_alarms"]} false alarm(s), {blocks_over} block(s) '
+          f'over a threshold: {summary["observed_rate_per_h"]:.2f}/h observed against {predicted}/h predicted; '
+          f'plant departs from its first period by {departure.max() * 1e3:.2f} mm at most', flush=True)
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    write_results(args.json, 'fd_healthy', results, demo=str(args.demo), thresholds=str(thresholds_file),
+                  thresholds_note=note, plan=plan.__dict__, detector=config.__dict__, duration=args.duration,
+                  plant_wall_time=plant_wall, summary=summary, plant_departure_mm=(departure * 1e3).tolist())
+    plot(args.json.with_suffix('.png'), plan, results, departure, block)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
