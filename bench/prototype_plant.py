@@ -18,8 +18,8 @@ import time
 import numpy as np
 
 from softfd_sim.pneumatics import full_inflation_pressure
-from tqdm import tqdm
 from softfd_sim.sim_bench import write_results
+from softfd_sim.progress import sim_time_bar
 from softfd_sim.trunk import TrunkSimulator, prototype_plant
 
 
@@ -29,7 +29,7 @@ def run(sim, commands, label):
     tip, worst, det_min = np.empty((len(commands), 3)), 0, np.inf
     start = sim.end_effector()[:3]
     wall = time.perf_counter()
-    for k, u in enumerate(tqdm(commands, desc=label, unit='sim s', unit_scale=sim.dt, mininterval=1.0)):
+    for k, u in enumerate(sim_time_bar(len(commands), label, sim.dt, iterable=commands)):
         sim.step(u)
         tip[k] = sim.end_effector()[:3] - start
         worst, det_min = max(worst, sim.elasticity.inverted), min(det_min, sim.elasticity.J.min())

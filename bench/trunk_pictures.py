@@ -28,7 +28,7 @@ from softfd_monitor.demo import Plan  # noqa: E402
 from softfd_sim.input_program import InputProgram  # noqa: E402
 from softfd_sim.mesh import surface_faces  # noqa: E402
 from softfd_sim.pneumatics import full_inflation_pressure  # noqa: E402
-from tqdm import tqdm  # noqa: E402
+from softfd_sim.progress import sim_time_bar  # noqa: E402
 from softfd_sim.sim_bench import TRAINING, write_results  # noqa: E402
 from softfd_sim.trunk import TrunkSimulator, plant  # noqa: E402
 
@@ -94,7 +94,7 @@ def simulate(plant_name: str, mesh_name: str, command, seconds: float, label: st
     tip0 = sim.end_effector()[:3]
     steps = int(round(seconds / sim.dt))
     trace = np.empty((steps, 3))
-    for k in tqdm(range(steps), desc=label, unit='steps', mininterval=1.0):
+    for k in sim_time_bar(steps, label, sim.dt, iterable=range(steps)):
         sim.step(command(sim.time))
         trace[k] = sim.end_effector()[:3] - tip0
     return trace

@@ -135,7 +135,7 @@ class Demo:
         from softfd_sim.input_program import InputProgram
         from softfd_sim.threads import single_threaded_blas
         from softfd_sim.trunk import TrunkSimulator, plant
-        from tqdm import tqdm
+        from softfd_sim.progress import sim_time_bar
         path = self.folder / 'training_snapshots.npz'
         if path.exists():
             print(f'{path} exists: reused')
@@ -143,8 +143,7 @@ class Demo:
         single_threaded_blas()
         sim = TrunkSimulator(self.plan.mesh, *plant(self.plan.plant), dt=0.01)
         program = InputProgram.from_mapping(self.plan.program())
-        with tqdm(total=round(self.plan.train_duration / sim.dt), desc='sim_snapshots', unit='sim s',
-                  unit_scale=sim.dt, mininterval=1.0) as progress:
+        with sim_time_bar(round(self.plan.train_duration / sim.dt), 'sim_snapshots', sim.dt) as progress:
             arrays = snapshots.record(sim, program, self.plan.train_duration, 2, progress)
         snapshots.save(path, arrays, {'source': 'demo', 'program': program.source, 'plant': self.plan.plant,
                                       'duration': self.plan.train_duration, 'every': 2, **snapshots.sim_metadata(sim)})

@@ -40,9 +40,9 @@ from softfd_msgs.msg import FaultAlarm, FaultStatus
 
 from softfd_monitor import scenario as scenario_core
 from softfd_monitor.scenario import Scenario
-from tqdm import tqdm
 from softfd_sim.ros_qos import CLOCK, LATCHED, STREAM
 from softfd_sim.ros_time import to_seconds
+from softfd_sim.progress import sim_time_bar
 
 
 def executable(package: str, name: str) -> str:
@@ -257,9 +257,7 @@ def run_scenario(sc: Scenario, folder: Path, timeout: float | None = None, quiet
                                                                 processes.check):
                 raise RuntimeError('nodes did not come up within 60 s: ' + ', '.join(argv))
             processes.start(name, args)
-        progress = tqdm(total=sc.duration, desc='scenario', unit='sim s', disable=quiet, mininterval=1.0,
-                        bar_format='{l_bar}{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}, '
-                                   '{rate_fmt}{postfix}]')
+        progress = sim_time_bar(sc.duration, 'scenario', disable=quiet)
         last_time, last_change = watcher.sim_time, time.monotonic()
         while watcher.sim_time < sc.duration - 1e-6:
             watcher.spin(0.05)

@@ -12,7 +12,7 @@ import time
 from softfd_sim import snapshots
 from softfd_sim.input_program import InputProgram
 from softfd_sim.mesh import RESOLUTIONS
-from tqdm import tqdm
+from softfd_sim.progress import sim_time_bar
 from softfd_sim.trunk import PLANTS, TrunkSimulator, plant
 from softfd_sim.threads import single_threaded_blas
 
@@ -41,7 +41,7 @@ def main(argv=None) -> int:
     n_steps = int(round(args.duration / args.dt))
     start = time.monotonic()
     try:
-        with tqdm(total=n_steps, desc='sim_snapshots', unit='sim s', unit_scale=args.dt, mininterval=1.0) as progress:
+        with sim_time_bar(n_steps, 'sim_snapshots', args.dt) as progress:
             arrays = snapshots.record(sim, program, args.duration, args.every, progress)
     except ValueError as exc:
         print(f'sim_snapshots: {exc}', file=sys.stderr)
