@@ -206,7 +206,8 @@ class Demo:
         bag = self.runs / 'calibration_1' / 'bag'
         path = self.folder / 'evaluation.json'
         self._check(evaluate.main([str(model), str(bag), '--skip', str(self.plan.warmup), '--json', str(path),
-                                   '--plot', str(self.figures / 'fig10_observer_tracking.png')]), 'evaluate')
+                                   '--plot', str(self.figures / 'fig10_observer_tracking.png'),
+                                   '--train', str(self.runs / 'training' / 'bag')]), 'evaluate')
         return json.loads(path.read_text())
 
     def scenarios_run(self, model: Path, thresholds: Path) -> list[tuple[str, dict]]:
@@ -228,6 +229,7 @@ class Demo:
 
     # --- summary -----------------------------------------------------------------------------
     def summary(self, results, calibration: dict, evaluation: dict) -> dict:
+        from softfd_identify import evaluate
         from softfd_monitor.calibrate import note
         from softfd_monitor.scenario import first_alarm
         margin_thresholds = calibration['rules']['margin']['thresholds']
@@ -259,7 +261,8 @@ class Demo:
                 'thresholds': calibration['thresholds'], 'thresholds_note': note(calibration),
                 'rules': calibration['rules'],
                 'leave_one_out_margin': calibration.get('leave_one_out_margin'),
-                'evaluation_nrmse': evaluation['observer']['nrmse'], 'timing': self.timing}
+                'evaluation_nrmse': evaluation['observer']['nrmse'], 'evaluation_table': evaluate.table(evaluation),
+                'timing': self.timing}
 
     def table(self, summary: dict) -> str:
         lines = ['| scenario | fault | onset (s) | detected at (s) | delay (s) | margin-rule delay (s) | paper delay (s) '
@@ -278,7 +281,6 @@ class Demo:
         p = self.plan
         figs = sorted(self.figures.glob('*.png'))
         runs = [(name, self.runs / name / 'residuals.png') for name in (r['scenario'] for r in summary['rows'])]
-        nrmse = ', '.join(f'{v:.3f}' for v in summary['evaluation_nrmse'])
         text = [
             '# softfd demo report', '',
             f'Plant `{p.plant}`, mesh `{p.mesh}`, input period {p.period:g} s, training run {p.train_duration:g} s x {p.passes} passes, '
@@ -293,7 +295,10 @@ class Demo:
             f'**{summary["faster_than_paper"]}**; false alarms over all runs: **{summary["false_alarms_total"]}** '
             f'({summary["healthy_runs"]} healthy runs); samples lost in transport: **{summary["samples_lost_total"]}**.',
             '',
-            f'Model on a held-out healthy run, observer-driven NRMSE per output (x, y, z, vx, vy, vz): {nrmse}.', '',
+            '## The model against the baselines', '',
+            'On a held-out healthy run (`calibration_1`, after the warm-up), the learned model beside models '
+            'fitted on the same training bag (`evaluate --train`, softfd_identify/baselines.py):', '',
+            summary['evaluation_table'], '',
             '## Figures', '']
         for fig in figs:
             text += [f'### {fig.stem}', '', f'![{fig.stem}](figures/{fig.name})', '']

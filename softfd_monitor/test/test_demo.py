@@ -54,7 +54,13 @@ def test_table_marks_misses_and_paper_delays(tmp_path):
     calibration = {'thresholds': [1.0] * 6, 'rule': 'rate', 'target_rate_per_hour': 0.01, 'runs': 1,
                    'monitored_time': 50.0, 'blocks': 12, 'block_length': 4.0, 'predicted_rate_per_hour': 0.01,
                    'model_id': 'abc', 'rules': {'margin': {'thresholds': [2.0] * 6, 'predicted_rate_per_hour': 1e-9}}}
-    summary = demo.summary(results, calibration, {'observer': {'nrmse': [0.1] * 6}})
+    measured = {'observer': {'gain': 2.0, 'nrmse': [0.1] * 6}, 'open_loop': {'horizon': 1.0, 'nrmse': [0.2] * 6}}
+    evaluation = {'channels': ['x', 'y', 'z', 'vx', 'vy', 'vz'], **measured,
+                  'baselines': {'linear': {'observer': {'gain': 2.0, 'nrmse': [0.3] * 6},
+                                           'open_loop': {'horizon': 1.0, 'nrmse': [None] * 6}}}}
+    summary = demo.summary(results, calibration, evaluation)
+    assert '| linear | diverged | diverged | diverged | diverged | diverged | diverged |' in summary['evaluation_table']
+    assert '| softfd identifier | 0.100 | 0.100 | 0.100 | 0.100 | 0.100 | 0.100 |' in summary['evaluation_table']
     assert not summary['all_detected'] and summary['false_alarms_total'] == 1
     assert summary['samples_lost_total'] == 4                     # what fd_monitor missed, over both runs
     table = demo.table(summary)
@@ -83,6 +89,8 @@ def test_quick_demo_end_to_end(installed, tmp_path):
     for step in ('=== [1/8]', '=== [4/8]', '=== [8/8]', 'train: 100%'):
         assert step in stdout + stderr
     report = (out / 'report.md').read_text()
+    for model in ('softfd identifier', 'linear', 'sindy_linear', 'sindy_quadratic', 'persistence'):
+        assert f'| {model} | ' in report                           # the baselines beside the learned model
     images = re.findall(r'!\[[^]]*\]\(([^)]+)\)', report)
     assert len(images) >= 6 and all((out / p).read_bytes()[:4] == b'\x89PNG' for p in images)
     for path in (out / 'scenarios').glob('*.yaml'):                 # the files a lab can re-run
