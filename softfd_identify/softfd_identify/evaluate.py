@@ -27,7 +27,6 @@ import numpy as np
 
 from softfd_identify import baselines as baseline_models
 from softfd_identify import training_data
-from softfd_identify.baselines import OutputObserver
 from softfd_identify.fd_observer import FDObserver
 from softfd_identify.model import ConstantModel
 from softfd_sim.npz_io import FileFormatError
@@ -97,7 +96,7 @@ def evaluate(model: ConstantModel, series: list, gain: float = 2.0, horizon: flo
               'samples': int(sum(len(s.t) for s in series)), 'channels': ['x', 'y', 'z', 'vx', 'vy', 'vz'][:p],
               **measures(lambda g: FDObserver(model, g), series, gain, horizon, spread)}
     if baselines:
-        result['baselines'] = {name: measures(lambda g, f=f: OutputObserver(f, g), series, gain, horizon, spread)
+        result['baselines'] = {name: measures(lambda g, f=f: baseline_models.OutputObserver(f, g), series, gain, horizon, spread)
                                for name, f in baselines.items()}
     return result
 
