@@ -96,7 +96,8 @@ def evaluate(model: ConstantModel, series: list, gain: float = 2.0, horizon: flo
               'samples': int(sum(len(s.t) for s in series)), 'channels': ['x', 'y', 'z', 'vx', 'vy', 'vz'][:p],
               **measures(lambda g: FDObserver(model, g), series, gain, horizon, spread)}
     if baselines:
-        result['baselines'] = {name: measures(lambda g, f=f: baseline_models.OutputObserver(f, g), series, gain, horizon, spread)
+        result['baselines'] = {name: measures(lambda g, f=f: baseline_models.OutputObserver(f, g), series, gain,
+                                              horizon, spread)
                                for name, f in baselines.items()}
     return result
 
