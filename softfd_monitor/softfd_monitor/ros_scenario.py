@@ -218,7 +218,7 @@ def commands(sc: Scenario, folder: Path) -> dict[str, list[str]]:
                       '-p', f'duration:={sc.duration}', '-p', f'seed:={sc.seed}',
                       '-p', f'mocap_noise_std:={float(m["noise_std"])}', '-p', f'mocap_dropout_rate:={float(m["dropout_rate"])}',
                       '-p', f'mocap_latency:={float(m["latency"])}', '-p', f'fault_schedule:={folder / "faults.yaml"}',
-                      '-p', 'start_when_connected:=true']
+                      '-p', 'start_when_connected:=true', '-p', 'lockstep:=true']
     return out
 
 

@@ -8,6 +8,11 @@ fem_sim:
     real_time_factor: 1.0    # with real_time: sim seconds per wall second
     duration: 0.0            # s of sim time, then hold still; 0: run until stopped
     command_timeout: 0.25    # s without a valid actuator_cmd: pumps off, valves closed
+    lockstep: false          # true: each command acts command_latency after its stamp, and a step waits for it
+                             # (the scenario runner's setting: the plant's input is fixed by the stamps, not
+                             # by the host's load); false: the newest command received acts (any controller)
+    command_latency: 0.01    # s from a command's stamp to the first step it acts in (lockstep)
+    lockstep_timeout: 1.0    # wall s a step waits for its command before stepping without it (counted)
     mocap_noise_std: 1.0e-4  # m, Gaussian noise per marker coordinate (optical systems: 0.02-0.15 mm)
     mocap_dropout_rate: 0.01 # probability that a marker is hidden in a frame
     mocap_latency: 0.01      # s between capture and delivery (stamps stay capture times)

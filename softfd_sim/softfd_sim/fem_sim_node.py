@@ -13,8 +13,15 @@ seed, basis_file, frame_id, mocap_frame_id, threads (of the element loops: 1 by
 default, 0 every core; softfd_sim.threads says why); fault_schedule (a YAML file with a
 scenario-style ``faults:`` list, scheduled at start); start_when_connected
 (hold still at t = 0 until actuator_cmd has a publisher and mocap/markers a
-subscriber, so nothing is lost to discovery). A bad value stops the node at
-start with a message naming it.
+subscriber, so nothing is lost to discovery); lockstep, command_latency,
+lockstep_timeout: with lockstep each command acts from the first step that
+starts ``command_latency`` after its stamp, and a step waits (up to
+``lockstep_timeout`` s of wall time, then steps and counts a late command in
+/diagnostics) until the command it needs has arrived, so the plant's input is
+fixed by the stamps, not by how fast the peers ran (docs/fault_detection.md
+section 7); without it the newest command received acts, for controllers that
+do not publish every step. A bad value stops the node at start with a message
+naming it.
 """
 
 from __future__ import annotations
@@ -49,6 +56,7 @@ class FemSimNode(Node):
             'mesh': defaults.mesh, 'plant': defaults.plant, 'dt': defaults.dt, 'command_timeout': defaults.command_timeout,
             'mocap_noise_std': defaults.mocap_noise_std, 'mocap_dropout_rate': defaults.mocap_dropout_rate,
             'mocap_latency': defaults.mocap_latency, 'seed': defaults.seed, 'basis_file': defaults.basis_file,
+            'command_latency': defaults.command_latency, 'lockstep': False, 'lockstep_timeout': 1.0,
             'real_time': False, 'real_time_factor': 1.0, 'duration': 0.0,
             'frame_id': 'softfd_base', 'mocap_frame_id': 'mocap', 'fault_schedule': '',
             'start_when_connected': False, 'threads': 1,
@@ -74,6 +82,12 @@ class FemSimNode(Node):
             for fault in scheduled:
                 self.driver.inject(fault)
         self.start_when_connected = get('start_when_connected')
+        self.lockstep, self.lockstep_timeout = get('lockstep'), get('lockstep_timeout')
+        if not self.lockstep_timeout > 0:
+            raise ValueError(f'parameter lockstep_timeout: must be > 0 s, got {self.lockstep_timeout}')
+        self._waiting_since = None      # wall time the step began waiting for its command (lockstep)
+        self._free_running = False      # lockstep suspended after a timeout, until the next command
+        self.late_commands = 0
 
         self.pub_clock = self.create_publisher(ClockMsg, '/clock', CLOCK)
         self.pub_markers = self.create_publisher(Markers, 'mocap/markers', STREAM)
@@ -101,7 +115,8 @@ class FemSimNode(Node):
 
     # --- callbacks -----------------------------------------------------------------------------
     def on_command(self, msg: ActuatorCommand) -> None:
-        problem = self.driver.command(msg.u)
+        problem = self.driver.command(msg.u, to_seconds(msg.header.stamp) if self.lockstep else None)
+        self._free_running = False
         if problem:
             self.get_logger().warn(f'rejected: {problem}', throttle_duration_sec=1.0)
 
@@ -137,6 +152,21 @@ class FemSimNode(Node):
             self.start_when_connected = False
             self._wall_start = time.monotonic()
             self.get_logger().info('peers connected: stepping')
+        if self.lockstep and not self._free_running and not self.driver.ready():
+            now = time.monotonic()
+            if self._waiting_since is None:
+                self._waiting_since = self._clock_sent = now
+            if now - self._clock_sent > 0.05:           # a peer that matched after the last /clock gets it
+                self.pub_clock.publish(ClockMsg(clock=to_stamp(self.driver.sim.time)))
+                self._clock_sent = now
+            if now - self._waiting_since < self.lockstep_timeout:
+                return
+            self.late_commands += 1
+            self._free_running = True
+            self.get_logger().warn(f'lockstep: no command for t = {self.driver.sim.time:.3f} s within '
+                                   f'{self.lockstep_timeout:g} s: stepping with the last one until the next '
+                                   'arrives', throttle_duration_sec=5.0)
+        self._waiting_since = None
         try:
             r = self.driver.step()
         except Exception as exc:     # the model left its valid range: stop stepping, say why
@@ -208,6 +238,7 @@ class FemSimNode(Node):
             'commands': str(self.driver.counters.commands),
             'rejected_commands': str(self.driver.counters.rejected_commands),
             'watchdog_trips': str(self.driver.counters.watchdog_trips),
+            'late_commands': str(self.late_commands),
         }
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         self._step_seconds = []

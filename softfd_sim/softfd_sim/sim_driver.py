@@ -3,7 +3,8 @@
 `SimDriver` owns a `TrunkSimulator` and adds what a running simulator needs
 around it: command validation and a command watchdog (no valid command for
 ``command_timeout`` s: u = 0, pumps off and valves closed, as the hardware
-watchdog does), the mocap stand-in (`softfd_sim.mocap_model`), the optional
+watchdog does), stamped commands that act ``command_latency`` after their
+stamp (fem_sim's lockstep: `command` with a stamp, `ready`), the mocap stand-in (`softfd_sim.mocap_model`), the optional
 reduced-state projection (`softfd_sim.basis_file`), fault injection with
 change reports, and timing statistics. The node converts its plain results
 to messages.
@@ -12,6 +13,7 @@ to messages.
 from __future__ import annotations
 
 import time
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -39,6 +41,7 @@ class DriverConfig:
     mocap_latency: float = 0.01       # s from capture to delivery
     seed: int = 0
     basis_file: str = ''
+    command_latency: float = 0.01     # s from a stamped command's stamp to the first step it acts in
 
     def validate(self) -> None:
         if self.mesh not in RESOLUTIONS:
@@ -51,6 +54,8 @@ class DriverConfig:
             raise ValueError(f'parameter dt: {self.dt} s is outside [0.0001, 0.05]')
         if not (np.isfinite(self.command_timeout) and self.command_timeout > 0):
             raise ValueError(f'parameter command_timeout: must be > 0 s, got {self.command_timeout}')
+        if not (np.isfinite(self.command_latency) and 0 <= self.command_latency < self.command_timeout):
+            raise ValueError(f'parameter command_latency: must be in [0, command_timeout) s, got {self.command_latency}')
 
 
 @dataclass
@@ -89,23 +94,40 @@ class SimDriver:
         self.counters = Counters()
         self._u = np.zeros(3)
         self._last_command_time = None     # sim time of the last valid command
+        self._stamped = deque()            # (stamp, u) of stamped commands not yet in force, in stamp order
+        self._newest_stamp = -np.inf
         self._watchdog = True              # no command yet: hold
         self._faults_changed = True        # publish the (empty) truth at start
 
     # --- inputs --------------------------------------------------------------------------------
-    def command(self, u) -> str | None:
-        """Take a command (3 values in [-1, 1]); returns None, or why it was rejected (nothing applied)."""
+    def command(self, u, stamp: float | None = None) -> str | None:
+        """Take a command (3 values in [-1, 1]); returns None, or why it was rejected (nothing applied).
+
+        Unstamped, it acts from the next step on (the newest received wins). With its ``stamp`` (sim s),
+        it acts from the first step that starts at or after stamp + ``command_latency``, whenever it
+        arrived: the plant's input is then fixed by the stamps alone (lockstep, with `ready`)."""
         u = np.asarray(u, float).reshape(-1)
-        if u.shape != (3,):
+        problem = (f'actuator command needs 3 values, got {u.size}' if u.shape != (3,) else
+                   f'actuator command has a non-finite value {u.tolist()}' if not np.all(np.isfinite(u)) else
+                   f'actuator command stamped {stamp:.3f} s after one stamped {self._newest_stamp:.3f} s'
+                   if stamp is not None and not stamp >= self._newest_stamp else None)
+        if problem:
             self.counters.rejected_commands += 1
-            return f'actuator command needs 3 values, got {u.size}'
-        if not np.all(np.isfinite(u)):
-            self.counters.rejected_commands += 1
-            return f'actuator command has a non-finite value {u.tolist()}'
-        self._u = np.clip(u, -1.0, 1.0)
+            return problem
+        if stamp is None:
+            self._u = np.clip(u, -1.0, 1.0)
+        else:
+            self._stamped.append((float(stamp), np.clip(u, -1.0, 1.0)))
+            self._newest_stamp = float(stamp)
         self._last_command_time = self.sim.time
         self.counters.commands += 1
         return None
+
+    def ready(self) -> bool:
+        """Whether the next step's stamped command is known: one stamped at or after (time - latency) has
+        arrived (stamps only grow), or no command can be due yet (time < latency)."""
+        due = self.sim.time - self.config.command_latency
+        return due < -1e-9 or self._newest_stamp >= due - 1e-9
 
     def inject(self, fault: Fault) -> tuple[bool, str]:
         """Schedule a fault (active at once if its onset is now or past); (accepted, message)."""
@@ -127,6 +149,9 @@ class SimDriver:
     # --- stepping ------------------------------------------------------------------------------
     def step(self) -> StepResult:
         sim = self.sim
+        due = sim.time - self.config.command_latency + 1e-9
+        while self._stamped and self._stamped[0][0] <= due:
+            self._u = self._stamped.popleft()[1]
         stale = self._last_command_time is None or sim.time - self._last_command_time > self.config.command_timeout
         if stale and not self._watchdog:
             self.counters.watchdog_trips += 1

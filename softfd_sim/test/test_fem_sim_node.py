@@ -1,6 +1,7 @@
 """The fem_sim node over DDS: commands in, clock, markers, truth, state and faults out."""
 
 import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -142,3 +143,48 @@ def test_a_bad_fault_schedule_names_the_entry(installed, tmp_path):
     result = subprocess.run([str(installed('softfd_sim', 'fem_sim')), '--ros-args', '-p', f'fault_schedule:={schedule}'],
                             capture_output=True, text=True, timeout=60)
     assert result.returncode == 2 and 'faults[0]: tube_blocked needs segment 0, 1 or 2' in result.stderr
+
+
+def test_in_lockstep_the_plant_takes_each_command_a_fixed_step_after_its_stamp_whatever_the_load(
+        processes, ros_node, installed, tmp_path):
+    """fem_sim and excitation in lockstep beside a busy process: the trunk's path is SimDriver's fed the same
+    stamped commands offline, to rounding (without lockstep it followed the load: docs/fault_detection.md
+    section 7). excitation starts its program at its first tick, t = 0.01 s."""
+    from softfd_sim.input_program import InputProgram
+    from softfd_sim.sim_driver import DriverConfig, SimDriver
+    from softfd_sim.threads import element_threads, single_threaded_blas
+    program = tmp_path / 'program.yaml'
+    program.write_text('input:\n  type: sine\n  amplitude: [0.8, 0.8, 0.8]\n  offset: [0.0, 0.0, 0.0]\n'
+                       '  period: [1.0, 1.0, 1.0]\n  phase: [0.0, 2.0944, 4.1888]\n')
+    busy = processes.start([sys.executable, '-c', 'while True: pass'])
+    common = ['-p', 'use_sim_time:=true']
+    sim = processes.start([str(installed('softfd_sim', 'fem_sim')), '--ros-args', '-p', 'plant:=legacy',
+                           '-p', 'lockstep:=true', '-p', 'start_when_connected:=true', '-p', 'duration:=1.5',
+                           '-p', 'mocap_dropout_rate:=0.0'])
+    exc = processes.start([str(installed('softfd_identify', 'excitation')), '--ros-args', *common,
+                           '-p', f'program:={program}'])
+    node = ros_node.node
+    truth = []
+    node.create_subscription(Markers, 'mocap/markers', lambda m: None, STREAM)     # fem_sim starts when watched
+    node.create_subscription(EndEffectorState, 'sim/end_effector_truth', truth.append,
+                             QoSProfile(depth=500, reliability=ReliabilityPolicy.RELIABLE))
+    assert ros_node.spin_until(lambda: truth and truth[-1].header.stamp.sec >= 1 and
+                               truth[-1].header.stamp.nanosec >= 490_000_000, 600), \
+        processes.output(sim) + processes.output(exc)
+    busy.kill()
+    got = {round(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, 6): m.position for m in truth}
+
+    prog = InputProgram.from_yaml(program)
+    single_threaded_blas(); element_threads(1)      # as fem_sim: the same summation order, the same CG iterates
+    driver = SimDriver(DriverConfig(plant='legacy', mocap_dropout_rate=0.0))
+    worst = 0.0
+    for k in range(150):
+        t = driver.sim.time
+        if k >= 1:                          # excitation's tick at clock t: u(t - 0.01), stamped t
+            driver.command(prog(t - 0.01), stamp=t)
+        r = driver.step()
+        if round(r.time, 6) in got:
+            p = got[round(r.time, 6)]
+            worst = max(worst, np.abs(np.array([p.x, p.y, p.z]) - r.y[:3]).max())
+    assert len(got) >= 140, f'{len(got)} truth samples'
+    assert worst < 1e-9, f'the nodes\' trunk left the offline one by {worst:.3g} m'

@@ -94,3 +94,19 @@ def test_bad_configuration_names_the_parameter():
                          (DriverConfig(mocap_noise_std=-1), 'noise_std')):
         with pytest.raises(ValueError, match=name):
             SimDriver(config)
+
+
+def test_a_stamped_command_acts_a_fixed_latency_after_its_stamp_whenever_it_arrived():
+    d = SimDriver(DriverConfig(plant='legacy', command_latency=0.02))
+    assert d.ready(), 'nothing can be due before t = latency'
+    d.step(); d.step()                                   # t = 0.02: the step from here needs a command stamped 0.0
+    assert not d.ready()
+    assert d.command([0.3, 0.0, 0.0], stamp=0.0) is None and d.command([0.6, 0.0, 0.0], stamp=0.01) is None
+    assert d.ready()
+    np.testing.assert_array_equal(d.step().u_applied, [0.3, 0.0, 0.0])      # 0.02 - 0.02 = 0.0
+    np.testing.assert_array_equal(d.step().u_applied, [0.6, 0.0, 0.0])      # stamped 0.01, from t = 0.03
+    assert not d.ready(), 'the step from 0.04 needs a command stamped 0.02 or later'
+    assert 'stamped 0.005 s after one stamped 0.010 s' in d.command([1.0, 0, 0], stamp=0.005)
+    assert d.counters.rejected_commands == 1
+    with pytest.raises(ValueError, match='command_latency'):
+        SimDriver(DriverConfig(command_latency=0.3))
