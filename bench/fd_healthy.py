@@ -43,7 +43,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from softfd_identify.model import ConstantModel
 from softfd_identify.training_data import Samples
@@ -55,8 +54,8 @@ from softfd_monitor.ros_scenario import ros_parameters
 from softfd_sim.input_program import InputProgram
 from softfd_sim.mocap_model import MocapModel
 from softfd_sim.sim_bench import write_results
-from softfd_sim.sim_driver import MARKER_LABELS, DriverConfig, SimDriver
 from softfd_sim.progress import sim_time_bar
+from softfd_sim.sim_driver import MARKER_LABELS, DriverConfig, SimDriver
 from softfd_sim.trunk import DEFAULT_MARKERS
 
 
@@ -138,9 +137,8 @@ def shared_fd_signals(seed: int) -> tuple[np.ndarray, np.ndarray]:
 def judged(seed: int, t: np.ndarray, signal: np.ndarray, thresholds: np.ndarray, block: float) -> dict:
     """One run's false alarms, peaks and block maxima against ``thresholds``."""
     ratio = signal / thresholds
-    index = np.floor((t - t[0]) / block).astype(int)
-    n_blocks = int((t[-1] - t[0]) // block)
-    block_max = np.array([ratio[index == k].max() for k in range(n_blocks)])
+    block_max = block_maxima([(t, ratio)], block).max(axis=1)        # any channel's, per whole block
+    n_blocks = len(block_max)
     alarms = crossings(t, ratio)
     return {'seed': seed, 'from': float(t[0]), 'monitored_s': float(t[-1] - t[0]), 'samples': len(t),
             'false_alarms': len(alarms), 'alarms': alarms, 'peak_ratio': ratio.max(axis=0).tolist(),

@@ -4,7 +4,8 @@
 around it: command validation and a command watchdog (no valid command for
 ``command_timeout`` s: u = 0, pumps off and valves closed, as the hardware
 watchdog does), stamped commands that act ``command_latency`` after their
-stamp (fem_sim's lockstep: `command` with a stamp, `ready`), the mocap stand-in (`softfd_sim.mocap_model`), the optional
+stamp (fem_sim's lockstep: `command` with a stamp, `ready`), the mocap
+stand-in (`softfd_sim.mocap_model`), the optional
 reduced-state projection (`softfd_sim.basis_file`), fault injection with
 change reports, and timing statistics. The node converts its plain results
 to messages.
@@ -107,10 +108,13 @@ class SimDriver:
         it acts from the first step that starts at or after stamp + ``command_latency``, whenever it
         arrived: the plant's input is then fixed by the stamps alone (lockstep, with `ready`)."""
         u = np.asarray(u, float).reshape(-1)
-        problem = (f'actuator command needs 3 values, got {u.size}' if u.shape != (3,) else
-                   f'actuator command has a non-finite value {u.tolist()}' if not np.all(np.isfinite(u)) else
-                   f'actuator command stamped {stamp:.3f} s after one stamped {self._newest_stamp:.3f} s'
-                   if stamp is not None and not stamp >= self._newest_stamp else None)
+        problem = None
+        if u.shape != (3,):
+            problem = f'actuator command needs 3 values, got {u.size}'
+        elif not np.all(np.isfinite(u)):
+            problem = f'actuator command has a non-finite value {u.tolist()}'
+        elif stamp is not None and not stamp >= self._newest_stamp:
+            problem = f'actuator command stamped {stamp:.3f} s after one stamped {self._newest_stamp:.3f} s'
         if problem:
             self.counters.rejected_commands += 1
             return problem
