@@ -91,14 +91,11 @@ def measured(plan: Plan, plant: dict, seed: int) -> Samples:
     """The end-effector samples mocap_state would publish from one draw of the mocap."""
     mocap = MocapModel(plan.mocap_noise, plan.mocap_dropout, 0.0, seed)
     est = EndEffectorEstimator(EstimatorConfig(template=DEFAULT_MARKERS, velocity_window=plan.velocity_window))
-    t_y, y = [], []
+    out = []
     for t, markers in zip(plant['t'], plant['markers']):
         mocap.capture(t, markers)
-        for frame in mocap.deliver(t):
-            e = est.update_markers(frame.stamp, MARKER_LABELS, frame.positions, frame.visible)
-            if not isinstance(e, str) and e.valid and e.velocity_valid:
-                t_y.append(e.stamp)
-                y.append(np.r_[e.position, e.velocity])
+        out += est.outputs(mocap.deliver(t), MARKER_LABELS)
+    t_y, y = zip(*out)
     return Samples(np.asarray(t_y), np.asarray(y))
 
 

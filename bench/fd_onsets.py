@@ -81,11 +81,9 @@ class Run:
         s['t'].append(r.time)
         s['u'].append(r.u_applied)
         s['y_true'].append(r.y)
-        for frame in r.frames:
-            e = self.estimator.update_markers(frame.stamp, MARKER_LABELS, frame.positions, frame.visible)
-            if not isinstance(e, str) and e.valid and e.velocity_valid:
-                s['t_y'].append(e.stamp)
-                s['y'].append(np.r_[e.position, e.velocity])
+        for stamp, y in self.estimator.outputs(r.frames, MARKER_LABELS):
+            s['t_y'].append(stamp)
+            s['y'].append(y)
 
     def arrays(self) -> dict:
         return {k: np.asarray(v, float) for k, v in self.series.items()}

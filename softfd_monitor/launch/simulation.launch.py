@@ -1,5 +1,7 @@
 """Simulation bring-up: fem_sim, mocap_state on the simulated markers, the excitation input, and (with
-model_file) fd_monitor, all on the simulator's clock.
+model_file) fd_monitor, all on the simulator's clock. fem_sim runs in lockstep with the excitation
+(each command acts one step after its stamp, as in the scenario runner and the recorded bags: the trunk
+a model was trained on); ``lockstep:=false`` for a controller that does not answer every /clock.
 
     ros2 launch softfd_monitor simulation.launch.py [model_file:=model.npz thresholds_file:=thresholds.yaml]
 """
@@ -24,6 +26,8 @@ def generate_launch_description():
         DeclareLaunchArgument('mesh', default_value='default', description='default | medium | fine | paper'),
         DeclareLaunchArgument('plant', default_value='prototype', description='prototype | legacy'),
         DeclareLaunchArgument('real_time', default_value='true', description='pace sim time to the wall clock'),
+        DeclareLaunchArgument('lockstep', default_value='true',
+                              description='each excitation command acts one step after its stamp, whatever the load'),
         DeclareLaunchArgument('mocap_noise_std', default_value='1.0e-4', description='m per marker coordinate'),
         DeclareLaunchArgument('program', default_value=config('softfd_sim', 'training_program.yaml')),
         DeclareLaunchArgument('model_file', default_value='', description='model .npz: also start fd_monitor'),
@@ -33,6 +37,7 @@ def generate_launch_description():
              parameters=[config('softfd_sim', 'fem_sim.yaml'),
                          {'mesh': LaunchConfiguration('mesh'), 'plant': LaunchConfiguration('plant'),
                           'real_time': LaunchConfiguration('real_time'),
+                          'lockstep': LaunchConfiguration('lockstep'),
                           'mocap_noise_std': LaunchConfiguration('mocap_noise_std')}]),
         Node(package='softfd_monitor', executable='mocap_state', name='mocap_state',
              parameters=[config('softfd_monitor', 'mocap_state.yaml'),

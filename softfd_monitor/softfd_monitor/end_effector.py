@@ -156,6 +156,20 @@ class EndEffectorEstimator:
         status = STATUS_OK if fit.used.all() else STATUS_DEGRADED
         return self._estimate(stamp, fit.R, fit.t, status, int(fit.used.sum()), fit.rms)
 
+    def outputs(self, frames, labels) -> list[tuple[float, np.ndarray]]:
+        """y (eq. 10) from marker frames, as fd_monitor takes it from mocap_state.
+
+        frames: objects with ``stamp`` (s), ``positions`` (M, 3) m and ``visible`` (M,), labelled by
+        ``labels`` (M,). Returns (stamp s, y (6,): position m, velocity m/s) for every frame with a
+        valid pose and velocity, in order; the others are counted as `update_markers` counts them.
+        """
+        out = []
+        for frame in frames:
+            e = self.update_markers(frame.stamp, labels, frame.positions, frame.visible)
+            if not isinstance(e, str) and e.valid and e.velocity_valid:
+                out.append((e.stamp, np.r_[e.position, e.velocity]))
+        return out
+
     def update_pose(self, stamp: float, position, quaternion) -> Estimate | str:
         """A rigid-body pose of the cap frame in the mocap frame (as vrpn/natnet drivers publish)."""
         problem = self._check_stamp(stamp)

@@ -119,6 +119,24 @@ def test_occlusions_outliers_and_too_few_markers():
     assert np.all(np.isnan(e.position))
 
 
+def test_outputs_keeps_the_frames_with_a_valid_pose_and_velocity_in_order():
+    from types import SimpleNamespace
+    est = estimator()
+    stream, truth = [], {}
+    for k, (t, markers, p, v) in enumerate(frames(0.2)):
+        visible = np.ones(5, bool) if k != 10 else np.array([True, True, False, False, False])
+        stream.append(SimpleNamespace(stamp=t, positions=markers, visible=visible))
+        truth[t] = p
+    stream.insert(5, stream[4])                      # a duplicate: rejected, counted
+    out = est.outputs(stream, LABELS)
+    stamps = [t for t, _ in out]
+    # the velocity needs 3 poses (min_samples); frame 10 has 2 markers, no pose; the duplicate is dropped
+    assert stamps == sorted(stamps) and len(stamps) == len(set(stamps))
+    assert 0.1 not in stamps and stamps[0] == pytest.approx(0.02) and len(out) == 20 - 2 - 1
+    assert all(np.allclose(y[:3], truth[t], atol=1e-12) for t, y in out) and out[0][1].shape == (6,)
+    assert est.counters.duplicate == 1 and est.counters.invalid >= 1
+
+
 def test_bad_stamps_are_rejected_and_counted():
     est = estimator()
     t, markers, _, _ = next(frames(0.01))
