@@ -101,12 +101,11 @@ def main(argv=None) -> int:
         online_rate = args.online_steps / (time.perf_counter() - start)
         active = [len(lattice.active(xk)[0]) for xk in x[::50]]
         dense = dense_steps_per_s(lattice, params, x[:args.dense_steps], u[:args.dense_steps])
-        W1_bar, W2_bar = ident.constant_weights()
         basis = SimpleNamespace(C_r=np.eye(6), y_ref=np.zeros(6), x_center=np.zeros(6), x_scale=np.ones(6),
                                 basis_id='')
         with tempfile.TemporaryDirectory() as tmp:
             path = os.path.join(tmp, 'model.npz')
-            ConstantModel.from_weights(lattice.spec, W1_bar, W2_bar, ident.reached, basis).save(path)
+            ConstantModel.from_identifier(ident, basis).save(path)
             size_mb = os.path.getsize(path) / 1e6
         r = {'cutoff': cutoff, 'n_nodes': lattice.spec.n_nodes, 'r': 6, 'm': 3, 'threads': cores,
              'threading_layer': numba.threading_layer(),

@@ -15,6 +15,16 @@ a step streams each active node's weights once and its loops vectorise. K, P,
 Gamma, sigma are scalars (times the identity), the paper's values by default:
 K = -1.5, P = 1, Gamma = 1.5, sigma = 0.001.
 
+The affine part (``IdentifierParams.affine``, issue #15; off: the paper's network): the regressor
+S(x) is extended by the r + 1 global terms [z; 1], z the lattice input (x normalised onto [-1, 1]^r),
+so that f_r(x) ~ W1^T S(z) + A1^T [z; 1] and g_r(x) ~ W2^T S(z) + A2^T [z; 1]. A1, A2 are r + 1 more
+rows of the same weight array, updated by the same law (15) with the same Gamma, P and sigma and
+averaged by the same eq. (16); only their regressor is not a Gaussian. The lattice's Gaussians are
+local (they fall to zero a few eta from the orbit), so a network of them alone predicts f_r ~ 0
+wherever the orbit did not dwell, and must build even a linear law bump by bump; the affine rows carry
+the trunk's near-linear stiffness and damping everywhere and leave the nonlinear remainder to the
+Gaussians (a linear model fitted to the same bags, `softfd_identify.baselines`, is a strong baseline).
+
 Cost per step is O(active nodes) (`rbf_lattice`), the sigma-modification of
 every weight included: the decay term is linear and the same for all
 weights, so W = alpha(t) W_s with a shared scale alpha(t) = exp(-Gamma sigma t)
@@ -45,6 +55,7 @@ class IdentifierParams:
     gamma: float = 1.5
     sigma: float = 0.001
     dt: float = 0.01
+    affine: bool = False        # the regressor S(x) extended by [z; 1] (module docstring)
 
     def __post_init__(self):
         if not (self.K < 0 and self.P > 0 and self.gamma > 0 and self.sigma >= 0 and self.dt > 0):
@@ -73,21 +84,32 @@ def _rows(z, a, g, lo, spacing, a_max, part, parts, buffers, Ws, v, cs, averagin
         for j in range(first[q], last[q] + 1):
             i = base[q] + j
             si = product[q] * g_last[j]
-            row = Ws[i]
             if averaging:
-                dA = A_now - A_at[i]
-                integral = I[i]
-                for k in range(width):
-                    integral[k] += row[k] * dA
-                A_at[i] = A_now
-            step = cs * si
-            for k in range(width):
-                acc[k] += si * row[k]
-                row[k] -= step * v[k]
+                _integrate(I, A_at, Ws, i, A_now)
+            _update_row(Ws[i], si, cs, v, acc)
             s_sq += si * si
             reached[i] = True
     out[:width] = acc
     out[width] = s_sq
+
+
+@numba.njit(cache=True, nogil=True)
+def _integrate(I, A_at, Ws, i, A):
+    """Row i's integral of eq. (16) brought up to A (its weights W = alpha Ws unchanged since A_at[i])."""
+    dA = A - A_at[i]
+    for k in range(Ws.shape[1]):
+        I[i, k] += Ws[i, k] * dA
+    A_at[i] = A
+
+
+@numba.njit(cache=True, nogil=True)
+def _update_row(row, phi, cs, v, acc):
+    """One regressor's row of eq. (15)'s weights: acc += phi W[i] (the output, weights before the step),
+    then W[i] -= cs phi v."""
+    step = cs * phi
+    for k in range(row.shape[0]):
+        acc[k] += phi * row[k]
+        row[k] -= step * v[k]
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
@@ -104,6 +126,7 @@ def _run(Z, X, U, x_hat, Ws, reached, I, A_at, state, norms_sq, work, lattice, K
     threads = outs.shape[0]
     T, r = X.shape
     m, width = U.shape[1], Ws.shape[1]
+    n_lattice = reached.shape[0]
     e, v = np.empty(r), np.empty(width)
     alpha, A, t_avg = state[0], state[1], state[2]
     for t in range(T):
@@ -122,6 +145,13 @@ def _run(Z, X, U, x_hat, Ws, reached, I, A_at, state, norms_sq, work, lattice, K
         out = outs[0, :width + 1].copy()
         for p in range(1, threads):
             out += outs[p, :width + 1]
+        for j in range(Ws.shape[0] - n_lattice):      # the affine regressors [z; 1], rows after the lattice's
+            i = n_lattice + j
+            if averaging:
+                _integrate(I, A_at, Ws, i, A)
+            phi = z[j] if j < r else 1.0
+            _update_row(Ws[i], phi, cs, v, out)
+            out[width] += phi * phi
         # |W - cs s v^T|^2 - |W|^2 = -2 cs (out . v) + cs^2 |v|^2 sum s_i^2, over W1's and W2's columns
         for part in range(2):
             dot, vv = 0.0, 0.0
@@ -142,9 +172,7 @@ def _run(Z, X, U, x_hat, Ws, reached, I, A_at, state, norms_sq, work, lattice, K
         if alpha < RENORMALISE_BELOW:
             if averaging:                  # every integral brought up to date, then A restarts at 0
                 for i in range(Ws.shape[0]):
-                    dA = A - A_at[i]
-                    for k in range(width):
-                        I[i, k] += Ws[i, k] * dA
+                    _integrate(I, A_at, Ws, i, A)
                     A_at[i] = 0.0
                 A = 0.0
             Ws *= alpha
@@ -181,7 +209,9 @@ class RBFIdentifier:
         if self.threads < 1:
             raise ValueError(f'threads must be >= 1 (0: every core), got {threads}')
         N = lattice.spec.n_nodes
-        self.Ws = np.zeros((N, self.r * (1 + m)))   # per node [W1 (r); W2 (r x m, row-major)], scaled by alpha
+        self.n_affine = self.r + 1 if params.affine else 0
+        # per node [W1 (r); W2 (r x m, row-major)], scaled by alpha; then the affine regressors' rows
+        self.Ws = np.zeros((N + self.n_affine, self.r * (1 + m)))
         self.reached = np.zeros(N, bool)       # nodes training has touched (the model keeps only these)
         self._state = np.array([1.0, 0.0, 0.0])   # alpha, A = int alpha dt over the window, t_avg
         self._norms_sq = np.zeros(2)           # |W1s|^2, |W2s|^2
@@ -211,12 +241,12 @@ class RBFIdentifier:
     @property
     def W1s(self) -> np.ndarray:
         """(N, r) view of the scaled W1 (W1 = alpha W1s)."""
-        return self.Ws[:, :self.r]
+        return self.Ws[:self.lattice.spec.n_nodes, :self.r]
 
     @property
     def W2s(self) -> np.ndarray:
         """(N, r, m) view of the scaled W2."""
-        return self.Ws[:, self.r:].reshape(-1, self.r, self.m)
+        return self.Ws[:self.lattice.spec.n_nodes, self.r:].reshape(-1, self.r, self.m)
 
     @property
     def W1(self) -> np.ndarray:
@@ -228,7 +258,8 @@ class RBFIdentifier:
 
     @property
     def weight_norms(self) -> tuple[float, float]:
-        """(|W1|, |W2|) Frobenius norms over all N nodes, tracked through the steps (Fig. 6)."""
+        """(|W1|, |W2|) Frobenius norms over all N nodes (and the affine rows), tracked through the steps
+        (Fig. 6)."""
         return tuple(self.alpha * float(np.sqrt(max(value, 0.0))) for value in self._norms_sq)
 
     def reset(self, x0: np.ndarray) -> None:
@@ -271,19 +302,21 @@ class RBFIdentifier:
 
     def start_averaging(self) -> None:
         """Begin the window [t1, t2] of eq. (16) now."""
-        N = self.lattice.spec.n_nodes
         self._I = np.zeros_like(self.Ws)
-        self._A_at = np.zeros(N)
+        self._A_at = np.zeros(len(self.Ws))
         self._state[1:] = 0.0
         self.averaging = True
 
-    def constant_weights(self) -> tuple[np.ndarray, np.ndarray]:
-        """(W1_bar, W2_bar): the time averages of the weights over the window so far (eq. 16)."""
+    def constant_weights(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(W1_bar (N, r), W2_bar (N, r, m), A1_bar (n_affine, r), A2_bar (n_affine, r, m)): the time
+        averages of the lattice's and the affine regressors' weights over the window so far (eq. 16)."""
         if not self.averaging or self.t_avg <= 0:
             raise RuntimeError('start_averaging() and step() first: no averaging window yet')
         self._flush()
         W_bar = self._I / self.t_avg
-        return W_bar[:, :self.r], W_bar[:, self.r:].reshape(-1, self.r, self.m)
+        W1_bar, W2_bar = W_bar[:, :self.r], W_bar[:, self.r:].reshape(-1, self.r, self.m)
+        N = self.lattice.spec.n_nodes
+        return W1_bar[:N], W2_bar[:N], W1_bar[N:], W2_bar[N:]
 
 
 class HighGainObserver:

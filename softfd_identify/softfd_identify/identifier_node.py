@@ -35,14 +35,15 @@ class IdentifierNode(Node):
         params = {'basis_file': '', 'model_path': 'model.npz', 'feedback': d.feedback,
                   'observer_gain': d.observer_gain, 'average_after': 60.0, 'max_gap': 0.1,
                   'n_per_dim': dl.n_per_dim, 'eta': dl.eta, 'cutoff': dl.cutoff,
-                  'K': di.K, 'P': di.P, 'gamma': di.gamma, 'sigma': di.sigma, 'dt': di.dt}
+                  'K': di.K, 'P': di.P, 'gamma': di.gamma, 'sigma': di.sigma, 'dt': di.dt, 'affine': di.affine}
         p = {name: self.declare_parameter(name, value).value for name, value in params.items()}
         if not p['basis_file']:
             raise ValueError('parameter basis_file: the POD basis .npz is required')
         basis = PODBasis.load(p['basis_file'])
         config = TrainConfig(feedback=p['feedback'], observer_gain=p['observer_gain'],
                              lattice=LatticeSpec(basis.r, p['n_per_dim'], p['eta'], p['cutoff']),
-                             identifier=IdentifierParams(p['K'], p['P'], p['gamma'], p['sigma'], p['dt']))
+                             identifier=IdentifierParams(p['K'], p['P'], p['gamma'], p['sigma'], p['dt'],
+                                                         p['affine']))
         self.core = OnlineIdentifier(basis, config, average_after=p['average_after'], max_gap=p['max_gap'])
         self.model_path, self.basis = p['model_path'], basis
         self.create_subscription(ActuatorCommand, 'actuator_cmd', self.on_command, STREAM)

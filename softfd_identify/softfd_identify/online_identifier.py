@@ -86,8 +86,6 @@ class OnlineIdentifier:
         if not self.can_save:
             raise RuntimeError(f'no averaged weights yet: averaging starts after {self.average_after:g} s of '
                                f'learning ({self.learned:.1f} s so far)')
-        W1_bar, W2_bar = self.identifier.constant_weights()
         meta = {'training': self.config.as_metadata(), 'online': True, 'learned_seconds': self.learned,
                 'averaged_seconds': self.identifier.t_avg, **self.counters, **(metadata or {})}
-        return ConstantModel.from_weights(self.config.lattice, W1_bar, W2_bar, self.identifier.reached,
-                                          self.basis, meta)
+        return ConstantModel.from_identifier(self.identifier, self.basis, meta)

@@ -48,6 +48,9 @@ def parse_args(argv=None):
     p.add_argument('--gamma', type=float, default=di.gamma)
     p.add_argument('--sigma', type=float, default=di.sigma)
     p.add_argument('--dt', type=float, default=di.dt, help='identifier step = resampling step, s')
+    p.add_argument('--affine', action=argparse.BooleanOptionalAction, default=di.affine,
+                   help='learn an affine part beside the RBF network: regressor [S(z); z; 1] (--no-affine: '
+                        "the paper's S(z) alone)")
     p.add_argument('--threads', type=int, default=1,
                    help="threads sharing a step's active nodes (default 1; 0: every core, fastest on an idle machine)")
     p.add_argument('--plots', help='folder for the PNG figures')
@@ -79,7 +82,8 @@ def main(argv=None) -> int:
         config = TrainConfig(passes=args.passes, average_passes=args.average_passes, skip=args.skip,
                              feedback=args.feedback, observer_gain=args.observer_gain,
                              lattice=LatticeSpec(basis.r, args.n_per_dim, args.eta, args.cutoff),
-                             identifier=IdentifierParams(args.K, 1.0, args.gamma, args.sigma, args.dt))
+                             identifier=IdentifierParams(args.K, 1.0, args.gamma, args.sigma, args.dt,
+                                                         args.affine))
         series = training_data.load(args.data, args.dt, use_state=True, basis=basis)
         trainer = Trainer(basis, config, threads=args.threads)
         steps = trainer.total_steps(series)

@@ -176,8 +176,6 @@ class Trainer:
         """The constant model of eq. (16) from the averaging window."""
         if self.identifier is None:
             raise RuntimeError('fit() first')
-        W1_bar, W2_bar = self.identifier.constant_weights()
         meta = {'training': self.config.as_metadata(),
                 'final_pass_error': np.asarray(self.history.pass_error[-1]).tolist(), **(metadata or {})}
-        return ConstantModel.from_weights(self.config.lattice, W1_bar, W2_bar, self.identifier.reached,
-                                          self.basis, meta)
+        return ConstantModel.from_identifier(self.identifier, self.basis, meta)

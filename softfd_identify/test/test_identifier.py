@@ -8,8 +8,9 @@ from softfd_identify.rbf_lattice import LatticeSpec, RBFLattice
 
 
 def dense_reference(lattice, params, xs, us, average_from):
-    """Eq. (15) step by step on the full weight arrays (sigma term explicit), and eq. (16)."""
-    N, r, m = lattice.spec.n_nodes, lattice.spec.dim, us.shape[1]
+    """Eq. (15) step by step on the full weight arrays (sigma term explicit), and eq. (16); with
+    ``params.affine`` the regressor is [S(x); x; 1] (the lattice input z = x here)."""
+    N, r, m = lattice.spec.n_nodes + (lattice.spec.dim + 1) * params.affine, lattice.spec.dim, us.shape[1]
     W1, W2, x_hat = np.zeros((N, r)), np.zeros((N, r, m)), xs[0].copy()
     decay = np.exp(-params.gamma * params.sigma * params.dt)
     lam = params.gamma * params.sigma
@@ -17,6 +18,8 @@ def dense_reference(lattice, params, xs, us, average_from):
     for k, (x, u) in enumerate(zip(xs, us)):
         S = lattice.dense(x)
         S[S < lattice.spec.cutoff] = 0.0
+        if params.affine:
+            S = np.r_[S, x, 1.0]
         e = x_hat - x
         x_hat = x_hat + params.dt * (params.K * e + W1.T @ S + np.einsum('nrm,n,m->r', W2, S, u))
         W1 = W1 - params.gamma * params.dt * params.P * np.outer(S, e)
@@ -38,10 +41,11 @@ def oscillating_inputs(steps: int):
 
 # sigma = 40: alpha = exp(-Gamma sigma t) falls below 1e-4 every 16 steps, so the run crosses
 # renormalisations (weights rescaled, integrals brought up to date) inside the averaging window
-@pytest.mark.parametrize('sigma, threads', [(0.05, 1), (0.05, 2), (0.05, 3), (40.0, 2)])
-def test_fast_identifier_equals_the_dense_equations(sigma, threads):
+@pytest.mark.parametrize('sigma, threads, affine', [(0.05, 1, False), (0.05, 2, False), (0.05, 3, False),
+                                                    (40.0, 2, False), (0.05, 2, True), (40.0, 1, True)])
+def test_fast_identifier_equals_the_dense_equations(sigma, threads, affine):
     lattice = RBFLattice(LatticeSpec(dim=2, n_per_dim=7, eta=0.35, cutoff=1e-6))
-    params = IdentifierParams(sigma=sigma)               # a strong sigma term, so that it matters
+    params = IdentifierParams(sigma=sigma, affine=affine)     # a strong sigma term, so that it matters
     xs, us = oscillating_inputs(800)
     ident = RBFIdentifier(lattice, 2, params, threads=threads)
     ident.reset(xs[0])
@@ -50,12 +54,16 @@ def test_fast_identifier_equals_the_dense_equations(sigma, threads):
             ident.start_averaging()
         ident.step(x, u)
     x_hat, W1, W2, W1_bar, W2_bar = dense_reference(lattice, params, xs, us, average_from=500)
+    n = lattice.spec.n_nodes
     np.testing.assert_allclose(ident.x_hat, x_hat, rtol=1e-10, atol=1e-13)
-    np.testing.assert_allclose(ident.W1, W1, rtol=1e-9, atol=1e-13)
-    np.testing.assert_allclose(ident.W2, W2, rtol=1e-9, atol=1e-13)
-    W1_fast, W2_fast = ident.constant_weights()
-    np.testing.assert_allclose(W1_fast, W1_bar, rtol=1e-9, atol=1e-13)
-    np.testing.assert_allclose(W2_fast, W2_bar, rtol=1e-9, atol=1e-13)
+    np.testing.assert_allclose(ident.W1, W1[:n], rtol=1e-9, atol=1e-13)
+    np.testing.assert_allclose(ident.W2, W2[:n], rtol=1e-9, atol=1e-13)
+    W1_fast, W2_fast, A1_fast, A2_fast = ident.constant_weights()
+    np.testing.assert_allclose(W1_fast, W1_bar[:n], rtol=1e-9, atol=1e-13)
+    np.testing.assert_allclose(W2_fast, W2_bar[:n], rtol=1e-9, atol=1e-13)
+    assert A1_fast.shape == (3 * affine, 2) and A2_fast.shape == (3 * affine, 2, 2)
+    np.testing.assert_allclose(A1_fast, W1_bar[n:], rtol=1e-9, atol=1e-13)
+    np.testing.assert_allclose(A2_fast, W2_bar[n:], rtol=1e-9, atol=1e-13)
     # the norms tracked from the steps' sums, against the weights themselves
     np.testing.assert_allclose(ident.weight_norms, (np.linalg.norm(W1), np.linalg.norm(W2)), rtol=1e-9)
 
@@ -94,11 +102,38 @@ def test_learns_f_and_g_of_a_scalar_system_on_its_recurrent_trajectory():
         u = np.array([np.sin(t) + 0.5 * np.sin(np.sqrt(3) * t)])
         ident.step(np.array([x]), u)
         x, t = x + dt * (-x + u[0]), t + dt
-    W1_bar, W2_bar = ident.constant_weights()
+    W1_bar, W2_bar, _, _ = ident.constant_weights()
     for xv in (-0.4, -0.2, 0.0, 0.2, 0.4):
         S = lattice.dense(np.array([xv]))
         assert W1_bar[:, 0] @ S == pytest.approx(-xv, abs=0.02)
         assert W2_bar[:, 0, 0] @ S == pytest.approx(1.0, abs=0.02)
+
+
+def test_with_the_affine_part_f_and_g_are_learnt_between_the_lattice_s_nodes():
+    """x' = -2 x + u on a coarse, narrow lattice (5 nodes, eta 0.1: gaps between the Gaussians): the
+    network alone cannot represent f(x) = -2 x between its nodes; with [S(x); x; 1] and no sigma term the
+    regressor is persistently exciting along the orbit and the weights converge to the exact law."""
+    lattice = RBFLattice(LatticeSpec(dim=1, n_per_dim=5, eta=0.1, cutoff=1e-10))
+    dt, steps = 0.01, 200_000
+    t = dt * np.arange(steps)
+    U = (np.sin(t) + 0.5 * np.sin(np.sqrt(3) * t))[:, None]
+    X = np.zeros((steps, 1))
+    for k in range(1, steps):
+        X[k] = X[k - 1] + dt * (-2 * X[k - 1] + U[k - 1])
+    errors = {}
+    for affine in (False, True):
+        ident = RBFIdentifier(lattice, 1, IdentifierParams(gamma=5.0, K=-2.0, sigma=0.0, affine=affine))
+        ident.reset(X[0])
+        ident.run(X[:-10_000], U[:-10_000])
+        ident.start_averaging()
+        ident.run(X[-10_000:], U[-10_000:])
+        W1_bar, W2_bar, A1_bar, A2_bar = ident.constant_weights()
+        xv = np.linspace(-0.3, 0.3, 13)
+        S, phi = np.array([lattice.dense(np.array([v])) for v in xv]), np.c_[xv, np.ones(13)][:, :len(A1_bar)]
+        f = S @ W1_bar[:, 0] + phi @ A1_bar[:, 0]
+        g = S @ W2_bar[:, 0, 0] + phi @ A2_bar[:, 0, 0]
+        errors[affine] = max(np.abs(f + 2 * xv).max(), np.abs(g - 1.0).max())
+    assert errors[True] < 0.01 and errors[False] > 0.3
 
 
 def test_high_gain_observer_converges_at_its_gain():

@@ -45,3 +45,27 @@ def test_inconsistent_model_file_is_refused(tmp_path):
     model.save(tmp_path / 'bad.npz')
     with pytest.raises(npz_io.FileFormatError, match='do not fit its lattice'):
         ConstantModel.load(tmp_path / 'bad.npz')
+
+
+def test_affine_rows_add_to_the_network_round_trip_and_a_version_1_file_has_none(tmp_path):
+    model, W1, W2 = model_and_full_weights()
+    rng = np.random.default_rng(2)
+    A1, A2 = rng.normal(size=(4, 3)), rng.normal(size=(4, 3, 2))
+    affine = ConstantModel.from_weights(SPEC, W1, W2, np.abs(W1).sum(1) > 0, BASIS, A1_bar=A1, A2_bar=A2)
+    x = np.array([0.3, -0.2, 0.5])
+    phi = np.r_[(x - BASIS.x_center) / BASIS.x_scale, 1.0]
+    f0, g0 = model.f_g(x)
+    f, g = affine.f_g(x)
+    np.testing.assert_allclose(f - f0, phi @ A1, rtol=1e-6)
+    np.testing.assert_allclose(g - g0, np.einsum('k,krm->rm', phi, A2), rtol=1e-6)
+    affine.save(tmp_path / 'affine.npz')
+    np.testing.assert_array_equal(ConstantModel.load(tmp_path / 'affine.npz').f_g(x)[0], f)
+    # a version-1 file (written before the affine rows existed) loads as the paper's model
+    arrays, meta, _ = npz_io.load(tmp_path / 'affine.npz', 'model', (2,))
+    old = {k: v for k, v in arrays.items() if k not in ('A1_bar', 'A2_bar')}
+    npz_io.save(tmp_path / 'v1.npz', 'model', 1, old, meta, compress=True)
+    v1 = ConstantModel.load(tmp_path / 'v1.npz')
+    assert v1.A1_bar.shape == (0, 3) and v1.A2_bar.shape == (0, 3, 2)
+    np.testing.assert_allclose(v1.f_g(x)[0], f0, rtol=1e-6)
+    with pytest.raises(ValueError, match=r'affine weights must be \(r \+ 1, r\)'):
+        ConstantModel.from_weights(SPEC, W1, W2, np.abs(W1).sum(1) > 0, BASIS, A1_bar=A1[:3], A2_bar=A2[:3])
