@@ -71,7 +71,7 @@ def main(argv=None) -> int:
             lattice = RBFLattice(LatticeSpec(cutoff=cutoff))
             for name, threads, per_sample in (('run_1_thread', 1, False), ('run_every_core', numba.get_num_threads(), False),
                                               ('step_1_thread', 1, True)):
-                new = RBFIdentifier(lattice, 3, IdentifierParams(), threads=threads)
+                new = RBFIdentifier(lattice, 3, IdentifierParams.paper(), threads=threads)   # the earlier law
                 new.reset(x[0])
                 new.run(x[:20], u[:20])
                 if per_sample:

@@ -12,8 +12,11 @@ identifier fed with the high-gain observer's estimate x_check
 g_r(x)[:, j] ~ W2[:, :, j]^T S(x): W1 is (N, r), W2 is (N, r, m), stored
 together, one row of r (1 + m) numbers per node (`RBFIdentifier.Ws`), so
 a step streams each active node's weights once and its loops vectorise. K, P,
-Gamma, sigma are scalars (times the identity), the paper's values by default:
-K = -1.5, P = 1, Gamma = 1.5, sigma = 0.001.
+Gamma, sigma are scalars (times the identity): the paper's K = -1.5, P = 1, sigma = 0.001, and
+Gamma = 5 with the affine part (below) by default; `IdentifierParams.paper` gives the paper's case
+(Gamma = 1.5, no affine part). Why: on the demo's prototype plant, held out (BENCHMARKS.md, issue #15),
+the affine part halved the open-loop error on every position channel and Gamma = 5 with it halved the
+observer-driven error again (Gamma 1.5, 5, 10 measured side by side).
 
 The affine part (``IdentifierParams.affine``, issue #15; off: the paper's network): the regressor
 S(x) is extended by the r + 1 global terms [z; 1], z the lattice input (x normalised onto [-1, 1]^r),
@@ -50,12 +53,20 @@ from softfd_identify.rbf_lattice import LO, RBFLattice, factors, runs
 
 @dataclass(frozen=True)
 class IdentifierParams:
+    """K (1/s, < 0), P, Gamma (learning rate), sigma (1/s, the sigma-modification), dt (s) of eq. (15);
+    affine: the regressor S(z) extended by [z; 1] (module docstring)."""
+
     K: float = -1.5
     P: float = 1.0
-    gamma: float = 1.5
+    gamma: float = 5.0
     sigma: float = 0.001
     dt: float = 0.01
-    affine: bool = False        # the regressor S(x) extended by [z; 1] (module docstring)
+    affine: bool = True
+
+    @classmethod
+    def paper(cls, **changes) -> 'IdentifierParams':
+        """The paper's identifier (Section IV-D2): Gamma = 1.5, the RBF network alone."""
+        return cls(**{'gamma': 1.5, 'affine': False, **changes})
 
     def __post_init__(self):
         if not (self.K < 0 and self.P > 0 and self.gamma > 0 and self.sigma >= 0 and self.dt > 0):

@@ -31,7 +31,8 @@ FEEDBACK = ('output', 'state')
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """Training parameters; the paper's values by default (Section IV-D2)."""
+    """Training parameters: the paper's (Section IV-D2) but for the identifier's affine part and Gamma
+    (`IdentifierParams`; ``identifier=IdentifierParams.paper()`` for the paper's case)."""
 
     passes: int = 20
     average_passes: int = 2

@@ -80,7 +80,9 @@ def test_a_sequence_in_one_call_equals_step_by_step_and_thread_counts_agree():
     x_hat, norms = many.run(xs, us)
     np.testing.assert_array_equal(x_hat, stepped)              # the same arithmetic, call by call
     np.testing.assert_array_equal(many.Ws, one.Ws)
-    np.testing.assert_allclose(norms[-1], (np.linalg.norm(one.W1), np.linalg.norm(one.W2)), rtol=1e-9)
+    W = one.alpha * one.Ws                                     # the lattice's rows and the affine ones
+    assert one.n_affine == 4 and len(W) == lattice.spec.n_nodes + 4
+    np.testing.assert_allclose(norms[-1], (np.linalg.norm(W[:, :3]), np.linalg.norm(W[:, 3:])), rtol=1e-9)
     single = RBFIdentifier(lattice, 2, threads=1)
     single.reset(xs[0])
     np.testing.assert_allclose(single.run(xs, us)[0], x_hat, rtol=1e-12, atol=1e-15)   # one sum reordered
@@ -94,7 +96,7 @@ def test_a_sequence_in_one_call_equals_step_by_step_and_thread_counts_agree():
 def test_learns_f_and_g_of_a_scalar_system_on_its_recurrent_trajectory():
     """x' = -x + u, u = sin t + 0.5 sin(sqrt 3 t): f(x) = -x, g = 1 learnt where the orbit dwells."""
     lattice = RBFLattice(LatticeSpec(dim=1, n_per_dim=9, eta=0.25, cutoff=1e-10))
-    ident = RBFIdentifier(lattice, 1, IdentifierParams(gamma=5.0, K=-2.0))
+    ident = RBFIdentifier(lattice, 1, IdentifierParams.paper(gamma=5.0, K=-2.0))
     dt, x, t = 0.01, 0.0, 0.0
     for k in range(120_000):
         if k == 100_000:

@@ -11,9 +11,10 @@ from softfd_identify.model import ConstantModel
 from softfd_identify.rbf_lattice import LatticeSpec
 from softfd_identify.trainer import TrainConfig, Trainer
 
-# 15 nodes per dimension at width 0.15 (about the spacing), Gamma 10: the
-# 2-D lattice is cheap, so it is made fine enough to resolve f and g well.
-CONFIG = dict(lattice=LatticeSpec(2, 15, 0.15, 1e-6), identifier=IdentifierParams(K=-2.0, gamma=10.0, sigma=1e-4))
+# The paper's network (the affine part: test_identifier), 15 nodes per dimension at width 0.15 (about
+# the spacing), Gamma 10: the 2-D lattice is cheap, so it is made fine enough to resolve f and g well.
+CONFIG = dict(lattice=LatticeSpec(2, 15, 0.15, 1e-6),
+              identifier=IdentifierParams.paper(K=-2.0, gamma=10.0, sigma=1e-4))
 
 
 @pytest.fixture(scope='module')
