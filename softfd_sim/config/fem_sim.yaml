@@ -12,7 +12,7 @@ fem_sim:
                              # (the scenario runner's setting: the plant's input is fixed by the stamps, not
                              # by the host's load); false: the newest command received acts (any controller)
     command_latency: 0.01    # s from a command's stamp to the first step it acts in (lockstep)
-    lockstep_timeout: 1.0    # wall s a step waits for its command before stepping without it (counted)
+    lockstep_timeout: 1.0    # wall s a step waits for its command before stepping without it (counted; from the first command on)
     mocap_noise_std: 1.0e-4  # m, Gaussian noise per marker coordinate (optical systems: 0.02-0.15 mm)
     mocap_dropout_rate: 0.01 # probability that a marker is hidden in a frame
     mocap_latency: 0.01      # s between capture and delivery (stamps stay capture times)

@@ -16,8 +16,9 @@ scenario-style ``faults:`` list, scheduled at start); start_when_connected
 subscriber, so nothing is lost to discovery); lockstep, command_latency,
 lockstep_timeout: with lockstep each command acts from the first step that
 starts ``command_latency`` after its stamp, and a step waits (up to
-``lockstep_timeout`` s of wall time, then steps and counts a late command in
-/diagnostics) until the command it needs has arrived, so the plant's input is
+``lockstep_timeout`` s of wall time once a first command has come, then steps
+and counts a late command in /diagnostics; before the first one it waits for a
+peer's start-up, however slow) until the command it needs has arrived, so the plant's input is
 fixed by the stamps, not by how fast the peers ran (docs/fault_detection.md
 section 7); without it the newest command received acts, for controllers that
 do not publish every step. A bad value stops the node at start with a message
@@ -159,8 +160,8 @@ class FemSimNode(Node):
             if now - self._clock_sent > 0.05:           # a peer that matched after the last /clock gets it
                 self.pub_clock.publish(ClockMsg(clock=to_stamp(self.driver.sim.time)))
                 self._clock_sent = now
-            if now - self._waiting_since < self.lockstep_timeout:
-                return
+            if now - self._waiting_since < self.lockstep_timeout or not self.driver.counters.commands:
+                return                  # before the first command nothing is late: a peer is starting up
             self.late_commands += 1
             self._free_running = True
             self.get_logger().warn(f'lockstep: no command for t = {self.driver.sim.time:.3f} s within '

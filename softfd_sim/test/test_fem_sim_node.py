@@ -145,6 +145,30 @@ def test_a_bad_fault_schedule_names_the_entry(installed, tmp_path):
     assert result.returncode == 2 and 'faults[0]: tube_blocked needs segment 0, 1 or 2' in result.stderr
 
 
+def test_in_lockstep_the_first_command_is_awaited_however_long_and_a_later_one_for_lockstep_timeout(
+        processes, ros_node, installed):
+    """Before any command a slow peer is starting up: fem_sim waits (the first step, t = 0 to 0.01 s, needs
+    none). Once commands came, a missing one is awaited lockstep_timeout of wall time, then fem_sim steps on
+    with the held command (an excitation that ended must not stall it)."""
+    sim = processes.start([str(installed('softfd_sim', 'fem_sim')), '--ros-args', '-p', 'plant:=legacy',
+                           '-p', 'lockstep:=true', '-p', 'lockstep_timeout:=0.5', '-p', 'start_when_connected:=true',
+                           '-p', 'mocap_dropout_rate:=0.0'])
+    node = ros_node.node
+    clock = []
+    node.create_subscription(Clock, '/clock', clock.append, STREAM)
+    node.create_subscription(Markers, 'mocap/markers', lambda m: None, STREAM)
+    cmd = node.create_publisher(ActuatorCommand, 'actuator_cmd', STREAM)
+    seconds = (lambda c: c.clock.sec + c.clock.nanosec * 1e-9)
+    assert ros_node.spin_until(lambda: clock, 60), processes.output(sim)
+    ros_node.spin_for(3.0)                                  # six timeouts' worth of wall time, no command
+    assert max(seconds(c) for c in clock) == pytest.approx(0.01), processes.output(sim)
+    msg = ActuatorCommand(u=[0.5, 0.0, 0.0])
+    msg.header.stamp.nanosec = 10_000_000                   # acts in the step from 0.02 s
+    cmd.publish(msg)
+    assert ros_node.spin_until(lambda: seconds(clock[-1]) >= 0.05, 30), processes.output(sim)   # then runs free
+    assert 'lockstep: no command for t = 0.030 s' in processes.output(sim)
+
+
 def test_in_lockstep_the_plant_takes_each_command_a_fixed_step_after_its_stamp_whatever_the_load(
         processes, ros_node, installed, tmp_path):
     """fem_sim and excitation in lockstep beside a busy process: the trunk's path is SimDriver's fed the same
