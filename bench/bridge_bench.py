@@ -72,7 +72,7 @@ def rate(port, hz, seconds=2.0):
             if f.type == P.TELEMETRY:
                 telemetry = P.parse(f)
     return {'rate_hz': hz, 'sent': sent, 'acked_fraction': acks / sent,
-            'device_errors': telemetry.crc_errors + telemetry.framing_errors if telemetry else None,
+            'device_errors': telemetry.crc_errors + telemetry.framing_errors + telemetry.refused if telemetry else None,
             'watchdog_trips': telemetry.watchdog_trips if telemetry else None}
 
 

@@ -29,7 +29,7 @@ ROSDEP_KEYS = {
 }
 # Imports with no rosdep key: they must be pinned in requirements.in instead
 # (see docs/development.md, "Dependencies").
-PIP_ONLY = {'rosbags': 'rosbags', 'pysindy': 'pysindy'}
+PIP_ONLY = {'rosbags': 'rosbags', 'pysindy': 'pysindy', 'cobs': 'cobs'}
 
 
 def manifest(package):

@@ -9,7 +9,7 @@ arduino_bridge:
     max_duty: 1.0             # |u| limit enforced by the firmware
     max_inflate_time: 5.0     # s of continuous inflation per segment before the firmware stops it
     telemetry_timeout: 0.5    # s without a valid frame from the device: reconnect
-    handshake_timeout: 0.5    # s per HELLO attempt
+    handshake_timeout: 0.5    # s for the first HELLO's answer (doubling per HELLO, four at most) and CONFIG's
     backoff_initial: 0.2      # s, reconnect backoff, doubling ...
     backoff_max: 5.0          # ... up to this
     state_rate: 20.0          # Hz of actuator_state

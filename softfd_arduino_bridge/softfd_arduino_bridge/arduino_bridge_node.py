@@ -70,8 +70,8 @@ class ArduinoBridgeNode(Node):
             msg.inflate_duty = [max(u, 0.0) for u in t.u_applied]
             msg.deflate_duty = [max(-u, 0.0) for u in t.u_applied]
             msg.valve_state = [ActuatorState.VALVE_OPEN if v else ActuatorState.VALVE_CLOSED for v in t.valves_open]
-            msg.watchdog_tripped, msg.watchdog_trips = t.watchdog_tripped, t.watchdog_trips
-            msg.rejected_frames = t.crc_errors + t.framing_errors + t.unknown_frames
+            msg.watchdog_tripped, msg.watchdog_trips = t.safe, t.watchdog_trips
+            msg.rejected_frames = t.crc_errors + t.framing_errors + t.refused
         self.state_pub.publish(msg)
 
     def publish_diagnostics(self) -> None:
@@ -79,19 +79,19 @@ class ArduinoBridgeNode(Node):
         status = DiagnosticStatus(name='arduino_bridge: serial link', hardware_id=self.link.config.port)
         if not s.link_up:
             status.level, status.message = DiagnosticStatus.ERROR, f'link down ({s.state}): {s.message}'
-        elif s.telemetry is not None and s.telemetry.watchdog_tripped:
-            status.level, status.message = DiagnosticStatus.WARN, 'device watchdog tripped: pumps off'
+        elif s.telemetry is not None and s.telemetry.safe:
+            status.level, status.message = DiagnosticStatus.WARN, 'device in the safe state (no session): pumps off'
         else:
             status.level, status.message = DiagnosticStatus.OK, 'link up'
         t = s.telemetry
         values = {'state': s.state, 'firmware': s.firmware, 'rtt_ms': f'{1e3 * s.rtt:.2f}',
-                  'connects': s.connects, 'disconnects': s.disconnects, 'nacks': s.nacks,
+                  'connects': s.connects, 'disconnects': s.disconnects, 'sessions': s.sessions, 'nacks': s.nacks,
                   'host_crc_errors': s.host_crc_errors, 'host_framing_errors': s.host_framing_errors,
                   'rejected_commands': self.rejected,
                   'telemetry_age_s': f'{time.monotonic() - s.telemetry_time:.3f}' if t else 'none'}
         if t is not None:
             values.update({'device_watchdog_trips': t.watchdog_trips, 'device_crc_errors': t.crc_errors,
-                           'device_framing_errors': t.framing_errors, 'device_unknown_frames': t.unknown_frames,
+                           'device_framing_errors': t.framing_errors, 'device_refused_frames': t.refused,
                            'device_inflate_limit_trips': t.inflate_limit_trips, 'device_uptime_ms': t.uptime_ms})
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         msg = DiagnosticArray(status=[status])

@@ -1,14 +1,17 @@
-"""The host side of the serial link to the pump/valve Arduino (protocol v1, `protocol`), without ROS.
+"""The host side of the serial link to the pump/valve Arduino (protocol v2, `protocol`), without ROS.
 
 `Link` owns the serial port in its own thread, so no caller ever blocks on serial I/O:
 
 - connect: open the port (any pyserial URL); on failure retry with exponential backoff
   (``backoff_initial`` doubling up to ``backoff_max``);
-- handshake: HELLO until a HELLO_ACK of protocol version 1 (another version: refused, link
-  down, reported), then CONFIG (device watchdog timeout, duty limit, maximum inflation time);
+- handshake (docs/serial_protocol.md, section 5): HELLO until the HELLO_ACK that names it (a refusal
+  for another version: link down, reported with the device's version), then CONFIG (device watchdog
+  timeout, duty limit, maximum inflation time) until its ACK OK: the session is open;
 - run: every ``1 / command_rate`` s a SET_COMMAND with the latest command, or zeros once the
   command is older than ``command_timeout`` (the pumps stop when commands stop; the device's
   own watchdog covers a dead host); ACKs give the round-trip time; TELEMETRY the applied state;
+  an ACK NO_SESSION (the device's watchdog ended the session: this host was starved for longer than
+  its timeout) starts a new handshake on the open port;
 - the device is lost when the port fails or nothing valid arrives for ``telemetry_timeout``:
   close, link down, reconnect (a USB unplug and re-plug is survived), re-handshake;
 - `close`: a final zero command, then the port is closed.
@@ -27,6 +30,9 @@ import numpy as np
 from softfd_arduino_bridge import protocol as P
 
 
+HANDSHAKE_ATTEMPTS = 4       # HELLOs per handshake, waiting handshake_timeout x 1, 2, 4, 8 for the answer
+
+
 @dataclass(frozen=True)
 class LinkConfig:
     port: str = '/dev/ttyACM0'
@@ -37,7 +43,7 @@ class LinkConfig:
     max_duty: float = 1.0                # |u| limit applied by the firmware (CONFIG)
     max_inflate_time: float = 5.0        # s of continuous inflation per segment (CONFIG)
     telemetry_timeout: float = 0.5       # s without a valid frame: device lost
-    handshake_timeout: float = 0.5       # s to wait for HELLO_ACK per attempt
+    handshake_timeout: float = 0.5       # s to wait for the first HELLO_ACK (doubling per attempt) and the CONFIG ACK
     backoff_initial: float = 0.2
     backoff_max: float = 5.0
 
@@ -63,6 +69,7 @@ class LinkStatus:
     rtt: float = float('nan')            # s, last SET_COMMAND -> ACK round trip
     connects: int = 0
     disconnects: int = 0
+    sessions: int = 0                    # handshakes completed (a new one after each device watchdog trip)
     nacks: int = 0
     host_crc_errors: int = 0
     host_framing_errors: int = 0
@@ -137,6 +144,7 @@ class Link:
                 continue
             try:
                 self._count('connects')
+                self._decoder = P.FrameDecoder()
                 if self._handshake(port):
                     backoff = self.config.backoff_initial
                     self._serve(port)
@@ -150,29 +158,52 @@ class Link:
                 backoff = min(2 * backoff, self.config.backoff_max)
 
     def _handshake(self, port) -> bool:
+        """HELLO, CONFIG, each until its answer (docs/serial_protocol.md, section 5); True once the session
+        is open, False if the device refused or never answered."""
         self._update(state='handshaking', link_up=False)
-        self._decoder = P.FrameDecoder()
-        deadline = time.monotonic() + 5 * self.config.handshake_timeout
-        while not self._stop.is_set() and time.monotonic() < deadline:
-            port.write(P.Frame(P.HELLO, self._next_seq()).encode())
-            until = time.monotonic() + self.config.handshake_timeout
-            while time.monotonic() < until:
-                for frame in self._read(port):
-                    if frame.type != P.HELLO_ACK:
-                        continue
-                    hello = P.parse(frame)
-                    if hello.protocol != P.PROTOCOL_VERSION:
-                        self._update(state='refused', message=f'device speaks protocol {hello.protocol}, '
-                                     f'this host {P.PROTOCOL_VERSION}: refused')
-                        self._stop.wait(self.config.backoff_max)
-                        return False
-                    c = self.config
-                    port.write(P.config(self._next_seq(), int(round(c.device_timeout * 1000)), c.max_duty,
-                                        int(round(c.max_inflate_time * 1000))).encode())
-                    self._update(firmware=f'{hello.firmware_major}.{hello.firmware_minor}', state='up', link_up=True,
-                                 message='connected', telemetry_time=time.monotonic())
-                    return True
-        self._update(message=f'no answer to HELLO on {self.config.port}')
+        c = self.config
+        for attempt in range(HANDSHAKE_ATTEMPTS):
+            if self._stop.is_set():
+                return False
+            # each unanswered HELLO waits twice as long as the one before: a slow device that answers
+            # every HELLO late still answers the last one before the next goes out
+            hello = self._request(port, P.Frame(P.HELLO, self._next_seq()), c.handshake_timeout * 2 ** attempt)
+            if hello is None:
+                continue
+            if isinstance(hello, P.Ack) or hello.protocol != P.PROTOCOL_VERSION:
+                return self._refused(f'device speaks protocol {hello.protocol}, this host {P.PROTOCOL_VERSION}')
+            reply = self._request(port, P.config(self._next_seq(), int(round(c.device_timeout * 1000)), c.max_duty,
+                                                 int(round(c.max_inflate_time * 1000))), c.handshake_timeout)
+            if reply is None:
+                continue
+            if reply.status != P.ACK_OK:
+                return self._refused(f'device refused CONFIG ({P.ACK_NAMES.get(reply.status, reply.status)})')
+            self._count('sessions', firmware=f'{hello.firmware_major}.{hello.firmware_minor}', state='up',
+                        link_up=True, message='connected', telemetry_time=time.monotonic())
+            return True
+        foreign = self._decoder.counters.foreign_version
+        self._update(message=f'no answer to HELLO on {c.port}'
+                     + (f' (the device sends protocol {foreign} frames, this host {P.PROTOCOL_VERSION})'
+                        if foreign is not None else ''))
+        return False
+
+    def _request(self, port, frame, timeout: float):
+        """Send ``frame``; its answer (HelloAck or Ack, matched by the seq it names), or None after ``timeout`` s."""
+        port.write(frame.encode())
+        until = time.monotonic() + timeout
+        while time.monotonic() < until and not self._stop.is_set():
+            for reply in self._read(port):
+                try:
+                    msg = P.parse(reply)
+                except ValueError:
+                    continue
+                if isinstance(msg, (P.HelloAck, P.Ack)) and msg.seq == frame.seq:
+                    return msg
+        return None
+
+    def _refused(self, why: str) -> bool:
+        self._update(state='refused', link_up=False, message=f'{why}: refused')
+        self._stop.wait(self.config.backoff_max)
         return False
 
     def _read(self, port) -> list:
@@ -195,17 +226,21 @@ class Link:
                 self._sent[seq] = now
                 self._update(last_command=tuple(u))
                 next_send = max(next_send + period, now)
-            for frame in self._read(port):
-                self._handle(frame)
+            if any([self._handle(frame) for frame in self._read(port)]):
+                self._update(message='the device watchdog ended the session: new handshake')
+                if not self._handshake(port):
+                    return
+                next_send = time.monotonic()
             if time.monotonic() - self.status().telemetry_time > self.config.telemetry_timeout:
                 self._update(message=f'no telemetry for {self.config.telemetry_timeout:g} s: device lost')
                 return
 
-    def _handle(self, frame) -> None:
+    def _handle(self, frame) -> bool:
+        """Take in one device frame; True if it says the device has no session (a new handshake is due)."""
         try:
             msg = P.parse(frame)
         except ValueError:
-            return
+            return False
         now = time.monotonic()
         if isinstance(msg, P.Telemetry):
             self._update(telemetry=msg, telemetry_time=now)
@@ -220,6 +255,8 @@ class Link:
                 self._update(**updates)
             if len(self._sent) > 64:
                 self._sent = dict(list(self._sent.items())[-16:])
+            return msg.status == P.ACK_NO_SESSION
+        return False
 
     def _shutdown(self, port) -> None:
         try:

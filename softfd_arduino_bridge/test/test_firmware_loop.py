@@ -54,19 +54,27 @@ class Raw:
         self.seq += 1
         self.send(P.set_command(self.seq, u))
 
-    def pump(self, seconds, feed=None):
-        """Read frames for `seconds` of the MCU's time; with `feed` (a command u), resend it every 50 ms of
-        wall time, as a host does, so that the 250 ms watchdog stays fed however slowly either side runs."""
-        end, fed, wall_end = self.device.sim_time + seconds, time.monotonic(), time.monotonic() + 60.0
-        while self.device.sim_time < end and (now := time.monotonic()) < wall_end:
-            if feed is not None and now >= fed:
-                self.command(feed)
-                fed = now + 0.05
+    def hello(self):
+        """HELLO, and the HELLO_ACK that names it: a session is open."""
+        self.seq += 1
+        self.send(P.Frame(P.HELLO, self.seq))
+        self.frames = []
+        end = self.device.sim_time + 1.0
+        while self.device.sim_time < end:
+            self.pump(0.02)
+            if any(f.type == P.HELLO_ACK and P.parse(f).seq == self.seq for f in self.frames):
+                return
+        raise AssertionError('no HELLO_ACK')
+
+    def pump(self, seconds):
+        """Read frames for `seconds` of the MCU's time."""
+        end, wall_end = self.device.sim_time + seconds, time.monotonic() + 60.0
+        while self.device.sim_time < end and time.monotonic() < wall_end:
             self.frames += self.decoder.feed(self.serial.read(256))
 
-    def telemetry(self, feed=None):
+    def telemetry(self):
         self.frames = []
-        self.pump(0.15, feed)
+        self.pump(0.15)
         return [P.parse(f) for f in self.frames if f.type == P.TELEMETRY][-1]
 
     def acks(self):
@@ -74,11 +82,12 @@ class Raw:
 
 
 def test_commands_reach_the_right_pins_and_telemetry_reports_them(device):
-    link = Link(LinkConfig(port=device.port, command_rate=50.0))
+    # a 5 s device watchdog: a host thread starved on a busy machine must not end the session mid-check
+    link = Link(LinkConfig(port=device.port, command_rate=50.0, device_timeout=5.0))
     link.start()
     try:
         assert device.wait_for(lambda: link.status().link_up, 10), link.status().message
-        assert link.status().firmware == '1.0'
+        assert link.status().firmware == '2.0' and link.status().sessions == 1
         link.set_command([0.5, -0.25, 0.0])
         assert device.wait_for(lambda: segment_outputs(device, 0)[0] > 0 and segment_outputs(device, 1)[1] > 0, 5)
         assert segment_outputs(device, 0) == (pytest.approx(128 / 255), 0.0, 1.0)    # inflate, valve open
@@ -91,8 +100,8 @@ def test_commands_reach_the_right_pins_and_telemetry_reports_them(device):
         # reads the telemetry late (2 s failed once with five heavy processes on two cores)
         assert device.wait_for(lambda: telemetry(link) is not None and telemetry(link).u_applied == (-1.0, 0.0, 1.0), 10)
         s = link.status()
-        assert s.telemetry.valves_open == (True, False, True) and not s.telemetry.watchdog_tripped
-        assert s.telemetry.firmware == (1, 0)
+        assert s.telemetry.valves_open == (True, False, True) and not s.telemetry.safe
+        assert s.telemetry.firmware == (2, 0)
         assert 0 < s.rtt < link.config.telemetry_timeout       # measured; its size is bridge_bench's (load)
     finally:
         link.close()
@@ -100,9 +109,9 @@ def test_commands_reach_the_right_pins_and_telemetry_reports_them(device):
     assert device.wait_for(lambda: all(segment_outputs(device, k) == (0.0, 0.0, 0.0) for k in range(3)), 2)
 
 
-def test_watchdog_trips_when_commands_stop_and_recovers(device):
+def test_watchdog_trips_when_commands_stop_and_a_new_session_recovers(device):
     raw = Raw(device)
-    raw.send(P.Frame(P.HELLO, 1))
+    raw.hello()
     raw.command([0.8, 0.0, 0.0])
     assert device.wait_for(lambda: segment_outputs(device, 0)[0] > 0.7, 2)
     assert device.wait_for(lambda: segment_outputs(device, 0)[0] == 0.0, 3)           # silence: tripped
@@ -113,42 +122,55 @@ def test_watchdog_trips_when_commands_stop_and_recovers(device):
     off = next(us for us, c in connection if us > on and not c)
     assert 0.25 <= (off - on) * 1e-6 < 0.27
     t = raw.telemetry()
-    assert t.watchdog_tripped and t.watchdog_trips == 1 and t.u_applied == (0.0, 0.0, 0.0)
+    assert t.safe and t.watchdog_trips == 1 and t.u_applied == (0.0, 0.0, 0.0)
     assert segment_outputs(device, 0) == (0.0, 0.0, 0.0)
-    for _ in range(10):                                                               # commands resume
+    raw.frames = []
+    for _ in range(5):                                   # commands resume: refused, the session is over
+        raw.command([0.8, 0.0, 0.0])
+        raw.pump(0.05)
+    assert [a.status for a in raw.acks()] == [P.ACK_NO_SESSION] * 5
+    assert segment_outputs(device, 0) == (0.0, 0.0, 0.0)
+    raw.hello()                                          # a new session, with a 5 s watchdog from here on
+    raw.seq += 1
+    raw.send(P.config(raw.seq, 5000, 1.0, 5000))
+    for _ in range(5):
         raw.command([0.8, 0.0, 0.0])
         raw.pump(0.05)
     assert segment_outputs(device, 0)[0] == pytest.approx(204 / 255)
-    raw.command([0.8, 0.0, 0.0])
     t = raw.telemetry()
-    assert not t.watchdog_tripped and t.watchdog_trips == 1 and t.u_applied == (0.8, 0.0, 0.0)
+    assert not t.safe and t.watchdog_trips == 1 and t.u_applied == (0.8, 0.0, 0.0) and t.refused == 5
 
 
 def test_garbage_and_corrupted_frames_are_counted_and_never_acted_on(device):
     raw = Raw(device)
-    raw.send(P.Frame(P.HELLO, 1))
-    raw.pump(0.1, feed=[0.4, 0.0, 0.0])
+    raw.hello()
+    raw.seq += 1
+    raw.send(P.config(raw.seq, 5000, 1.0, 5000))                 # a 5 s watchdog: no feeding on the wall clock
+    raw.command([0.4, 0.0, 0.0])
+    raw.pump(0.1)
     corrupted = bytearray(P.set_command(50, [-1.0, -1.0, -1.0]).encode())
     corrupted[3] ^= 0x10
     raw.send(bytes(corrupted))                                    # CRC error
     raw.send(b'\x13\x37' * 40 + b'\x00')                          # framing error (too long)
     raw.send(P.set_command(51, [1.0, 1.0, 1.0]).encode()[:-4] + b'\x00')   # truncated
     raw.send(P.Frame(0x42, 52).encode())                          # unknown type
-    raw.send(P.Frame(P.SET_COMMAND, 53, struct.pack('<3h', -900, 0, 0), version=2).encode())   # other version
-    t = raw.telemetry(feed=[0.4, 0.0, 0.0])                        # keep the watchdog fed
-    assert t.crc_errors == 1 and t.framing_errors == 2 and t.unknown_frames == 2
+    raw.send(P.Frame(P.SET_COMMAND, 53, struct.pack('<3h', -900, 0, 0), version=3).encode())   # other version
+    t = raw.telemetry()
+    assert t.crc_errors == 1 and t.framing_errors == 2 and t.refused == 2
     assert segment_outputs(device, 0)[0] == pytest.approx(102 / 255)   # still the good command
     assert all(segment_outputs(device, k)[1] == 0.0 for k in range(3))
     raw.frames = []
     raw.send(P.Frame(0x42, 60).encode())
-    raw.send(P.Frame(P.SET_COMMAND, 61, struct.pack('<3h', -900, 0, 0), version=2).encode())
+    raw.send(P.Frame(P.SET_COMMAND, 61, struct.pack('<3h', -900, 0, 0), version=3).encode())
     raw.pump(0.1)
     statuses = {a.seq: a.status for a in raw.acks()}
-    assert statuses.get(60) == P.ACK_UNKNOWN_TYPE and statuses.get(61) == P.ACK_VERSION
+    assert statuses.get(60) == P.ACK_UNKNOWN_TYPE and 61 not in statuses
+    # the VERSION refusal comes in the refused frame's version (3), which this v2 decoder drops and names
+    assert raw.decoder.counters.foreign_version == 3
 
 
 def test_continuous_inflation_is_cut_after_the_limit(device):
-    link = Link(LinkConfig(port=device.port, max_inflate_time=0.3))
+    link = Link(LinkConfig(port=device.port, max_inflate_time=0.3, device_timeout=5.0))
     link.start()
     try:
         assert device.wait_for(lambda: link.status().link_up, 10)

@@ -1,5 +1,6 @@
 """The host link against a device written in Python on a pty: what the firmware test cannot reach quickly
-(a device that vanishes and comes back, one that stalls, one that answers slowly or speaks another version)."""
+(a device that vanishes and comes back, one that stalls, one that answers slowly or speaks another version,
+one whose watchdog ended the session)."""
 
 import os
 import struct
@@ -13,13 +14,16 @@ from softfd_arduino_bridge.link import Link, LinkConfig
 
 
 class FakeDevice:
-    """A pty whose master side speaks protocol v1; ``path`` is a stable symlink to the current slave."""
+    """A pty whose master side speaks protocol v2 (sessions, replies that name their frame), or answers
+    as a device of another ``protocol`` would; ``path`` is a stable symlink to the current slave."""
 
-    def __init__(self, folder, hello_delay=0.0, protocol=P.PROTOCOL_VERSION):
+    def __init__(self, folder, hello_delay=0.0, protocol=P.PROTOCOL_VERSION, header_version=None):
         self.path = str(folder / 'ttyFAKE')
         self.hello_delay, self.protocol = hello_delay, protocol
-        self.commands, self.hellos = [], 0
+        self.header_version = protocol if header_version is None else header_version   # v1 devices: their own
+        self.commands, self.hellos, self.configs = [], 0, 0
         self.stalled = False
+        self.session = False
         self._plug()
 
     def _plug(self):
@@ -43,8 +47,15 @@ class FakeDevice:
     def replug(self):
         self._plug()
 
-    def _send(self, frame):
-        os.write(self.master, frame.encode())
+    def trip(self):
+        """The device's watchdog ends the session."""
+        self.session = False
+
+    def _send(self, type_, payload):
+        os.write(self.master, P.Frame(type_, 0, payload, version=self.header_version).encode())
+
+    def _ack(self, frame, status):
+        self._send(P.ACK, bytes([frame.seq, status, self.protocol]))
 
     def _serve(self):
         decoder, last_telemetry = P.FrameDecoder(), 0.0
@@ -52,25 +63,32 @@ class FakeDevice:
         while self.alive:
             try:
                 data = os.read(self.master, 256)
-            except BlockingIOError:
-                data = b''
-            except OSError:
+            except OSError:                                   # BlockingIOError included: nothing to read
                 data = b''
             for f in decoder.feed(data):
                 if self.stalled:
                     continue
-                if f.type == P.HELLO:
+                if self.protocol != P.PROTOCOL_VERSION:
+                    self._ack(f, P.ACK_VERSION)
+                elif f.type == P.HELLO:
                     self.hellos += 1
+                    self.session = True
                     time.sleep(self.hello_delay)
-                    self._send(P.Frame(P.HELLO_ACK, 0, bytes([1, 0, self.protocol])))
+                    self._send(P.HELLO_ACK, bytes([f.seq, self.protocol, 2, 0]))
+                elif not self.session:
+                    self._ack(f, P.ACK_NO_SESSION)
                 elif f.type == P.SET_COMMAND:
                     self.commands.append(tuple(x / 1000 for x in struct.unpack('<3h', f.payload)))
-                    self._send(P.Frame(P.ACK, 0, bytes([f.seq, P.ACK_OK])))
+                    self._ack(f, P.ACK_OK)
+                elif f.type == P.CONFIG:
+                    self.configs += 1
+                    self._ack(f, P.ACK_OK)
             if not self.stalled and time.monotonic() - last_telemetry > 0.05:
                 last_telemetry = time.monotonic()
                 u = self.commands[-1] if self.commands else (0, 0, 0)
-                payload = struct.pack(P.TELEMETRY_FORMAT, *(int(x * 1000) for x in u), 0, 0, 0, 0, 0, 0, 0, 0, 1, 0)
-                self._send(P.Frame(P.TELEMETRY, 0, payload))
+                payload = struct.pack(P.TELEMETRY_FORMAT, *(int(x * 1000) for x in u), 0, int(not self.session),
+                                      0, 0, 0, 0, 0, 0, 2, 0)
+                self._send(P.TELEMETRY, payload)
             time.sleep(0.002)
 
 
@@ -142,12 +160,33 @@ def test_a_slow_device_still_handshakes_and_the_caller_never_blocks(tmp_path, li
     assert wait(lambda: link.status().link_up, 5), link.status().message
 
 
-def test_another_protocol_version_is_refused(tmp_path, link_to):
-    device = FakeDevice(tmp_path, protocol=2)
+def test_another_protocol_version_is_refused_and_named(tmp_path, link_to):
+    device = FakeDevice(tmp_path, protocol=3, header_version=P.PROTOCOL_VERSION)   # answers in our version
     link = link_to(device)
     assert wait(lambda: link.status().state == 'refused', 5)
-    assert 'protocol 2' in link.status().message and not link.status().link_up
+    assert link.status().message == 'device speaks protocol 3, this host 2: refused' and not link.status().link_up
     assert not device.commands
+
+
+def test_a_version_1_device_is_named_though_it_answers_in_its_own_version(tmp_path, link_to):
+    device = FakeDevice(tmp_path, protocol=1)
+    link = link_to(device, handshake_timeout=0.1)
+    assert wait(lambda: 'protocol 1 frames' in link.status().message, 5), link.status().message
+    assert not link.status().link_up and not device.commands
+
+
+def test_a_session_ended_by_the_device_watchdog_is_opened_again(tmp_path, link_to):
+    device = FakeDevice(tmp_path)
+    link = link_to(device)
+    assert wait(lambda: link.status().link_up, 5) and device.configs == 1
+    link.set_command([0.2, 0.0, 0.0])
+    assert wait(lambda: device.commands and device.commands[-1] == (0.2, 0.0, 0.0), 2)
+    device.trip()                                                       # the host was starved: NO_SESSION
+    assert wait(lambda: device.hellos == 2 and link.status().sessions == 2, 5), link.status()
+    assert device.configs == 2 and link.status().connects == 1          # on the open port
+    count = len(device.commands)
+    link.set_command([0.3, 0.0, 0.0])
+    assert wait(lambda: len(device.commands) > count and device.commands[-1] == (0.3, 0.0, 0.0), 2)
 
 
 def test_bad_configuration_is_refused():
@@ -176,7 +215,7 @@ def test_the_node_reports_the_link_in_diagnostics_through_an_unplug(tmp_path, pr
         pub.publish(ActuatorCommand(u=[0.1, 0.2, 0.3]))
         ros_node.spin_for(0.02)
     assert ros_node.spin_until(lambda: float(values()['rtt_ms']) > 0, 5)
-    assert values()['firmware'] == '1.0' and values()['connects'] == '1'
+    assert values()['firmware'] == '2.0' and values()['connects'] == '1' and values()['sessions'] == '1'
     assert device.commands and (0.1, 0.2, 0.3) in device.commands
     device.unplug()
     assert ros_node.spin_until(lambda: diags[-1].level == DiagnosticStatus.ERROR, 10)

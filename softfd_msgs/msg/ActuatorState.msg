@@ -36,11 +36,12 @@ bool pressure_known
 # device answered within its timeout).
 bool link_ok
 
-# The watchdog currently holds every pump off and the valves in their safe
-# state because commands stopped arriving.
+# Every pump is held off and the valves in their safe state because commands
+# stopped arriving (the watchdog) or, on hardware, no session is open yet
+# (docs/serial_protocol.md section 3).
 bool watchdog_tripped
 
 # Counters since start-up: watchdog trips, and frames rejected (corrupt,
-# truncated, unknown) on either side of the link.
+# truncated, refused) on either side of the link.
 uint32 watchdog_trips
 uint32 rejected_frames

@@ -1,20 +1,21 @@
-// The host <-> device protocol, version 1 (docs/serial_protocol.md; the Python codec is
-// softfd_arduino_bridge/protocol.py). Frame = COBS(body) 0x00, body = version type seq length
+// The host <-> device protocol, version 2 (docs/serial_protocol.md; the Python codec is
+// softfd_arduino_bridge/protocol.py). Wire = 0x00 COBS(body) 0x00, body = version type seq length
 // payload crc16_le, CRC-16/CCITT-FALSE over version..payload.
 #pragma once
 #include <stdint.h>
 
-#define PROTOCOL_VERSION 1
-#define FIRMWARE_MAJOR 1
+#define PROTOCOL_VERSION 2
+#define FIRMWARE_MAJOR 2
 #define FIRMWARE_MINOR 0
 #define MAX_PAYLOAD 32
 #define MAX_BODY (4 + MAX_PAYLOAD + 2)
+#define MAX_CHUNK (MAX_BODY + 1)          // the COBS encoding of the longest body
 
 enum : uint8_t {
   MSG_HELLO = 0x01, MSG_SET_COMMAND = 0x02, MSG_HEARTBEAT = 0x03, MSG_CONFIG = 0x04,
   MSG_ACK = 0x80, MSG_HELLO_ACK = 0x81, MSG_TELEMETRY = 0x82,
 };
-enum : uint8_t { ACK_OK = 0, ACK_BAD_PAYLOAD = 1, ACK_VERSION = 2, ACK_UNKNOWN_TYPE = 3 };
+enum : uint8_t { ACK_OK = 0, ACK_BAD_PAYLOAD = 1, ACK_VERSION = 2, ACK_UNKNOWN_TYPE = 3, ACK_NO_SESSION = 4 };
 
 static inline uint16_t crc16(const uint8_t *data, uint8_t n) {
   uint16_t crc = 0xFFFF;
