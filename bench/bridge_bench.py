@@ -22,16 +22,26 @@ from softfd_arduino_bridge.firmware_sim import FirmwareSim, build
 from softfd_sim.sim_bench import write_results
 
 
+def open_session(port, decoder):
+    """HELLO until the HELLO_ACK that names it (protocol v2: commands are acted on only in a session)."""
+    for seq in range(1, 6):
+        port.write(P.Frame(P.HELLO, seq).encode())
+        deadline = time.monotonic() + 0.5
+        while time.monotonic() < deadline:
+            if any(f.type == P.HELLO_ACK and P.parse(f).seq == seq for f in decoder.feed(port.read(4096))):
+                return
+    raise RuntimeError('the firmware did not answer HELLO')
+
+
 def latency(sim, port, n=200):
     decoder, out = P.FrameDecoder(), []
-    port.write(P.Frame(P.HELLO, 1).encode())
-    time.sleep(0.2)
+    open_session(port, decoder)
     for k in range(n):
         duty = 0.2 + 0.6 * ((k % 7) / 7)
         expected = int((int(round(duty * 1000)) * 255 + 500) / 1000)
         seen = len(sim.events)
         sent = time.monotonic()
-        port.write(P.set_command(k + 2, [duty, 0.0, 0.0]).encode())
+        port.write(P.set_command(k + 8, [duty, 0.0, 0.0]).encode())
         deadline = sent + 1.0
         hit = None
         while hit is None and time.monotonic() < deadline:
@@ -49,9 +59,7 @@ def latency(sim, port, n=200):
 
 def rate(port, hz, seconds=2.0):
     decoder = P.FrameDecoder()
-    port.write(P.Frame(P.HELLO, 1).encode())
-    time.sleep(0.2)
-    decoder.feed(port.read(65536))
+    open_session(port, decoder)
     sent, acks, telemetry = 0, 0, None
     start = next_send = time.monotonic()
     while time.monotonic() - start < seconds:
