@@ -11,20 +11,8 @@ from softfd_msgs.msg import ActuatorCommand, ActuatorState
 
 from softfd_arduino_bridge import protocol as P
 from softfd_arduino_bridge.arduino_bridge_node import STREAM
-from softfd_arduino_bridge.firmware_sim import FirmwareSim, build, pins_for
+from softfd_arduino_bridge.firmware_sim import pins_for
 from softfd_arduino_bridge.link import Link, LinkConfig
-
-
-@pytest.fixture(scope='module')
-def firmware(tmp_path_factory):
-    return build(tmp_path_factory.mktemp('firmware'))
-
-
-@pytest.fixture
-def device(firmware):
-    sim = FirmwareSim(firmware)
-    yield sim
-    sim.close()
 
 
 def telemetry(link):

@@ -12,7 +12,7 @@ import struct
 import pytest
 import serial
 
-from softfd_arduino_bridge.firmware_sim import FirmwareSim, build, pins_for
+from softfd_arduino_bridge.firmware_sim import pins_for
 
 # section 2
 HELLO, SET_COMMAND, HEARTBEAT, CONFIG, ACK, HELLO_ACK, TELEMETRY = 0x01, 0x02, 0x03, 0x04, 0x80, 0x81, 0x82
@@ -112,19 +112,12 @@ class ReferenceHost:
         return self.ack_status(SET_COMMAND, struct.pack('<3h', *duties))
 
 
-@pytest.fixture(scope='module')
-def firmware(tmp_path_factory):
-    return build(tmp_path_factory.mktemp('firmware'))
-
-
 @pytest.fixture
-def host(firmware):
-    device = FirmwareSim(firmware)
+def host(device):
     host = ReferenceHost(device)
     host.read(0.1)
     yield host
     host.port.close()
-    device.close()
 
 
 def outputs(host, segment):
