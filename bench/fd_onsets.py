@@ -7,9 +7,9 @@ A fault's detection delay depends on where in the input's cycle it begins: a blo
 nothing while its pump would have moved little air. This runs a demo's plan (its ``demo.json``) in
 one process on the nodes' own cores (`SimDriver`: fem_sim's simulator and mocap; `EndEffectorEstimator`:
 mocap_state; `FaultDetector`: fd_monitor), one healthy run, and off it one run per fault mode and
-onset, every ``--step`` s over one input period after the warm-up's end plus a period (``os.fork`` at
-each onset: the child takes the simulator's state with it, injects the fault and runs ``--after`` s;
-one child at a time beside the parent, two cores). For each observer gain, the demo's model gets
+onset, every ``--step`` s over one input period after the warm-up's end plus a period
+(`softfd_monitor.plant_runs.branches`: forked at each onset, the child injects the fault and runs
+``--after`` s). For each observer gain, the demo's model gets
 thresholds calibrated as the demo does (rate rule, the demo's calibration bags), and each run gives
 
 - the detector's delay (the live node's code, replayed with the commands by stamp);
@@ -43,91 +43,20 @@ from softfd_identify.training_data import Samples
 from softfd_identify.model import ConstantModel
 from softfd_monitor.calibrate import calibrate
 from softfd_monitor.demo import PAPER_DELAY, Plan
-from softfd_monitor.end_effector import EndEffectorEstimator, EstimatorConfig
 from softfd_monitor.fault_detector import FAULT, DetectorConfig, FaultDetector
 from softfd_monitor.l1_window import SlidingL1Norm
+from softfd_monitor.plant_runs import branches, joined
 from softfd_sim.faults import SEGMENT_ALL, Fault, FaultType
-from softfd_sim.input_program import InputProgram
 from softfd_sim.sim_bench import write_results
-from softfd_sim.sim_driver import MARKER_LABELS, DriverConfig, SimDriver
-from softfd_sim.trunk import DEFAULT_MARKERS
-
-FIELDS = ('t', 'u', 'y_true', 't_y', 'y')
-
-
-class Run:
-    """The simulator, mocap and mocap_state's estimator stepped together; the series they produced."""
-
-    def __init__(self, plan: Plan, seed: int):
-        self.driver = SimDriver(DriverConfig(mesh=plan.mesh, plant=plan.plant, mocap_noise_std=plan.mocap_noise,
-                                             mocap_dropout_rate=plan.mocap_dropout, mocap_latency=plan.mocap_latency,
-                                             seed=seed))
-        self.estimator = EndEffectorEstimator(EstimatorConfig(template=DEFAULT_MARKERS,
-                                                              velocity_window=plan.velocity_window))
-        self.program = InputProgram.from_mapping(plan.program())
-        self.clear()
-
-    def clear(self) -> None:
-        self.series = {k: [] for k in FIELDS}
-
-    @property
-    def time(self) -> float:
-        return self.driver.sim.time
-
-    def step(self) -> None:
-        self.driver.command(self.program(self.time))
-        r = self.driver.step()
-        s = self.series
-        s['t'].append(r.time)
-        s['u'].append(r.u_applied)
-        s['y_true'].append(r.y)
-        for stamp, y in self.estimator.outputs(r.frames, MARKER_LABELS):
-            s['t_y'].append(stamp)
-            s['y'].append(y)
-
-    def arrays(self) -> dict:
-        return {k: np.asarray(v, float) for k, v in self.series.items()}
-
+from softfd_sim.sim_driver import DriverConfig
 
 def simulate(plan: Plan, seed: int, onsets: np.ndarray, after: float, folder: Path) -> tuple[dict, dict]:
     """The healthy run and {(mode, onset): the faulty run's series from its onset on}."""
-    run = Run(plan, seed)
-    end = onsets[-1] + after
-    child, k, start = None, 0, time.monotonic()
-    paths = {}
-    while run.time < end - 1e-9:
-        if k < len(onsets) and run.time >= onsets[k] - 1e-9:
-            for kind, segment in plan.faults:
-                if child:
-                    os.waitpid(child, 0)
-                path = folder / f'{kind}_{onsets[k]:.2f}.npz'
-                child = os.fork()
-                if child == 0:                     # the faulty branch: same state, the fault from now on
-                    try:
-                        seg = SEGMENT_ALL if segment == 'all' else int(segment)
-                        run.driver.sim.inject_fault(Fault(FaultType.parse(kind), seg, 0.0, run.time))
-                        run.clear()
-                        stop = run.time + after
-                        while run.time < stop - 1e-9:
-                            run.step()
-                        np.savez(path, **run.arrays())
-                    finally:
-                        os._exit(0)
-                paths[(kind, float(onsets[k]))] = path
-            k += 1
-            print(f'[fd_onsets] onset {onsets[k - 1]:.2f} s branched ({k}/{len(onsets)}), '
-                  f'{run.time / (time.monotonic() - start):.2f} sim s/s', flush=True)
-        run.step()
-    if child:
-        os.waitpid(child, 0)
-    return run.arrays(), {key: dict(np.load(p)) for key, p in paths.items()}
-
-
-def joined(healthy: dict, branch: dict, onset: float) -> dict:
-    """The healthy series up to the onset, then the branch's."""
-    i, j = np.searchsorted(healthy['t'], onset - 1e-9), np.searchsorted(healthy['t_y'], onset - 1e-9)
-    return {'t': np.r_[healthy['t'][:i], branch['t']], 'u': np.vstack([healthy['u'][:i], branch['u']]),
-            't_y': np.r_[healthy['t_y'][:j], branch['t_y']], 'y': np.vstack([healthy['y'][:j], branch['y']])}
+    keys = [(kind, float(onset), segment) for onset in onsets for kind, segment in plan.faults]
+    faults = [Fault(FaultType.parse(kind), SEGMENT_ALL if segment == 'all' else int(segment), 0.0, onset)
+              for kind, onset, segment in keys]
+    healthy, runs = branches(plan, seed, faults, after, folder, log=lambda line: print(line, flush=True))
+    return healthy, {(kind, onset): run for (kind, onset, _), run in zip(keys, runs)}
 
 
 def replay(model, config: DetectorConfig, s: dict, dt: float) -> tuple[float | None, np.ndarray]:

@@ -30,6 +30,7 @@ setup(
             'record = softfd_identify.record_node:main',
             'replay = softfd_identify.replay_node:main',
             'train = softfd_identify.train:main',
+            'train_bank = softfd_identify.train_bank:main',
         ],
     },
 )

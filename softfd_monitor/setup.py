@@ -24,6 +24,7 @@ setup(
         'console_scripts': [
             'calibrate_thresholds = softfd_monitor.calibrate:main',
             'demo = softfd_monitor.demo:main',
+            'fault_recordings = softfd_monitor.fault_recordings:main',
             'fd_monitor = softfd_monitor.fd_monitor_node:main',
             'mocap_state = softfd_monitor.mocap_state_node:main',
             'scenario = softfd_monitor.ros_scenario:main',

@@ -28,12 +28,10 @@ from softfd_sim.npz_io import FileFormatError
 from tqdm import tqdm
 
 
-def parse_args(argv=None):
+def add_training_options(p: argparse.ArgumentParser) -> None:
+    """The training parameters (`TrainConfig`, `IdentifierParams`, `LatticeSpec`), shared with train_bank."""
     d, di, dl = TrainConfig(), IdentifierParams(), LatticeSpec()
-    p = argparse.ArgumentParser(prog='train', description=__doc__.splitlines()[0])
-    p.add_argument('data', nargs='+', help='bag folders or snapshot .npz files')
     p.add_argument('--basis', required=True, help='POD basis .npz (pod_basis)')
-    p.add_argument('--output', required=True, help='model .npz to write')
     p.add_argument('--feedback', choices=('output', 'state'), default=d.feedback,
                    help='output: high-gain observer on y (eqs. 17-18); state: x_r (eq. 15)')
     p.add_argument('--passes', type=int, default=d.passes, help='passes over the data')
@@ -53,6 +51,34 @@ def parse_args(argv=None):
                         "the paper's S(z) alone)")
     p.add_argument('--threads', type=int, default=1,
                    help="threads sharing a step's active nodes (default 1; 0: every core, fastest on an idle machine)")
+
+
+def config_from(args, basis: PODBasis) -> TrainConfig:
+    return TrainConfig(passes=args.passes, average_passes=args.average_passes, skip=args.skip,
+                       feedback=args.feedback, observer_gain=args.observer_gain,
+                       lattice=LatticeSpec(basis.r, args.n_per_dim, args.eta, args.cutoff),
+                       identifier=IdentifierParams(args.K, 1.0, args.gamma, args.sigma, args.dt, args.affine))
+
+
+def fit(data: list, basis: PODBasis, basis_file, config: TrainConfig, threads: int, desc: str = 'train'):
+    """The trainer fitted on ``data`` (bag folders or snapshot files), with a progress bar, and its model."""
+    series = training_data.load(data, config.identifier.dt, use_state=True, basis=basis)
+    trainer = Trainer(basis, config, threads=threads)
+    steps = trainer.total_steps(series)
+    start = time.monotonic()
+    with tqdm(total=steps, desc=desc, unit='steps', mininterval=1.0) as progress:
+        trainer.fit(series, progress)
+    wall = time.monotonic() - start
+    model = trainer.model({'sources': [str(p) for p in data], 'basis_file': str(basis_file),
+                           'wall_time': wall, 'steps_per_s': steps / max(wall, 1e-9)})
+    return trainer, model
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(prog='train', description=__doc__.splitlines()[0])
+    p.add_argument('data', nargs='+', help='bag folders or snapshot .npz files')
+    p.add_argument('--output', required=True, help='model .npz to write')
+    add_training_options(p)
     p.add_argument('--plots', help='folder for the PNG figures')
     return p.parse_args(argv)
 
@@ -79,31 +105,18 @@ def main(argv=None) -> int:
     args = parse_args(argv)
     try:
         basis = PODBasis.load(args.basis)
-        config = TrainConfig(passes=args.passes, average_passes=args.average_passes, skip=args.skip,
-                             feedback=args.feedback, observer_gain=args.observer_gain,
-                             lattice=LatticeSpec(basis.r, args.n_per_dim, args.eta, args.cutoff),
-                             identifier=IdentifierParams(args.K, 1.0, args.gamma, args.sigma, args.dt,
-                                                         args.affine))
-        series = training_data.load(args.data, args.dt, use_state=True, basis=basis)
-        trainer = Trainer(basis, config, threads=args.threads)
-        steps = trainer.total_steps(series)
-        start = time.monotonic()
-        with tqdm(total=steps, desc='train', unit='steps', mininterval=1.0) as progress:
-            trainer.fit(series, progress)
-        wall = time.monotonic() - start
-        model = trainer.model({'sources': [str(p) for p in args.data], 'basis_file': str(args.basis),
-                               'wall_time': wall, 'steps_per_s': steps / max(wall, 1e-9)})
+        config = config_from(args, basis)
+        trainer, model = fit(args.data, basis, args.basis, config, args.threads)
     except (ValueError, FileNotFoundError, FileFormatError) as exc:
         print(f'train: {exc}', file=sys.stderr)
         return 2
     model_id = model.save(args.output)
     error = np.asarray(trainer.history.pass_error)
     used = trainer.series
-    print(f'train: {len(used)} stretch(es) of data, {sum(s.duration for s in used):.1f} s '
-          f'x {config.passes} passes '
-          f'in {wall:.1f} s ({steps / max(wall, 1e-9):.0f} steps/s); |x_hat - x| / x_scale first pass '
-          f'{np.mean(error[0] / basis.x_scale):.4f}, last {np.mean(error[-1] / basis.x_scale):.4f}; '
-          f'{len(model.nodes)} nodes stored')
+    print(f'train: {len(used)} stretch(es) of data, {sum(s.duration for s in used):.1f} s x {config.passes} passes '
+          f'in {model.metadata["wall_time"]:.1f} s ({model.metadata["steps_per_s"]:.0f} steps/s); '
+          f'|x_hat - x| / x_scale first pass {np.mean(error[0] / basis.x_scale):.4f}, '
+          f'last {np.mean(error[-1] / basis.x_scale):.4f}; {len(model.nodes)} nodes stored')
     print(f'wrote {args.output} (model {model_id[:12]})')
     if args.plots:
         for path in write_plots(trainer, Path(args.plots)):

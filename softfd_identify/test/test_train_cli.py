@@ -72,3 +72,27 @@ def test_evaluate_refuses_data_that_does_not_fit_the_model(sim_files, tmp_path, 
     folder, snaps = sim_files
     assert evaluate.main([str(tmp_path / 'missing.npz'), str(snaps), '--json', str(tmp_path / 'e.json')]) == 2
     assert not (tmp_path / 'e.json').exists()
+
+
+def test_train_bank_trains_one_model_per_labelled_mode(sim_files, tmp_path, capsys):
+    from softfd_identify import train_bank
+    from softfd_identify.model_bank import ModelBank
+    folder, snaps = sim_files
+    arrays, _ = snapshots.load(snaps)
+    t, u, y = arrays['t'], arrays['u'], arrays['y']
+    bags = tmp_path / 'bags'
+    bags.mkdir()
+    for name, scale in (('healthy', 1.0), ('stuck', 0.5)):            # labels, not physics, are the point here
+        training_data.write_bag(bags / name, t, u * scale, t, y)
+    (bags / 'labels.yaml').write_text('bags:\n  healthy: {type: none}\n  stuck: {type: segment_stuck, segment: 1}\n')
+    out = tmp_path / 'bank'
+    assert train_bank.main([str(bags), '--basis', str(folder / 'basis.npz'), '--output', str(out),
+                            '--passes', '3', '--average-passes', '1', '--skip', '4']) == 0
+    bank = ModelBank.load(out)
+    assert sorted(bank.modes, key=str) == [('none', None), ('segment_stuck', 1)]
+    assert bank.healthy.basis_id == PODBasis.load(folder / 'basis.npz').basis_id
+    assert 'wrote' in capsys.readouterr().out
+    # no healthy bag and no --healthy model: refused, nothing written
+    (bags / 'labels.yaml').write_text('bags:\n  stuck: {type: segment_stuck, segment: 1}\n')
+    assert train_bank.main([str(bags), '--basis', str(folder / 'basis.npz'), '--output', str(tmp_path / 'b2')]) == 2
+    assert 'needs the healthy model' in capsys.readouterr().err and not (tmp_path / 'b2').exists()

@@ -118,7 +118,9 @@ class Counters:
 class FaultDetector:
     """Eq. (19) + L1 residuals + thresholds on a `ConstantModel` (its C_r, y_ref, W1_bar, W2_bar)."""
 
-    def __init__(self, model, config: DetectorConfig = DetectorConfig()):
+    def __init__(self, model, config: DetectorConfig = DetectorConfig(), isolator=None):
+        """``isolator``: a `softfd_monitor.fault_isolator.FaultIsolator` whose bank observers this steps beside
+        its own (the same arguments) and which isolates each alarm; None: detection only."""
         p = model.C_r.shape[0]
         config.validate(p)
         self.model, self.config = model, config
@@ -129,6 +131,7 @@ class FaultDetector:
         self.gaps = StreamGaps()               # gaps and samples lost, from the stamps
         self.commands = CommandHistory(model.m)
         self.alarms: list[Alarm] = []
+        self.isolator = isolator
         self.state = WARMUP
         self._last = None                      # (t, y) of the last accepted sample
         self._last_arrival = None
@@ -162,7 +165,10 @@ class FaultDetector:
             n = self.observer.substeps(t - t0)
             u = self.commands.means(t0 + (t - t0) * np.arange(n + 1) / n)
             period = self.gaps.period
-            self.observer.step(y0, u, t - t0, feedback_for=np.inf if period is None else 1.5 * period)
+            feedback_for = np.inf if period is None else 1.5 * period
+            self.observer.step(y0, u, t - t0, feedback_for=feedback_for)
+            if self.isolator is not None:
+                self.isolator.step(y0, u, t - t0, feedback_for)
             if gap:
                 self.counters.bridged += 1
             if self.state == STALE:
@@ -172,6 +178,8 @@ class FaultDetector:
         self._last_arrival = t if arrival is None else arrival
         y_bar = self.observer.y_bar
         residual = self.window.update(t, y_bar - y, gap=bool(gap))
+        if self.isolator is not None:
+            self.isolator.update(t, y, bool(gap))
         exceeded = residual > self.thresholds
         if self.state == WARMUP and t >= self._decide_from:
             self.state = MONITORING
@@ -179,6 +187,8 @@ class FaultDetector:
             self.state = FAULT
             self.alarms.append(Alarm(len(self.alarms) + 1, t, np.flatnonzero(exceeded).tolist(), residual.copy(),
                                      self.thresholds.copy()))
+            if self.isolator is not None:
+                self.isolator.start(self.alarms[-1].alarm_id, t)
         return Status(t, self.state, y, y_bar, residual, exceeded)
 
     def submit(self, t: float, y, arrival: float | None = None) -> list[Status]:
@@ -204,6 +214,8 @@ class FaultDetector:
         """Observer from the measurement, window emptied, warm-up; a latched fault stays latched."""
         self.observer.reset(y)
         self.window.reset()
+        if self.isolator is not None:
+            self.isolator.reset(y)
         # a restart never shortens a warm-up under way (the start-up one above all)
         self._decide_from = max(self._decide_from if self._decide_from is not None else -np.inf,
                                 t + self._warmup_next)
@@ -227,6 +239,8 @@ class FaultDetector:
         self.state = WARMUP
         self._last = None
         self.gaps.restart()
+        if self.isolator is not None:
+            self.isolator.cancel()
         self._warmup_next = self.config.resume_warmup
 
     @property

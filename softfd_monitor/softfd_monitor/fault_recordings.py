@@ -1,0 +1,93 @@
+"""``fault_recordings``: labelled bags of simulated fault runs, the data a model bank is trained on (issue #16).
+
+    fault_recordings --demo demo_output --output demo_output/fault_bags --onsets 18 20 22 24 --after 8
+
+Runs the demo's plan (its ``demo.json``: plant, input, mocap) healthy in one process and forks a faulty
+run at every onset for every fault mode (`softfd_monitor.plant_runs.branches`): tube blocked and
+segment stuck on each segment, supply overvoltage; each at the mode's full magnitude (``--magnitudes``
+to change them). Every faulty run, from its onset for ``--after`` s, is written as a bag of
+``actuator_cmd`` and ``end_effector`` (what `record` writes: mocap_state's estimate with the plan's
+mocap noise and dropouts), and ``labels.yaml`` names each bag's mode (`softfd_identify.model_bank`).
+A lab records the same from its robot (a tube pinched, a segment held, the supply raised) and writes
+the labels by hand. Progress: a line per branch with the simulator's rate.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault('NUMBA_THREADING_LAYER', 'workqueue')   # fork() is unsafe after GNU OpenMP started
+
+import argparse
+import json
+import sys
+import tempfile
+from pathlib import Path
+
+import yaml
+
+from softfd_identify.model_bank import mode_name
+from softfd_identify.training_data import write_bag
+from softfd_monitor.demo import Plan
+from softfd_monitor.plant_runs import branches
+from softfd_sim.faults import DEFAULT_MAGNITUDE, SEGMENT_ALL, Fault, FaultType
+from softfd_sim.sim_driver import DriverConfig
+
+BANK_MODES = [('tube_blocked', s) for s in range(3)] + [('segment_stuck', s) for s in range(3)] + \
+             [('supply_overvoltage', None)]
+
+
+def fault_of(mode: tuple, onset: float, magnitude: float = 0.0) -> Fault:
+    kind, segment = mode
+    return Fault(FaultType.parse(kind), SEGMENT_ALL if segment is None else segment, magnitude, onset).validated()
+
+
+def record(plan: Plan, output: Path, onsets, after: float, seed: int, magnitudes: dict | None = None,
+           modes=BANK_MODES, log=print) -> dict:
+    """Write one bag per (mode, onset) into ``output`` and its labels.yaml; returns the labels."""
+    magnitudes = magnitudes or {}
+    keys = [(m, float(onset)) for onset in onsets for m in modes]
+    faults = [fault_of(m, onset, magnitudes.get(m[0], 0.0)) for m, onset in keys]
+    with tempfile.TemporaryDirectory() as tmp:
+        _, runs = branches(plan, seed, faults, after, Path(tmp), log=log)
+    output.mkdir(parents=True, exist_ok=True)
+    dt = DriverConfig().dt
+    labels = {}
+    for (m, onset), fault, run in zip(keys, faults, runs):
+        name = f'{mode_name(m)}_at_{onset:.2f}'
+        # u applied over the step that ended at t was commanded at the step's start (fem_sim's lockstep)
+        write_bag(output / name, run['t'] - dt, run['u'], run['t_y'], run['y'])
+        labels[name] = {'type': m[0], **({} if m[1] is None else {'segment': m[1]})}
+        log(f'[fault_recordings] wrote {name} (magnitude {fault.magnitude:g})')
+    (output / 'labels.yaml').write_text(
+        '# which fault each bag recorded (softfd_identify.model_bank; written by fault_recordings)\n'
+        + yaml.safe_dump({'bags': labels}, sort_keys=False))
+    return labels
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog='fault_recordings', description=__doc__.splitlines()[0])
+    ap.add_argument('--demo', type=Path, required=True, help='a demo output folder (its demo.json: the plan)')
+    ap.add_argument('--output', type=Path, required=True, help='folder for the bags and labels.yaml')
+    ap.add_argument('--onsets', type=float, nargs='+', required=True, help='sim s at which each mode is forked')
+    ap.add_argument('--after', type=float, default=8.0, help='s recorded after each onset')
+    ap.add_argument('--seed', type=int, default=7, help='mocap noise seed')
+    ap.add_argument('--magnitudes', type=json.loads, default={},
+                    help='JSON {type: magnitude}, default each type\'s full fault '
+                         f'({ {t.name.lower(): m for t, m in DEFAULT_MAGNITUDE.items()} })')
+    args = ap.parse_args(argv)
+    try:
+        plan = Plan.from_dict(json.loads((args.demo / 'demo.json').read_text())['plan'])
+        if not (args.after > 0 and min(args.onsets) > 0):
+            raise ValueError('--after and every onset must be > 0')
+        record(plan, args.output, args.onsets, args.after, args.seed, args.magnitudes,
+               log=lambda line: print(line, flush=True))
+    except (ValueError, FileNotFoundError, KeyError) as exc:
+        print(f'fault_recordings: {exc}', file=sys.stderr)
+        return 2
+    print(f'wrote {args.output}/labels.yaml')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,111 @@
+"""A demo's plant in one process, with faulty runs forked off a healthy one at their onsets.
+
+`PlantRun` steps what the nodes run, in one loop: fem_sim's simulator and mocap model (`SimDriver`), and
+mocap_state's estimator (`EndEffectorEstimator`), on a demo's input program (its `Plan`), and keeps the
+series: commands u as applied, the true outputs, and the estimated y with their stamps.
+
+`branches` runs one healthy run and, at each fault's onset, forks the process (``os.fork``): the child
+takes the simulator's state with it, injects the fault and runs on for ``after`` s, so every faulty
+run shares the healthy run's history up to its onset exactly (one child at a time beside the parent:
+two cores). Used by `bench/fd_onsets.py` (detection delay against the onset), `fault_recordings` (the
+fault bags a model bank is trained on) and `bench/fd_isolation.py` (the bank's confusion matrix).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from softfd_monitor.demo import Plan
+from softfd_monitor.end_effector import EndEffectorEstimator, EstimatorConfig
+from softfd_sim.faults import Fault
+from softfd_sim.input_program import InputProgram
+from softfd_sim.sim_driver import MARKER_LABELS, DriverConfig, SimDriver
+from softfd_sim.trunk import DEFAULT_MARKERS
+
+FIELDS = ('t', 'u', 'y_true', 't_y', 'y')
+
+
+class PlantRun:
+    """The simulator, mocap and mocap_state's estimator stepped together; the series they produced:
+    ``t`` (n,) step ends, ``u`` (n, m) the command applied over the step ending at t, ``y_true`` (n, p),
+    ``t_y`` (k,) and ``y`` (k, p) the estimator's stamps and outputs (SI)."""
+
+    def __init__(self, plan: Plan, seed: int):
+        self.driver = SimDriver(DriverConfig(mesh=plan.mesh, plant=plan.plant, mocap_noise_std=plan.mocap_noise,
+                                             mocap_dropout_rate=plan.mocap_dropout, mocap_latency=plan.mocap_latency,
+                                             seed=seed))
+        self.estimator = EndEffectorEstimator(EstimatorConfig(template=DEFAULT_MARKERS,
+                                                              velocity_window=plan.velocity_window))
+        self.program = InputProgram.from_mapping(plan.program())
+        self.clear()
+
+    def clear(self) -> None:
+        self.series = {k: [] for k in FIELDS}
+
+    @property
+    def time(self) -> float:
+        return self.driver.sim.time
+
+    def step(self) -> None:
+        self.driver.command(self.program(self.time))
+        r = self.driver.step()
+        s = self.series
+        s['t'].append(r.time)
+        s['u'].append(r.u_applied)
+        s['y_true'].append(r.y)
+        for stamp, y in self.estimator.outputs(r.frames, MARKER_LABELS):
+            s['t_y'].append(stamp)
+            s['y'].append(y)
+
+    def arrays(self) -> dict:
+        return {k: np.asarray(v, float) for k, v in self.series.items()}
+
+
+def branches(plan: Plan, seed: int, faults: list[Fault], after: float, folder: Path,
+             log=print) -> tuple[dict, list[dict]]:
+    """The healthy run (up to the last onset + ``after``) and, per fault (its ``onset`` in sim s), the
+    faulty run's series from its onset on, ``after`` s long; ``folder`` holds the children's results."""
+    faults = sorted(enumerate(faults), key=lambda item: item[1].onset)
+    run = PlantRun(plan, seed)
+    end = faults[-1][1].onset + after
+    child, k, start = None, 0, time.monotonic()
+    paths = {}
+    while run.time < end - 1e-9:
+        while k < len(faults) and run.time >= faults[k][1].onset - 1e-9:
+            index, fault = faults[k]
+            if child:
+                os.waitpid(child, 0)
+            path = folder / f'branch_{index}.npz'
+            child = os.fork()
+            if child == 0:                     # the faulty branch: same state, the fault from now on
+                try:
+                    run.driver.sim.inject_fault(Fault(fault.type, fault.segment, fault.magnitude, run.time))
+                    run.clear()
+                    stop = run.time + after
+                    while run.time < stop - 1e-9:
+                        run.step()
+                    np.savez(path, **run.arrays())
+                finally:
+                    os._exit(0)
+            paths[index] = path
+            k += 1
+            log(f'[plant_runs] {fault.type.name.lower()} at {fault.onset:.2f} s branched ({k}/{len(faults)}), '
+                f'{run.time / (time.monotonic() - start):.2f} sim s/s')
+        run.step()
+    if child:
+        os.waitpid(child, 0)
+    missing = [i for i, p in paths.items() if not p.exists()]
+    if missing:
+        raise RuntimeError(f'fault branches {missing} did not finish (a child process failed)')
+    return run.arrays(), [dict(np.load(paths[i])) for i in range(len(faults))]
+
+
+def joined(healthy: dict, branch: dict, onset: float) -> dict:
+    """The healthy series up to the onset, then the branch's (``t``, ``u``, ``t_y``, ``y``)."""
+    i, j = np.searchsorted(healthy['t'], onset - 1e-9), np.searchsorted(healthy['t_y'], onset - 1e-9)
+    return {'t': np.r_[healthy['t'][:i], branch['t']], 'u': np.vstack([healthy['u'][:i], branch['u']]),
+            't_y': np.r_[healthy['t_y'][:j], branch['t_y']], 'y': np.vstack([healthy['y'][:j], branch['y']])}

@@ -1,0 +1,101 @@
+"""Isolation on models whose answer is known: x' = g u, y = x (C_r = I), each fault mode a change of g that the
+bank's model of it has exactly. The plant switches from healthy to a fault mid-run; the detector alarms and
+the isolator must name the mode, in time, by the stated rule; a fault the bank does not hold is unknown."""
+
+import numpy as np
+import pytest
+
+from softfd_monitor.fault_detector import DetectorConfig, FaultDetector
+from softfd_monitor.fault_isolator import HEALTHY, FaultIsolator, IsolatorConfig
+
+DT, ONSET = 0.01, 6.0
+G = np.array([[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0], [0.5, -0.5, 0], [0, 0.5, -0.5], [-0.5, 0, 0.5]]) * 1e-2
+
+
+class LinearModel:
+    """x' = g u on the reduced state, y = x."""
+
+    C_r, y_ref, m = np.eye(6), np.zeros(6), 3
+
+    def __init__(self, g):
+        self.g = np.asarray(g, float)
+
+    def f_g(self, x):
+        return np.zeros(6), self.g
+
+
+def blocked(k, fraction=1.0):
+    g = G.copy()
+    g[:, k] *= 1.0 - fraction           # the chamber k takes no air: u_k acts on nothing
+    return g
+
+
+BANK = [(HEALTHY, LinearModel(G))] + [(('tube_blocked', k), LinearModel(blocked(k))) for k in range(3)] + \
+       [(('supply_overvoltage', None), LinearModel(1.4 * G))]
+
+
+def u_of(t):
+    return np.array([np.sin(2.0 * t), np.sin(1.3 * t + 1.0), np.sin(0.7 * t + 2.0)])
+
+
+def run(g_fault, duration=12.0, noise=2e-6, seed=0, config=IsolatorConfig()):
+    """The plant x' = g u (G before ONSET, g_fault after), sampled every DT with noise; the detector with
+    the bank's isolator. Returns the detector."""
+    rng = np.random.default_rng(seed)
+    det_config = DetectorConfig(thresholds=(4e-5,) * 6, window_length=1.0, observer_gain=8.0, warmup=3.0)
+    isolator = FaultIsolator(BANK, det_config.thresholds, det_config.observer_gain, config)
+    det = FaultDetector(LinearModel(G), det_config, isolator)
+    x = np.zeros(6)
+    for k in range(int(round(duration / DT))):
+        t = k * DT
+        u = u_of(t)
+        det.command(t, u)
+        det.sample(t, x + noise * rng.standard_normal(6))
+        x = x + DT * ((G if t < ONSET else g_fault) @ u)
+    return det
+
+
+@pytest.mark.parametrize('mode, g', [(('tube_blocked', 0), blocked(0)), (('tube_blocked', 2), blocked(2)),
+                                     (('supply_overvoltage', None), 1.4 * G)])
+def test_the_bank_names_the_fault_by_the_rule_and_in_time(mode, g):
+    det = run(g)
+    (alarm,) = det.alarms
+    assert ONSET < alarm.t_d < ONSET + 1.0                       # (when depends on u at the onset)
+    (diagnosis,) = det.isolator.diagnoses
+    assert diagnosis.mode == mode and diagnosis.alarm_id == alarm.alarm_id
+    # answered once the same mode had led by the margin for `hold` s, within the deadline
+    config = det.isolator.config
+    assert alarm.t_d + config.hold - 1e-9 <= diagnosis.at <= alarm.t_d + config.deadline
+    best = det.isolator.modes.index(mode)
+    others = np.delete(diagnosis.scores, best)
+    assert diagnosis.scores[best] * config.margin <= others.min() and diagnosis.scores[best] <= config.accept
+    assert diagnosis.ratio == pytest.approx(others.min() / diagnosis.scores[best])
+    assert f'isolated: {mode[0]}' in diagnosis.message
+
+
+def test_a_fault_the_bank_does_not_hold_is_unknown():
+    det = run(blocked(1, fraction=0.5))             # half blocked: between the healthy and the blocked model
+    (alarm,) = det.alarms
+    (diagnosis,) = det.isolator.diagnoses
+    assert diagnosis.mode is None and alarm.t_d <= diagnosis.at <= alarm.t_d + 3.0 + DT
+    assert 'not isolated' in diagnosis.message
+
+
+def test_no_alarm_no_diagnosis_and_a_rearm_before_the_answer_cancels_it():
+    healthy = run(G)
+    assert not healthy.alarms and not healthy.isolator.diagnoses and not healthy.isolator.deciding
+    det = run(blocked(0), duration=ONSET + 0.4)      # alarmed, still deciding
+    assert det.alarms and det.isolator.deciding and not det.isolator.diagnoses
+    det.rearm()
+    assert not det.isolator.deciding
+
+
+def test_wrong_banks_and_parameters_are_refused():
+    with pytest.raises(ValueError, match='healthy one among them'):
+        FaultIsolator(BANK[1:], (1.0,) * 6, 8.0)
+    with pytest.raises(ValueError, match='distinct modes'):
+        FaultIsolator(BANK + BANK[1:2], (1.0,) * 6, 8.0)
+    with pytest.raises(ValueError, match='margin'):
+        IsolatorConfig(margin=0.9).validate()
+    with pytest.raises(ValueError, match='hold'):
+        IsolatorConfig(hold=3.0, deadline=3.0).validate()
