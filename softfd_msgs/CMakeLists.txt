@@ -19,6 +19,7 @@ set(msg_files
   "msg/FaultTruth.msg"
   "msg/FaultStatus.msg"
   "msg/FaultAlarm.msg"
+  "msg/FaultDiagnosis.msg"
 )
 set(srv_files
   "srv/InjectFault.srv"

@@ -14,3 +14,10 @@ fd_monitor:
     command_wait: 0.1           # s of newer samples a sample waits at most for the commands up to its stamp
     thresholds_note: ""         # the thresholds' rule and data (calibrate_thresholds writes it)
     frame_id: softfd_base       # end_effector samples in another frame are refused
+    # fault isolation (issue #16; docs/fault_detection.md section 8): off without a bank
+    bank_folder: ""             # model bank folder (train_bank; its healthy model must be model_file)
+    isolation_window: 1.0       # s, each bank model's L1 residual window
+    isolation_margin: 1.5       # the leading mode's score x margin must stay below the runner-up's
+    isolation_accept: 1.0       # the leading mode's score (largest residual / threshold) at most this
+    isolation_hold: 0.5         # s the same mode must lead before it is the answer
+    isolation_deadline: 3.0     # s after detection: unknown if no mode has held

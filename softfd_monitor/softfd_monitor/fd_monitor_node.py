@@ -6,7 +6,9 @@ Subscribes ``actuator_cmd`` (each command in force from its stamp; an
 unstamped one from its arrival on the node clock) and ``end_effector``;
 publishes ``fd_status`` (FaultStatus) for every sample processed,
 ``fault_alarm`` (FaultAlarm, reliable + transient local: a late subscriber
-still gets it) once per detection, and ``/diagnostics`` at 1 Hz of wall time
+still gets it) once per detection, with a model bank (``bank_folder``, train_bank)
+``fault_diagnosis`` (FaultDiagnosis, latched too) once per alarm: the fault mode and segment
+isolated by `FaultIsolator`, or unknown, and ``/diagnostics`` at 1 Hz of wall time
 (also while the sim clock is paused): OK while warming up or monitoring,
 ERROR with a latched fault, STALE when no valid sample arrived within
 ``stale_timeout`` (on the node clock) or none yet; its values count the
@@ -24,11 +26,14 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from softfd_msgs.msg import ActuatorCommand, EndEffectorState, FaultAlarm, FaultStatus
+from softfd_msgs.msg import ActuatorCommand, EndEffectorState, Fault, FaultAlarm, FaultDiagnosis, FaultStatus
 from softfd_msgs.srv import Rearm
 
 from softfd_identify.model import ConstantModel
+from softfd_identify.model_bank import ModelBank, mode_name
 from softfd_monitor.fault_detector import FAULT, STALE, STATE_NAMES, DetectorConfig, FaultDetector
+from softfd_monitor.fault_isolator import FaultIsolator, IsolatorConfig
+from softfd_sim.faults import SEGMENT_ALL, FaultType
 from softfd_sim.ros_qos import LATCHED, STREAM
 from softfd_sim.ros_spin import run
 from softfd_sim.ros_time import to_seconds, to_stamp
@@ -42,7 +47,8 @@ class FDMonitorNode(Node):
                     'observer_gain': d.observer_gain, 'warmup': d.warmup, 'resume_warmup': d.resume_warmup,
                     'stale_timeout': d.stale_timeout, 'max_bridge': d.max_bridge, 'command_wait': d.command_wait,
                     'frame_id': 'softfd_base',
-                    'thresholds_note': ''}
+                    'thresholds_note': '', 'bank_folder': '',
+                    **{f'isolation_{name}': value for name, value in vars(IsolatorConfig()).items()}}
         p = {name: self.declare_parameter(name, value).value for name, value in declared.items()}
         if not p['model_file']:
             raise ValueError('parameter model_file: the model .npz (train) is required')
@@ -53,7 +59,8 @@ class FDMonitorNode(Node):
         try:
             config = DetectorConfig(tuple(p['thresholds']), p['window_length'], p['observer_gain'], p['warmup'],
                                     p['resume_warmup'], p['stale_timeout'], p['max_bridge'], p['command_wait'])
-            self.detector = FaultDetector(model, config)
+            isolator = self.make_isolator(p, model, config) if p['bank_folder'] else None
+            self.detector = FaultDetector(model, config, isolator)
         except ValueError as exc:
             raise ValueError(f'parameter {exc}') from None
         if np.all(np.isinf(config.thresholds)):
@@ -64,6 +71,8 @@ class FDMonitorNode(Node):
         self.create_subscription(EndEffectorState, 'end_effector', self.on_end_effector, STREAM)
         self.status_pub = self.create_publisher(FaultStatus, 'fd_status', STREAM)
         self.alarm_pub = self.create_publisher(FaultAlarm, 'fault_alarm', LATCHED)
+        self.diagnosis_pub = self.create_publisher(FaultDiagnosis, 'fault_diagnosis', LATCHED)
+        self.diagnoses_published = 0
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', STREAM)
         self.create_service(Rearm, 'fd_monitor/rearm', self.on_rearm)
         self.create_timer(1.0, self.publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -71,6 +80,16 @@ class FDMonitorNode(Node):
         self.get_logger().info(f'model {model.model_id[:12]} ({len(model.nodes)} nodes), T = {config.window_length:g} s, '
                                f'warm-up {config.warmup:g} s, thresholds {list(config.thresholds)}'
                                + (f' ({self.thresholds_note})' if self.thresholds_note else ''))
+
+    @staticmethod
+    def make_isolator(p: dict, model, config: DetectorConfig) -> FaultIsolator:
+        """The bank of ``bank_folder`` (its healthy model must be ``model_file``'s) and the isolation parameters."""
+        bank = ModelBank.load(p['bank_folder'])
+        if bank.healthy.model_id != model.model_id:
+            raise ValueError(f'bank_folder: its healthy model ({bank.healthy.model_id[:12]}) is not model_file\'s '
+                             f'({model.model_id[:12]}): train_bank --healthy <model_file>')
+        iso = IsolatorConfig(**{name: p[f'isolation_{name}'] for name in vars(IsolatorConfig())})
+        return FaultIsolator(bank.entries, config.thresholds, config.observer_gain, iso)
 
     def now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -111,6 +130,10 @@ class FDMonitorNode(Node):
         if alarm is not None and alarm.t_d == status.t and status.state == FAULT:
             self.publish_alarm(alarm)
         self.status_pub.publish(out)
+        isolator = self.detector.isolator
+        while isolator is not None and self.diagnoses_published < len(isolator.diagnoses):
+            self.publish_diagnosis(isolator.diagnoses[self.diagnoses_published], isolator.modes)
+            self.diagnoses_published += 1
 
     def publish_alarm(self, alarm) -> None:
         msg = FaultAlarm(detection_time=to_stamp(alarm.t_d), alarm_id=alarm.alarm_id, channels=alarm.channels,
@@ -119,6 +142,19 @@ class FDMonitorNode(Node):
         msg.header.stamp, msg.header.frame_id = self.get_clock().now().to_msg(), self.frame_id
         self.alarm_pub.publish(msg)
         self.get_logger().error(alarm.message)
+
+    def publish_diagnosis(self, d, modes) -> None:
+        fault = Fault(type=FaultType.NONE, segment=SEGMENT_ALL)
+        if d.mode is not None:
+            fault.type = int(FaultType.parse(d.mode[0]))
+            fault.segment = SEGMENT_ALL if d.mode[1] is None else d.mode[1]
+        msg = FaultDiagnosis(alarm_id=d.alarm_id, detection_time=to_stamp(d.t_d), isolation_time=to_stamp(d.at),
+                             isolated=d.mode is not None, fault=fault, ratio=float(min(d.ratio, 1e300)),
+                             modes=[mode_name(m) for m in modes], scores=[float(x) for x in d.scores],
+                             message=d.message)
+        msg.header.stamp, msg.header.frame_id = self.get_clock().now().to_msg(), self.frame_id
+        self.diagnosis_pub.publish(msg)
+        (self.get_logger().error if d.mode is not None else self.get_logger().warn)(d.message)
 
     def on_rearm(self, request, response):
         was = STATE_NAMES[self.detector.state]

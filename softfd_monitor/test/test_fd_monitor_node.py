@@ -132,8 +132,12 @@ def test_the_live_node_gives_the_offline_replays_residuals_with_y_late_and_jitte
     from softfd_identify.training_data import Samples
     from softfd_monitor.fault_detector import DetectorConfig, FaultDetector
     from softfd_sim.ros_time import to_stamp
+    # command_wait 2 s of newer samples: this loop publishes ~3x faster than the stamps advance, so the default
+    # 0.1 s is ~30 ms of wall time, and a node starved on a loaded machine took samples that long before the
+    # commands queued beside them (seen once beside three heavy jobs); the point here is the same residuals
+    # once the commands are in, not how long a sample may wait for them
     proc = start(processes, installed, tmp_path, '-p', 'thresholds:=[.inf, .inf, .inf, .inf, .inf, .inf]',
-                 '-p', 'warmup:=0.5', '-p', 'stale_timeout:=5.0', model=live_model())
+                 '-p', 'warmup:=0.5', '-p', 'stale_timeout:=5.0', '-p', 'command_wait:=2.0', model=live_model())
     model = ConstantModel.load(tmp_path / 'model.npz')
     ee, cmd, status = connect(ros_node, processes, proc)
     rng = np.random.default_rng(7)
@@ -164,3 +168,57 @@ def test_the_live_node_gives_the_offline_replays_residuals_with_y_late_and_jitte
     np.testing.assert_allclose([s.residual for s in status], [s.residual for s in offline], rtol=0, atol=1e-12)
     np.testing.assert_allclose([s.y_bar for s in status], [s.y_bar for s in offline], rtol=0, atol=1e-12)
     assert np.max([s.residual for s in offline]) > 1e-5                   # the residuals are not trivially 0
+
+
+def affine_model(g):
+    """A constant model x' = g u exactly: no RBF weight, the affine part's constant row carrying g."""
+    from softfd_identify.model import ConstantModel
+    from softfd_identify.rbf_lattice import LatticeSpec
+    A2 = np.zeros((7, 6, 3), np.float32)
+    A2[6] = g
+    return ConstantModel(LatticeSpec(6, 9, 0.25, 1e-5), np.array([0]), np.zeros((1, 6), np.float32),
+                         np.zeros((1, 6, 3), np.float32), np.eye(6), np.zeros(6), np.zeros(6), np.ones(6),
+                         basis_id='test-basis', A1_bar=np.zeros((7, 6), np.float32), A2_bar=A2)
+
+
+def test_the_diagnosis_is_published_latched_within_the_deadline_after_the_alarm(processes, ros_node, installed,
+                                                                                 tmp_path):
+    """A plant x' = g u whose tube 0 blocks at 6 s; the bank holds that mode exactly: fault_diagnosis names it."""
+    from softfd_identify.model_bank import HEALTHY, ModelBank
+    from softfd_msgs.msg import Fault, FaultDiagnosis
+    from softfd_sim.ros_time import to_stamp
+    from test_fault_isolator import BANK, ONSET, G, blocked, u_of
+    bank = ModelBank([(mode, affine_model(m.g)) for mode, m in BANK])
+    bank.save(tmp_path / 'bank')
+    proc = start(processes, installed, tmp_path, '-p', 'thresholds:=[4e-5, 4e-5, 4e-5, 4e-5, 4e-5, 4e-5]',
+                 '-p', 'window_length:=1.0', '-p', 'warmup:=3.0', '-p', 'stale_timeout:=5.0',
+                 '-p', 'command_wait:=2.0', '-p', f'bank_folder:={tmp_path / "bank"}',
+                 model=dict(bank.entries)[HEALTHY])
+    ee, cmd, status = connect(ros_node, processes, proc)
+    t0, x, rng = 100.0, np.zeros(6), np.random.default_rng(0)
+    for k in range(1000):                                        # 10 s of stamps, y 0.1 s behind u
+        t = t0 + 0.01 * k
+        u = u_of(t - t0)
+        msg = ActuatorCommand(u=u.tolist())
+        msg.header.stamp = to_stamp(t)
+        cmd.publish(msg)
+        if k >= 10:
+            s = EndEffectorState(valid=True, velocity_valid=True)
+            s.header.stamp, s.header.frame_id = to_stamp(t - 0.1), 'softfd_base'
+            s.position.x, s.position.y, s.position.z = x[:3] + 2e-6 * rng.standard_normal(3)
+            s.velocity.x, s.velocity.y, s.velocity.z = x[3:] + 2e-6 * rng.standard_normal(3)
+            ee.publish(s)
+            x = x + 0.01 * ((G if t - 0.1 - t0 < ONSET else blocked(0)) @ u_of(t - 0.1 - t0))
+        ros_node.spin_for(0.001)
+    # a late subscriber gets both, latched
+    alarms, diagnoses = [], []
+    ros_node.node.create_subscription(FaultAlarm, 'fault_alarm', alarms.append, LATCHED)
+    ros_node.node.create_subscription(FaultDiagnosis, 'fault_diagnosis', diagnoses.append, LATCHED)
+    assert ros_node.spin_until(lambda: alarms and diagnoses, 20), processes.output(proc)
+    (alarm,), (d,) = alarms, diagnoses
+    t_d, at = to_seconds(alarm.detection_time), to_seconds(d.isolation_time)
+    assert t0 + ONSET < t_d < t0 + ONSET + 1.0 and to_seconds(d.detection_time) == t_d and d.alarm_id == alarm.alarm_id
+    assert d.isolated and (d.fault.type, d.fault.segment) == (Fault.TYPE_TUBE_BLOCKED, 0)
+    assert t_d + 0.5 - 1e-6 <= at <= t_d + 3.0                    # after the hold, before the deadline
+    assert d.modes[int(np.argmin(d.scores))] == 'tube_blocked_0' and d.ratio >= 1.5
+    assert 'isolated: tube_blocked on segment 0' in d.message
