@@ -55,6 +55,25 @@ def replay(model, config: DetectorConfig, bank: ModelBank, iso: IsolatorConfig, 
     return (alarm.t_d if alarm else None), diagnosis, det
 
 
+def simulated(plan: Plan, seed: int, faults: list, after: float, cache: Path | None):
+    """The healthy run and the faulty branches of one seed, from ``cache``/seed_<seed>.npz when it holds the
+    same faults (then no simulation: the decision's parameters can be studied on the same runs)."""
+    path = None if cache is None else cache / f'seed_{seed}.npz'
+    key = np.array([[f.type, f.segment, f.magnitude, f.onset] for f in faults] + [[after, 0, 0, 0]])
+    if path is not None and path.exists():
+        data = np.load(path)
+        if data['key'].shape == key.shape and np.allclose(data['key'], key):
+            unpack = lambda prefix: {k[len(prefix):]: data[k] for k in data.files if k.startswith(prefix)}  # noqa: E731
+            return unpack('healthy/'), [unpack(f'run{i}/') for i in range(len(faults))]
+    with tempfile.TemporaryDirectory() as tmp:
+        healthy, runs = branches(plan, seed, faults, after, Path(tmp), log=lambda s: print(s, flush=True))
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.savez(path, key=key, **{f'healthy/{k}': v for k, v in healthy.items()},
+                 **{f'run{i}/{k}': v for i, run in enumerate(runs) for k, v in run.items()})
+    return healthy, runs
+
+
 def plot(path: Path, labels: list, matrix: np.ndarray) -> None:
     import matplotlib
     matplotlib.use('Agg')
@@ -85,6 +104,7 @@ def main(argv=None) -> int:
     ap.add_argument('--unknown', type=int, default=2, help='half-blocked tube runs per seed (not in the bank)')
     ap.add_argument('--after', type=float, default=5.0, help='s simulated after each onset')
     ap.add_argument('--json', type=Path, required=True, help='benchmark JSON to write (a PNG beside it)')
+    ap.add_argument('--cache', type=Path, help='folder keeping the simulated runs per seed (reused when the same)')
     for name, value in asdict(IsolatorConfig()).items():
         ap.add_argument(f'--{name}', type=float, default=value, help=f'isolation {name} (default {value:g})')
     args = ap.parse_args(argv)
@@ -103,8 +123,7 @@ def main(argv=None) -> int:
                  for m in BANK_MODES for _ in range(args.draws)]
         draws += [(UNKNOWN_MODE, float(rng.uniform(earliest, latest)), 0.5) for _ in range(args.unknown)]
         faults = [fault_of(m, onset, magnitude) for m, onset, magnitude in draws]
-        with tempfile.TemporaryDirectory() as tmp:
-            healthy, runs = branches(plan, seed, faults, args.after, Path(tmp), log=lambda s: print(s, flush=True))
+        healthy, runs = simulated(plan, seed, faults, args.after, args.cache)
         t_d, diagnosis, _ = replay(model, config, bank, iso, healthy, dt)
         cases.append({'seed': seed, 'true': 'none', 'onset': None, 'magnitude': None,
                       't_d': t_d, 'isolated': None if diagnosis is None else

@@ -7,7 +7,8 @@ run at every onset for every fault mode (`softfd_monitor.plant_runs.branches`): 
 segment stuck on each segment, supply overvoltage; each at the mode's full magnitude (``--magnitudes``
 to change them). Every faulty run, from its onset for ``--after`` s, is written as a bag of
 ``actuator_cmd`` and ``end_effector`` (what `record` writes: mocap_state's estimate with the plan's
-mocap noise and dropouts), and ``labels.yaml`` names each bag's mode (`softfd_identify.model_bank`).
+mocap noise and dropouts), and ``labels.yaml`` names each bag's mode (`softfd_identify.model_bank`; a
+folder that has one already keeps its entries: runs with other onsets or seeds add to it).
 A lab records the same from its robot (a tube pinched, a segment held, the supply raised) and writes
 the labels by hand. Progress: a line per branch with the simulator's rate.
 """
@@ -59,9 +60,11 @@ def record(plan: Plan, output: Path, onsets, after: float, seed: int, magnitudes
         write_bag(output / name, run['t'] - dt, run['u'], run['t_y'], run['y'])
         labels[name] = {'type': m[0], **({} if m[1] is None else {'segment': m[1]})}
         log(f'[fault_recordings] wrote {name} (magnitude {fault.magnitude:g})')
-    (output / 'labels.yaml').write_text(
-        '# which fault each bag recorded (softfd_identify.model_bank; written by fault_recordings)\n'
-        + yaml.safe_dump({'bags': labels}, sort_keys=False))
+    path = output / 'labels.yaml'
+    if path.exists():                                   # more runs into a folder: its earlier bags stay labelled
+        labels = {**yaml.safe_load(path.read_text())['bags'], **labels}
+    path.write_text('# which fault each bag recorded (softfd_identify.model_bank; written by fault_recordings)\n'
+                    + yaml.safe_dump({'bags': labels}, sort_keys=False))
     return labels
 
 
