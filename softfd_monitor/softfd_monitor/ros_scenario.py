@@ -36,10 +36,11 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from diagnostic_msgs.msg import DiagnosticArray
 from rosgraph_msgs.msg import Clock
-from softfd_msgs.msg import FaultAlarm, FaultStatus
+from softfd_msgs.msg import Fault, FaultAlarm, FaultDiagnosis, FaultStatus
 
 from softfd_monitor import scenario as scenario_core
 from softfd_monitor.scenario import Scenario
+from softfd_sim.faults import FaultType
 from softfd_sim.ros_qos import CLOCK, LATCHED, STREAM
 from softfd_sim.ros_time import to_seconds
 from softfd_sim.progress import sim_time_bar
@@ -114,6 +115,8 @@ class Watcher(Node):
         self.diagnostics = {}                      # node name -> (wall time received, {key: value})
         self.create_subscription(Clock, '/clock', self.on_clock, CLOCK)
         self.create_subscription(FaultAlarm, 'fault_alarm', self.alarms.append, LATCHED)
+        self.diagnoses = []
+        self.create_subscription(FaultDiagnosis, 'fault_diagnosis', self.diagnoses.append, LATCHED)
         self.create_subscription(FaultStatus, 'fd_status', self.on_status, STREAM)
         self.create_subscription(DiagnosticArray, '/diagnostics', self.on_diagnostics, STREAM)
 
@@ -130,6 +133,15 @@ class Watcher(Node):
             values = self.diagnostics.get(node, (0, {}))[1]
             for key in out:
                 out[key][node] = int(values[key]) if key in values else None
+        return out
+
+    def isolated(self) -> dict:
+        """{detection time: (type or None, segment as in a scenario file, isolation time)} of the diagnoses."""
+        out = {}
+        for d in self.diagnoses:
+            kind = FaultType(d.fault.type).name.lower() if d.isolated else None
+            segment = None if not d.isolated else 'all' if d.fault.segment == Fault.SEGMENT_ALL else int(d.fault.segment)
+            out[to_seconds(d.detection_time)] = (kind, segment, to_seconds(d.isolation_time))
         return out
 
     def on_clock(self, msg: Clock) -> None:
@@ -205,7 +217,8 @@ def commands(sc: Scenario, folder: Path) -> dict[str, list[str]]:
                                  f'thresholds in {sc.thresholds} were calibrated with')
         given = {'thresholds': [float(x) for x in sc.thresholds]} if isinstance(sc.thresholds, list) else {}
         params = node_parameters(folder, 'fd_monitor', calibrated, given,
-                                 {'use_sim_time': True, 'model_file': str(sc.model)},
+                                 {'use_sim_time': True, 'model_file': str(sc.model),
+                                  **({'bank_folder': str(sc.bank)} if sc.bank else {})},
                                  {k: float(v) for k, v in sc.monitor.items()})
         out['fd_monitor'] = [executable('softfd_monitor', 'fd_monitor'), '--ros-args', '--params-file', str(params)]
     if sc.record:
@@ -287,7 +300,8 @@ def run_scenario(sc: Scenario, folder: Path, timeout: float | None = None, quiet
         watcher.destroy_node()
         rclpy.try_shutdown()
     wall = time.monotonic() - start
-    out = scenario_core.result(sc.faults, [to_seconds(a.detection_time) for a in watcher.alarms], sc.duration, wall)
+    out = scenario_core.result(sc.faults, [to_seconds(a.detection_time) for a in watcher.alarms], sc.duration, wall,
+                               watcher.isolated() if sc.bank else None)
     out['alarms'] = [{'detection_time': to_seconds(a.detection_time), 'channels': list(a.channels),
                       'message': a.message} for a in watcher.alarms]
     out.update(watcher.losses(counting))

@@ -13,6 +13,7 @@ A scenario file (YAML) describes one run of the simulated robot:
 and optionally
 
     thresholds: thresholds.yaml  # calibrate_thresholds output, or a list of 6 numbers
+    bank: bank                   # a model bank folder (train_bank): fd_monitor isolates each alarm
     monitor: {warmup: 10.0, window_length: 1.5, observer_gain: 2.0}   # fd_monitor parameters
     mocap_state: {velocity_window: 0.2}                                 # mocap_state parameters
     mesh: default                # fem_sim mesh
@@ -21,7 +22,9 @@ and optionally
 
 Relative paths are relative to the scenario file. Unknown keys and invalid
 values raise ValueError naming them. The result (`result`) is the JSON of
-ARCHITECTURE.md: ``faults`` (type, segment, onset, detected_at, delay),
+ARCHITECTURE.md: ``faults`` (type, segment, onset, detected_at, delay, and with a bank ``isolated``:
+{type, segment, at} of the alarm's diagnosis, type and segment null when it answered unknown; null
+when there was no diagnosis),
 ``false_alarms``, ``alarm_count``, ``duration``, ``wall_time`` (the runner
 adds ``gaps`` and ``samples_lost``). `first_alarm` re-decides a recorded
 run's FD signals under other thresholds (what another rule would have done).
@@ -42,7 +45,7 @@ from softfd_sim.mesh import RESOLUTIONS
 from softfd_sim.trunk import plant
 
 REQUIRED = ('seed', 'duration', 'input', 'mocap', 'model', 'faults')
-OPTIONAL = ('thresholds', 'monitor', 'mocap_state', 'mesh', 'plant', 'record')
+OPTIONAL = ('thresholds', 'bank', 'monitor', 'mocap_state', 'mesh', 'plant', 'record')
 MOCAP_KEYS = {'noise_std': 0.0, 'dropout_rate': 0.0, 'latency': 0.0}
 MONITOR_KEYS = ('warmup', 'resume_warmup', 'window_length', 'observer_gain', 'stale_timeout')
 MOCAP_STATE_KEYS = ('velocity_window', 'max_fit_residual', 'min_markers', 'max_gap', 'stale_timeout')
@@ -82,6 +85,7 @@ class Scenario:
     plant: str = 'prototype'
     record: list = field(default_factory=list)
     source: str = ''
+    bank: Path | None = None
 
     @classmethod
     def from_mapping(cls, doc, base: Path = Path('.'), source: str = '') -> 'Scenario':
@@ -131,12 +135,17 @@ class Scenario:
         record = doc.get('record') or []
         if not isinstance(record, list) or not all(isinstance(t, str) and t for t in record):
             raise ValueError(f'record must be a list of topic names, got {record!r}')
-        if (model is None) and (thresholds is not None or monitor):
-            raise ValueError('thresholds and monitor need a model')
+        bank = doc.get('bank')
+        if bank is not None and not isinstance(bank, str):
+            raise ValueError(f'bank must be a model bank folder, got {bank!r}')
+        if (model is None) and (thresholds is not None or monitor or bank is not None):
+            raise ValueError('thresholds, bank and monitor need a model')
         resolve = lambda p: Path(p) if Path(p).is_absolute() else base / p   # noqa: E731
+        if bank is not None and not resolve(bank).is_dir():
+            raise ValueError(f'bank: {resolve(bank)} is not a folder (train_bank writes one)')
         return cls(seed, duration, program, mocap, resolve(model) if model else None, faults,
                    resolve(thresholds) if isinstance(thresholds, str) else thresholds, monitor, mocap_state, mesh,
-                   plant_name, record, source)
+                   plant_name, record, source, resolve(bank) if bank else None)
 
     @classmethod
     def from_yaml(cls, path) -> 'Scenario':
@@ -156,12 +165,15 @@ class Scenario:
                             'magnitude': f.magnitude, 'at': f.onset} for f in self.faults]}
 
 
-def result(faults: list[Fault], alarm_times: list[float], duration: float, wall_time: float) -> dict:
+def result(faults: list[Fault], alarm_times: list[float], duration: float, wall_time: float,
+           diagnoses: dict | None = None) -> dict:
     """The scenario result: each fault detected by the first alarm at or after its onset.
 
     Alarms before the first onset (or all, in a healthy run) are false alarms.
     The fault_alarm is latched, so a second fault after a detection is only
     seen again once the monitor is re-armed (the runner does not re-arm).
+    ``diagnoses`` ({detection time: (type or None, segment, at)}, from fault_diagnosis) gives each
+    detected fault its ``isolated`` entry; without it the entries are left out (no bank).
     """
     alarm_times = sorted(alarm_times)
     first_onset = min((f.onset for f in faults), default=np.inf)
@@ -172,6 +184,9 @@ def result(faults: list[Fault], alarm_times: list[float], duration: float, wall_
         out.append({'type': f.type.name.lower(), 'segment': 'all' if f.segment == SEGMENT_ALL else int(f.segment),
                     'magnitude': f.magnitude, 'onset': f.onset, 'detected_at': detected,
                     'delay': None if detected is None else detected - f.onset})
+        if diagnoses is not None:
+            d = diagnoses.get(detected)
+            out[-1]['isolated'] = None if d is None else {'type': d[0], 'segment': d[1], 'at': d[2]}
     return {'faults': out, 'false_alarms': [t for t in alarm_times if t < first_onset],
             'alarm_count': len(alarm_times), 'duration': duration, 'wall_time': wall_time}
 

@@ -49,7 +49,7 @@ def test_the_scenario_plant_reaches_fem_sim(tmp_path):
     ({'mesh': 'huge'}, 'mesh must be one of'),
     ({'plant': 'real'}, 'plant must be one of legacy, prototype'),
     ({'record': 'end_effector'}, 'record must be a list of topic names'),
-    ({'model': None, 'thresholds': 'th.yaml'}, 'thresholds and monitor need a model'),
+    ({'model': None, 'thresholds': 'th.yaml'}, 'thresholds, bank and monitor need a model'),
 ])
 def test_invalid_files_are_refused_naming_the_key(tmp_path, change, message):
     path = tmp_path / 'bad.yaml'
@@ -75,3 +75,22 @@ def test_result_assigns_alarms_to_faults_and_counts_false_alarms():
     assert (first['type'], first['segment'], first['detected_at'], first['delay']) == ('segment_stuck', 1, 19.25, 1.25)
     assert (second['segment'], second['detected_at'], second['delay']) == ('all', None, None)   # latched: unseen
     assert result([], [5.0], 30.0, 1.0)['false_alarms'] == [5.0]
+
+
+def test_with_a_bank_each_detected_fault_gets_its_diagnosis(tmp_path):
+    faults = [Fault(FaultType.TUBE_BLOCKED, 2, 1.0, 18.0), Fault(FaultType.SEGMENT_STUCK, 0, 1.0, 20.0),
+              Fault(FaultType.SUPPLY_OVERVOLTAGE, 255, 1.5, 25.0)]
+    out = result(faults, [18.4, 20.2, 25.3], 30.0, 40.0,
+                 {18.4: ('tube_blocked', 2, 19.1), 20.2: (None, None, 23.2)})
+    tube, stuck, supply = out['faults']
+    assert tube['isolated'] == {'type': 'tube_blocked', 'segment': 2, 'at': 19.1}
+    assert stuck['isolated'] == {'type': None, 'segment': None, 'at': 23.2}        # answered unknown
+    assert supply['isolated'] is None                                              # no diagnosis (yet)
+    assert 'isolated' not in result(faults, [18.4], 30.0, 40.0)['faults'][0]      # no bank
+    doc = {**GOOD, 'bank': 'no_such_bank'}
+    with pytest.raises(ValueError, match='bank: .*no_such_bank is not a folder'):
+        Scenario.from_mapping(doc, tmp_path)
+    (tmp_path / 'bank').mkdir()
+    assert Scenario.from_mapping({**GOOD, 'bank': 'bank'}, tmp_path).bank == tmp_path / 'bank'
+    with pytest.raises(ValueError, match='need a model'):
+        Scenario.from_mapping({**GOOD, 'model': None, 'bank': 'bank'}, tmp_path)
