@@ -144,7 +144,8 @@ def main(argv=None) -> int:
                   flush=True)
     # the confusion matrix over the bank's modes (the half-blocked tube and healthy rows beside)
     rows = [mode_name(m) for m in BANK_MODES] + [f'half_{mode_name(UNKNOWN_MODE)}', 'none']
-    cols = [mode_name(m) for m in BANK_MODES] + ['unknown', 'not detected', 'no alarm']
+    cols = [mode_name(m) for m in BANK_MODES] + ['tube_blocked', 'segment_stuck', 'unknown', 'not detected',
+                                                 'no alarm']     # (the type alone: its segment not told apart)
     matrix = np.zeros((len(rows), len(cols)), int)
     for c in cases:
         col = 'no alarm' if c['t_d'] is None and c['true'] == 'none' else \
@@ -153,7 +154,11 @@ def main(argv=None) -> int:
     known = [c for c in cases if c['true'] in cols[:7]]
     correct = [c for c in known if c['isolated'] == c['true']]
     in_time = [c for c in correct if c['after_detection'] <= 3.0]
+    kind = lambda name: name.rsplit('_', 1)[0] if name[-1].isdigit() else name   # noqa: E731
+    typed = [c for c in known if c['isolated'] and c['isolated'] != 'unknown' and kind(c['isolated']) == kind(c['true'])]
     summary = {'runs': len(known), 'correct': len(correct), 'correct_within_3_s': len(in_time),
+               'type_correct': len(typed), 'type_only': sum(1 for c in typed if c['isolated'] == kind(c['true'])),
+               'wrong': sum(1 for c in known if c['isolated'] not in (None, 'unknown') and c not in typed),
                'accuracy': len(correct) / max(len(known), 1),
                'median_after_detection': float(np.median([c['after_detection'] for c in correct])) if correct else None,
                'worst_after_detection': max((c['after_detection'] for c in correct), default=None),

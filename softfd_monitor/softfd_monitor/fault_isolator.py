@@ -14,14 +14,20 @@ so a model that explains the data as well as the healthy model explains healthy 
 (the healthy model on healthy data stays below 1 at the thresholds' false-alarm rate), and the healthy
 model scores above 1 at t_d by definition.
 
-**Decision rule** (docs/fault_detection.md section 8 says why these values), from the detection t_d on:
+**Decision rule** (docs/fault_detection.md section 8 says why these values), from the detection t_d on,
+at each sample, with j* = argmin s_j:
 
-- at each sample, j* = argmin s_j and j2 the runner-up; j* *leads* when s_j* * ``margin`` <= s_j2 and
-  s_j* <= ``accept``;
-- the answer is j* as soon as the same j* has led without a break for ``hold`` s (not before t_d);
-- if nothing has held by t_d + ``deadline``, the answer is *unknown*; also unknown if the mode that holds
-  is the healthy model (the data no longer look faulty: a transient, or a fault the bank does not know
-  that has passed), or if the bank's observers diverged.
+- its *type leads* when s_j* * ``margin`` <= every score of another type and s_j* <= ``accept``; its
+  *segment leads* when, besides, s_j* * ``margin`` <= the scores of its type on the other segments;
+- the answer is j* (type and segment) as soon as its segment has led without a break for ``hold`` s;
+- at t_d + ``deadline``: the type alone (segment unknown) if the type has led for ``hold`` s but its
+  segment has not; else *unknown*. Unknown too if the type that holds is the healthy model's (the data
+  no longer look faulty: a transient, or a fault the bank does not hold that has passed), or if the
+  bank's observers diverged.
+
+(The type alone matters: a segment held by a hand or an obstacle holds the cap all three segments are
+bonded to, so which one is held shows little in the tip's motion; the operator still learns "look for an
+obstacle".)
 
 The bank's observers run from the start (their windows are full at t_d, so a fault that began before t_d
 is judged on the data since its onset). Cost: one model evaluation per bank entry per sample.
@@ -34,9 +40,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from softfd_identify.fd_observer import FDObserver
+from softfd_identify.model_bank import HEALTHY, SEGMENTED
 from softfd_monitor.l1_window import SlidingL1Norm
-
-HEALTHY = ('none', None)
 
 
 @dataclass(frozen=True)
@@ -61,9 +66,11 @@ class IsolatorConfig:
 
 @dataclass
 class Diagnosis:
-    """The isolation's answer for one alarm: ``mode`` (type name, segment) or None (unknown), the time of
-    the answer ``at`` (s, the stamp of the sample that decided), the scores of every mode then, and the
-    runner-up's score over the winner's (the confidence: >= margin when answered)."""
+    """The isolation's answer for one alarm: ``mode`` (type name, segment) or None (unknown); segment None
+    for a tube or a stuck segment means the type was isolated and the segment not (for the supply: every
+    segment). ``at`` (s): the stamp of the sample that decided; the scores of every mode then, and the
+    runner-up's score over the winner's (the runner-up of another type when the segment was not told; the
+    confidence: >= margin when answered)."""
 
     alarm_id: int
     mode: tuple | None
@@ -78,7 +85,8 @@ class Diagnosis:
         if self.mode is None:
             return f'fault not isolated ({self.reason}), {self.at - self.t_d:.2f} s after detection'
         kind, segment = self.mode
-        where = '' if segment is None else f' on segment {segment}'
+        where = f' on segment {segment}' if segment is not None else \
+            ' (its segment not told apart)' if kind in SEGMENTED else ''
         return (f'isolated: {kind}{where}, {self.at - self.t_d:.2f} s after detection '
                 f'(runner-up / best score {self.ratio:.2f})')
 
@@ -106,7 +114,8 @@ class FaultIsolator:
         self.scores = np.full(len(bank), np.inf)
         self.diverged = 0                   # observer restarts after a non-finite state
         self._alarm = None                  # (alarm_id, t_d) being isolated
-        self._lead = None                   # (index, since)
+        self._lead = None                   # (type, since): the type leading by the margin
+        self._segment_lead = None           # (index, since): the mode leading its own type's too
         self.diagnoses: list[Diagnosis] = []
 
     # --- driven by the detector, with its own observer's arguments -----------------------------------
@@ -134,38 +143,52 @@ class FaultIsolator:
     # --- the decision --------------------------------------------------------------------------------
     def start(self, alarm_id: int, t_d: float) -> None:
         """An alarm at t_d: decide from this sample on (`update` was called for it already)."""
-        self._alarm, self._lead = (alarm_id, t_d), None
+        self._alarm, self._lead, self._segment_lead = (alarm_id, t_d), None, None
         self._decide(t_d)
 
     def _decide(self, t: float) -> None:
         alarm_id, t_d = self._alarm
-        c = self.config
-        order = np.argsort(self.scores)
-        best, second = self.scores[order[0]], self.scores[order[1]]
-        ratio = float(second / best) if best > 0 else np.inf
-        leads = np.isfinite(best) and best * c.margin <= second and best <= c.accept
-        if not leads:
-            self._lead = None
-        elif self._lead is None or self._lead[0] != order[0]:
-            self._lead = (int(order[0]), t)
-        if self._lead is not None and t - self._lead[1] >= c.hold - 1e-9:
-            mode = self.modes[self._lead[0]]
-            if mode == HEALTHY:
-                self._answer(None, t, ratio, 'the healthy model explains the data best')
-            else:
-                self._answer(mode, t, ratio, 'held')
-        elif t - t_d >= c.deadline - 1e-9:
+        c, s = self.config, self.scores
+        j = int(np.argmin(s))
+        kind = self.modes[j][0]
+        family = [k for k, m in enumerate(self.modes) if m[0] == kind]
+        best = s[j]
+        others = np.delete(s, family)                        # every mode of another type
+        rivals = s[[k for k in family if k != j]]            # the same type on another segment
+        kind_ratio = float(others.min() / best) if best > 0 else np.inf
+        kind_leads = bool(np.isfinite(best) and best * c.margin <= others.min() and best <= c.accept)
+        segment_leads = kind_leads and (not len(rivals) or best * c.margin <= rivals.min())
+        self._lead = self._held(self._lead, kind if kind_leads else None, t)
+        self._segment_lead = self._held(self._segment_lead, j if segment_leads else None, t)
+        kind_held = self._lead is not None and t - self._lead[1] >= c.hold - 1e-9
+        segment_held = self._segment_lead is not None and t - self._segment_lead[1] >= c.hold - 1e-9
+        late = t - t_d >= c.deadline - 1e-9
+        if kind_held and self.modes[j] == HEALTHY:
+            self._answer(None, t, kind_ratio, 'the healthy model explains the data best')
+        elif segment_held:
+            ratio = float(np.partition(s, 1)[1] / best) if best > 0 else np.inf
+            self._answer(self.modes[j], t, ratio, 'held')
+        elif kind_held and late:
+            self._answer((kind, None), t, kind_ratio, 'the type held, its segment was not told apart')
+        elif late:
             why = 'no mode led by the margin' if np.isfinite(best) else 'the bank diverged'
-            self._answer(None, t, ratio, f'{why} within {c.deadline:g} s')
+            self._answer(None, t, kind_ratio, f'{why} within {c.deadline:g} s')
+
+    @staticmethod
+    def _held(lead, key, t):
+        """(key, since): the lead kept while the same key leads, restarted when another does, None if none."""
+        if key is None:
+            return None
+        return lead if lead is not None and lead[0] == key else (key, t)
 
     def _answer(self, mode, t: float, ratio: float, reason: str) -> None:
         alarm_id, t_d = self._alarm
         self.diagnoses.append(Diagnosis(alarm_id, mode, t, t_d, self.scores.copy(), ratio, reason))
-        self._alarm, self._lead = None, None
+        self._alarm, self._lead, self._segment_lead = None, None, None
 
     def cancel(self) -> None:
         """The alarm was re-armed before an answer: no diagnosis for it."""
-        self._alarm, self._lead = None, None
+        self._alarm, self._lead, self._segment_lead = None, None, None
 
     @property
     def deciding(self) -> bool:

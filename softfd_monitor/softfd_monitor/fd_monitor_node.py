@@ -30,7 +30,7 @@ from softfd_msgs.msg import ActuatorCommand, EndEffectorState, Fault, FaultAlarm
 from softfd_msgs.srv import Rearm
 
 from softfd_identify.model import ConstantModel
-from softfd_identify.model_bank import ModelBank, mode_name
+from softfd_identify.model_bank import SEGMENTED, ModelBank, mode_name
 from softfd_monitor.fault_detector import FAULT, STALE, STATE_NAMES, DetectorConfig, FaultDetector
 from softfd_monitor.fault_isolator import FaultIsolator, IsolatorConfig
 from softfd_sim.faults import SEGMENT_ALL, FaultType
@@ -148,8 +148,10 @@ class FDMonitorNode(Node):
         if d.mode is not None:
             fault.type = int(FaultType.parse(d.mode[0]))
             fault.segment = SEGMENT_ALL if d.mode[1] is None else d.mode[1]
+        segment_isolated = d.mode is not None and (d.mode[1] is not None or d.mode[0] not in SEGMENTED)
         msg = FaultDiagnosis(alarm_id=d.alarm_id, detection_time=to_stamp(d.t_d), isolation_time=to_stamp(d.at),
-                             isolated=d.mode is not None, fault=fault, ratio=float(min(d.ratio, 1e300)),
+                             isolated=d.mode is not None, fault=fault, segment_isolated=segment_isolated,
+                             ratio=float(min(d.ratio, 1e300)),
                              modes=[mode_name(m) for m in modes], scores=[float(x) for x in d.scores],
                              message=d.message)
         msg.header.stamp, msg.header.frame_id = self.get_clock().now().to_msg(), self.frame_id

@@ -136,11 +136,13 @@ class Watcher(Node):
         return out
 
     def isolated(self) -> dict:
-        """{detection time: (type or None, segment as in a scenario file, isolation time)} of the diagnoses."""
+        """{detection time: (type or None, segment as in a scenario file or None: unknown, isolation time)} of the
+        diagnoses."""
         out = {}
         for d in self.diagnoses:
             kind = FaultType(d.fault.type).name.lower() if d.isolated else None
-            segment = None if not d.isolated else 'all' if d.fault.segment == Fault.SEGMENT_ALL else int(d.fault.segment)
+            segment = None if not d.segment_isolated else 'all' if d.fault.segment == Fault.SEGMENT_ALL \
+                else int(d.fault.segment)
             out[to_seconds(d.detection_time)] = (kind, segment, to_seconds(d.isolation_time))
         return out
 

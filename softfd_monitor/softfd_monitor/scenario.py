@@ -23,8 +23,8 @@ and optionally
 Relative paths are relative to the scenario file. Unknown keys and invalid
 values raise ValueError naming them. The result (`result`) is the JSON of
 ARCHITECTURE.md: ``faults`` (type, segment, onset, detected_at, delay, and with a bank ``isolated``:
-{type, segment, at} of the alarm's diagnosis, type and segment null when it answered unknown; null
-when there was no diagnosis),
+{type, segment, at} of the alarm's diagnosis, type and segment null when it answered unknown, segment
+null when it told the type but not the segment; null when there was no diagnosis),
 ``false_alarms``, ``alarm_count``, ``duration``, ``wall_time`` (the runner
 adds ``gaps`` and ``samples_lost``). `first_alarm` re-decides a recorded
 run's FD signals under other thresholds (what another rule would have done).

@@ -38,12 +38,12 @@ def u_of(t):
     return np.array([np.sin(2.0 * t), np.sin(1.3 * t + 1.0), np.sin(0.7 * t + 2.0)])
 
 
-def run(g_fault, duration=12.0, noise=2e-6, seed=0, config=IsolatorConfig()):
+def run(g_fault, duration=12.0, noise=2e-6, seed=0, config=IsolatorConfig(), bank=BANK):
     """The plant x' = g u (G before ONSET, g_fault after), sampled every DT with noise; the detector with
     the bank's isolator. Returns the detector."""
     rng = np.random.default_rng(seed)
     det_config = DetectorConfig(thresholds=(4e-5,) * 6, window_length=1.0, observer_gain=8.0, warmup=3.0)
-    isolator = FaultIsolator(BANK, det_config.thresholds, det_config.observer_gain, config)
+    isolator = FaultIsolator(bank, det_config.thresholds, det_config.observer_gain, config)
     det = FaultDetector(LinearModel(G), det_config, isolator)
     x = np.zeros(6)
     for k in range(int(round(duration / DT))):
@@ -99,3 +99,15 @@ def test_wrong_banks_and_parameters_are_refused():
         IsolatorConfig(margin=0.9).validate()
     with pytest.raises(ValueError, match='hold'):
         IsolatorConfig(hold=3.0, deadline=3.0).validate()
+
+
+def test_a_type_whose_segments_look_alike_is_answered_without_its_segment_at_the_deadline():
+    """Two models of one type that explain the data equally (as a stuck segment that holds the whole cap):
+    the type leads, its segment never does: the type alone, at the deadline."""
+    alike = [(HEALTHY, LinearModel(G)), (('tube_blocked', 0), LinearModel(blocked(0))),
+             (('tube_blocked', 1), LinearModel(blocked(0))), (('supply_overvoltage', None), LinearModel(1.4 * G))]
+    det = run(blocked(0), bank=alike)
+    (alarm,) = det.alarms
+    (diagnosis,) = det.isolator.diagnoses
+    assert diagnosis.mode == ('tube_blocked', None) and diagnosis.at == pytest.approx(alarm.t_d + 3.0, abs=DT)
+    assert diagnosis.ratio >= 1.5 and 'tube_blocked (its segment not told apart)' in diagnosis.message

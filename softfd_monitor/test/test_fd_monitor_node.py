@@ -218,7 +218,7 @@ def test_the_diagnosis_is_published_latched_within_the_deadline_after_the_alarm(
     (alarm,), (d,) = alarms, diagnoses
     t_d, at = to_seconds(alarm.detection_time), to_seconds(d.isolation_time)
     assert t0 + ONSET < t_d < t0 + ONSET + 1.0 and to_seconds(d.detection_time) == t_d and d.alarm_id == alarm.alarm_id
-    assert d.isolated and (d.fault.type, d.fault.segment) == (Fault.TYPE_TUBE_BLOCKED, 0)
+    assert d.isolated and d.segment_isolated and (d.fault.type, d.fault.segment) == (Fault.TYPE_TUBE_BLOCKED, 0)
     assert t_d + 0.5 - 1e-6 <= at <= t_d + 3.0                    # after the hold, before the deadline
     assert d.modes[int(np.argmin(d.scores))] == 'tube_blocked_0' and d.ratio >= 1.5
     assert 'isolated: tube_blocked on segment 0' in d.message

@@ -20,6 +20,11 @@ bool isolated
 # estimated (0).
 Fault fault
 
+# False when the type was isolated but not its segment (a tube or a stuck segment whose segments the
+# bank could not tell apart by the deadline; fault.segment is then SEGMENT_ALL). Always true for the
+# supply.
+bool segment_isolated
+
 # The runner-up's score over the winner's at isolation_time (>= the margin when isolated).
 float64 ratio
 
