@@ -18,6 +18,6 @@ fd_monitor:
     bank_folder: ""             # model bank folder (train_bank; its healthy model must be model_file)
     isolation_window: 1.0       # s, each bank model's L1 residual window
     isolation_margin: 1.5       # the leading mode's score x margin must stay below the runner-up's
-    isolation_accept: 1.0       # the leading mode's score (largest residual / threshold) at most this
+    isolation_accept: 3.0       # the leading mode's score (largest residual / threshold) at most this
     isolation_hold: 0.5         # s the same mode must lead before it is the answer
     isolation_deadline: 3.0     # s after detection: unknown if no mode has held

@@ -50,7 +50,7 @@ class IsolatorConfig:
 
     window: float = 1.0        # s: each model's L1 residual window
     margin: float = 1.5        # the leader's score x margin must stay below the runner-up's
-    accept: float = 1.0        # the leader's score at most this (in thresholds): else no model explains y
+    accept: float = 3.0        # the leader's score at most this (in thresholds): else no model explains y
     hold: float = 0.5          # s the same mode must lead before it is the answer
     deadline: float = 3.0      # s after t_d: unknown if nothing has held
 
