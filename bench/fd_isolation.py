@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from softfd_identify.model import ConstantModel
-from softfd_identify.model_bank import ModelBank, mode_name
+from softfd_identify.model_bank import SEGMENTED, ModelBank, mode_name
 from softfd_identify.training_data import Samples
 from softfd_monitor.demo import Plan
 from softfd_monitor.fault_detector import DetectorConfig, FaultDetector
@@ -157,7 +157,8 @@ def main(argv=None) -> int:
     kind = lambda name: name.rsplit('_', 1)[0] if name[-1].isdigit() else name   # noqa: E731
     typed = [c for c in known if c['isolated'] and c['isolated'] != 'unknown' and kind(c['isolated']) == kind(c['true'])]
     summary = {'runs': len(known), 'correct': len(correct), 'correct_within_3_s': len(in_time),
-               'type_correct': len(typed), 'type_only': sum(1 for c in typed if c['isolated'] == kind(c['true'])),
+               'type_correct': len(typed), 'type_only': sum(1 for c in typed if c['isolated'] in SEGMENTED),
+               'wrong_segment': sum(1 for c in typed if c['isolated'] != c['true'] and c['isolated'] not in SEGMENTED),
                'wrong': sum(1 for c in known if c['isolated'] not in (None, 'unknown') and c not in typed),
                'accuracy': len(correct) / max(len(known), 1),
                'median_after_detection': float(np.median([c['after_detection'] for c in correct])) if correct else None,
