@@ -52,7 +52,10 @@ class FakeDevice:
         self.session = False
 
     def _send(self, type_, payload):
-        os.write(self.master, P.Frame(type_, 0, payload, version=self.header_version).encode())
+        try:
+            os.write(self.master, P.Frame(type_, 0, payload, version=self.header_version).encode())
+        except BlockingIOError:          # the host stopped reading (refused, backing off): the line drops it
+            pass
 
     def _ack(self, frame, status):
         self._send(P.ACK, bytes([frame.seq, status, self.protocol]))
