@@ -6,11 +6,14 @@
 2. POD basis, r = 3 + 3 (paper Section IV-A, Fig. 4);
 3. record the training run through the real nodes (fem_sim -> markers -> mocap_state) to a bag;
 4. train the output-feedback identifier on the bag (eqs. 17-18, 16; Figs. 5-6);
-5. record healthy runs (several seeds, one long) and calibrate the FD thresholds on them for a
+5. record each fault mode forked off a healthy run at several onsets and train the model bank on
+   those bags (issue #16: one model per mode, the same trainer);
+6. record healthy runs (several seeds, one long) and calibrate the FD thresholds on them for a
    stated false-alarm rate;
-6. evaluate the model on a held-out healthy run (Fig. 10);
-7. run the paper's three fault scenarios (Figs. 12-14) and healthy runs through the real nodes;
-8. print the summary table and write ``report.md`` with the figures and ``demo.json``.
+7. evaluate the model on a held-out healthy run (Fig. 10);
+8. run the paper's three fault scenarios (Figs. 12-14) and healthy runs through the real nodes,
+   fd_monitor isolating each alarm with the bank;
+9. print the summary table and write ``report.md`` with the figures and ``demo.json``.
 
 Every scenario file it runs is written to ``<output>/scenarios`` (re-run one
 with ``scenario``). ``--paper`` uses the paper-size mesh (9273 nodes, about
@@ -57,6 +60,12 @@ class Plan:
     velocity_window: float = 0.05         # mocap_state, s: what every demo measured ran with (docs/demo.md)
     false_alarm_rate: float = 0.01        # per hour: the thresholds' target (calibrate_thresholds, rate rule)
     margin: float = 1.5                   # the margin rule's threshold / largest healthy FD signal, for comparison
+    # the model bank's fault recordings (fault_recordings): every mode forked off a healthy run at these onsets,
+    # half a second off the scenarios' onset's phase (the scenarios are not training runs), recorded for
+    # bank_after s each with mocap seed bank_seed; () trains no bank (the fault scenarios run without isolation)
+    bank_onsets: tuple = (18.5, 19.5, 20.5, 21.5, 22.5, 23.5, 24.5, 25.5)
+    bank_after: float = 8.0
+    bank_seed: int = 7
 
     @classmethod
     def quick(cls) -> 'Plan':
@@ -64,7 +73,8 @@ class Plan:
         # with 6 s and with 8 s (two periods) live runs alarmed right at the warm-up's end (6.03 s; 8.03 s,
         # x at 1.10-1.14 x threshold, below 0.6 x by 8.5 s) on a loaded machine (docs/demo.md)
         return cls(period=4.0, train_duration=16.0, passes=12, run_duration=20.0, onset=14.0, warmup=12.0,
-                   calibration=(56.0,), healthy_runs=1, faults=(('segment_stuck', 0),))
+                   calibration=(56.0,), healthy_runs=1, faults=(('segment_stuck', 0),),
+                   bank_onsets=(14.5, 16.5), bank_after=4.0)
 
     def on_legacy(self) -> 'Plan':
         """This plan on the 7 mm plant of sessions 1-7, as its demo ran (issue #14: old plant beside new): the
@@ -95,7 +105,8 @@ class Plan:
         return {'type': 'sines', 'offset': [self.offset] * 3,
                 'terms': [{**circle, 'period': self.period / 2}, {'amplitude': self.common_amplitude, 'period': self.period}]}
 
-    def scenario(self, seed: int, duration: float, model: str | None, faults=(), record=(), thresholds=None) -> dict:
+    def scenario(self, seed: int, duration: float, model: str | None, faults=(), record=(), thresholds=None,
+                 bank=None) -> dict:
         doc = {'seed': seed, 'duration': duration, 'input': self.program(),
                'mocap': {'noise_std': self.mocap_noise, 'dropout_rate': self.mocap_dropout,
                          'latency': self.mocap_latency},
@@ -108,11 +119,49 @@ class Plan:
             doc['monitor'] = {'warmup': self.warmup}
         if thresholds is not None:
             doc['thresholds'] = thresholds
+        if bank is not None:
+            doc['bank'] = bank
         return doc
 
 
 def _rate(value) -> str:
     return 'an unestimated number of' if value is None else f'{value:.3g}'
+
+
+def isolation_note(isolation: dict | None, plan: Plan) -> str:
+    """The report's sentence on the model bank's answers."""
+    if isolation is None:
+        return 'No model bank in this plan: alarms are not isolated.'
+    return (f'Isolation by the model bank (one model per fault mode, trained on the mode forked off a healthy run at '
+            f'{len(plan.bank_onsets)} onsets, {plan.bank_after:g} s each; docs/fault_detection.md section 8): '
+            f'the type right in **{isolation["type_right"]} of {isolation["faults"]}** faults, type and segment in '
+            f'**{isolation["type_and_segment_right"]}**, unknown in {isolation["unknown"]}. A stuck segment is '
+            'often told by its type alone: the segments are parallel columns under one cap.')
+
+
+def _flushed(line: str) -> None:
+    print(line, flush=True)
+
+
+def _answer(row: dict) -> tuple:
+    """(type, segment) of a row's diagnosis (the scenario result's ``isolated``); (None, None) without one."""
+    iso = row.get('isolated') or {}
+    return iso.get('type'), iso.get('segment')
+
+
+def isolated_as(row: dict) -> str:
+    """The table's "isolated as" cell: the answer, the sim time it came, and whether it is right."""
+    if row['fault'] == 'none' or row['detected_at'] is None or 'isolated' not in row:
+        return '-'
+    if row['isolated'] is None:
+        return 'no answer'
+    (kind, segment), at = _answer(row), row['isolated']['at']
+    if kind is None:
+        return f'unknown at {at:.2f}'
+    right = 'right' if (kind, segment) == (row['fault'], row['segment']) else \
+        'type right' if kind == row['fault'] else 'wrong'
+    told = 'segment not told' if segment is None else f'segment {segment}'
+    return f'{kind} ({told}) at {at:.2f}: {right}'
 
 
 class Demo:
@@ -162,7 +211,7 @@ class Demo:
         from softfd_monitor.scenario import Scenario
         path = self.scenarios / f'{name}.yaml'
         doc = dict(doc)
-        for key in ('model', 'thresholds'):      # scenario paths are relative to the scenario file
+        for key in ('model', 'thresholds', 'bank'):      # scenario paths are relative to the scenario file
             if isinstance(doc.get(key), str):
                 doc[key] = str(Path(doc[key]).resolve())
         path.write_text(yaml.safe_dump(doc, sort_keys=False))
@@ -187,6 +236,24 @@ class Demo:
                                 str(self.figures)]), 'train')
         return path
 
+    def train_bank(self, basis: Path, model: Path) -> Path | None:
+        """The fault recordings (`fault_recordings.record`, in a fresh process: it forks, which is unsafe after
+        this one's simulator started its threads) and the bank trained on them beside the healthy model."""
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+        from softfd_identify import train_bank
+        from softfd_monitor import fault_recordings
+        p = self.plan
+        if not p.bank_onsets:
+            return None
+        bags, bank = self.folder / 'fault_bags', self.folder / 'bank'
+        with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context('spawn')) as pool:
+            pool.submit(fault_recordings.record, p, bags, p.bank_onsets, p.bank_after, p.bank_seed,
+                        log=_flushed).result()
+        self._check(train_bank.main([str(bags), '--basis', str(basis), '--healthy', str(model), '--output', str(bank),
+                                     '--passes', str(p.passes)]), 'train_bank')
+        return bank
+
     def calibrate(self, model: Path) -> tuple[Path, dict]:
         from softfd_monitor import calibrate
         bags = []
@@ -210,16 +277,17 @@ class Demo:
                                    '--train', str(self.runs / 'training' / 'bag')]), 'evaluate')
         return json.loads(path.read_text())
 
-    def scenarios_run(self, model: Path, thresholds: Path) -> list[tuple[str, dict]]:
-        results = []
-        for k, (kind, segment) in enumerate(self.plan.faults):
+    def scenarios_run(self, model: Path, thresholds: Path, bank: Path | None) -> list[tuple[str, dict]]:
+        results, p = [], self.plan
+        bank = None if bank is None else str(bank)
+        for k, (kind, segment) in enumerate(p.faults):
             name = f'fault_{kind}'
-            results.append((name, self.run(name, self.plan.scenario(20 + k, self.plan.run_duration, str(model),
-                                                                    [(kind, segment)], thresholds=str(thresholds)))))
-        for k in range(self.plan.healthy_runs):
+            results.append((name, self.run(name, p.scenario(20 + k, p.run_duration, str(model), [(kind, segment)],
+                                                            thresholds=str(thresholds), bank=bank))))
+        for k in range(p.healthy_runs):
             name = f'healthy_{k + 1}'
-            results.append((name, self.run(name, self.plan.scenario(30 + k, self.plan.run_duration, str(model),
-                                                                    thresholds=str(thresholds)))))
+            results.append((name, self.run(name, p.scenario(30 + k, p.run_duration, str(model),
+                                                            thresholds=str(thresholds), bank=bank))))
         return results
 
     @staticmethod
@@ -248,13 +316,20 @@ class Demo:
                                                else None),
                          'paper_delay': PAPER_DELAY.get(fault['type']) if fault else None,
                          'false_alarms': len(r['false_alarms']), 'wall_time': r['wall_time'],
-                         'samples_lost': r['samples_lost'], 'gaps': r['gaps']})
+                         'samples_lost': r['samples_lost'], 'gaps': r['gaps'],
+                         **({'isolated': fault['isolated']} if fault and 'isolated' in fault else {})})
         faults = [row for row in rows if row['fault'] != 'none']
         return {'plan': {**self.plan.__dict__, 'block': self.plan.block}, 'rows': rows,
                 'all_detected': all(row['delay'] is not None for row in faults),
                 'faster_than_paper': all(row['delay'] is not None and row['delay'] < row['paper_delay']
                                          for row in faults),
                 'false_alarms_total': sum(row['false_alarms'] for row in rows),
+                # the bank's answers (None: no bank): of the faults, how many got their type, and type and segment
+                'isolation': None if not any('isolated' in row for row in faults) else {
+                    'faults': len(faults),
+                    'type_right': sum(_answer(row)[0] == row['fault'] for row in faults),
+                    'type_and_segment_right': sum(_answer(row) == (row['fault'], row['segment']) for row in faults),
+                    'unknown': sum(row.get('isolated') is not None and _answer(row)[0] is None for row in faults)},
                 # what detection saw: end_effector samples missing at fd_monitor (mocap frames lost included)
                 'samples_lost_total': sum(row['samples_lost'].get('fd_monitor') or 0 for row in rows),
                 'healthy_runs': sum(row['fault'] == 'none' for row in rows),
@@ -266,14 +341,15 @@ class Demo:
 
     def table(self, summary: dict) -> str:
         lines = ['| scenario | fault | onset (s) | detected at (s) | delay (s) | margin-rule delay (s) | paper delay (s) '
-                 '| false alarms | samples lost (mocap_state / fd_monitor) |',
-                 '| --- | --- | --- | --- | --- | --- | --- | --- | --- |']
+                 '| isolated as (sim s) | false alarms | samples lost (mocap_state / fd_monitor) |',
+                 '| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |']
         fmt = lambda v: '-' if v is None else f'{v:.2f}'   # noqa: E731
         for row in summary['rows']:
             fault = row['fault'] if row['fault'] == 'none' else f'{row["fault"]} (segment {row["segment"]})'
             lines.append(f'| {row["scenario"]} | {fault} | {fmt(row["onset"])} | {fmt(row["detected_at"])} | '
                          f'{fmt(row["delay"]) if row["fault"] == "none" or row["delay"] is not None else "missed"} | '
-                         f'{fmt(row["margin_rule_delay"])} | {fmt(row["paper_delay"])} | {row["false_alarms"]} | '
+                         f'{fmt(row["margin_rule_delay"])} | {fmt(row["paper_delay"])} | {isolated_as(row)} | '
+                         f'{row["false_alarms"]} | '
                          f'{row["samples_lost"].get("mocap_state")} / {row["samples_lost"].get("fd_monitor")} |')
         return '\n'.join(lines)
 
@@ -294,7 +370,7 @@ class Demo:
             f'All faults detected: **{summary["all_detected"]}**; every one faster than in the paper: '
             f'**{summary["faster_than_paper"]}**; false alarms over all runs: **{summary["false_alarms_total"]}** '
             f'({summary["healthy_runs"]} healthy runs); samples lost in transport: **{summary["samples_lost_total"]}**.',
-            '',
+            '', isolation_note(summary['isolation'], p), '',
             '## The model against the baselines', '',
             'On a held-out healthy run (`calibration_1`, after the warm-up), the learned model beside models '
             'fitted on the same training bag (`evaluate --train`, softfd_identify/baselines.py):', '',
@@ -310,7 +386,7 @@ class Demo:
         return path
 
     def execute(self) -> dict:
-        total = 8
+        total = 9
         t = self.step(1, total, f'simulating the training run ({self.plan.train_duration:g} s, plant {self.plan.plant}, '
                                 f'mesh {self.plan.mesh})')
         snaps = self.simulate_training()
@@ -324,23 +400,29 @@ class Demo:
         t = self.step(4, total, f'training the identifier ({self.plan.passes} passes)')
         model = self.train(bag, basis)
         self.timing['train'] = time.monotonic() - t
-        t = self.step(5, total, f'calibrating thresholds on {len(self.plan.calibration)} healthy run(s) '
+        t = self.step(5, total, f'the model bank: {len(self.plan.bank_onsets)} onsets x 7 fault modes, '
+                                f'{self.plan.bank_after:g} s each, then training' if self.plan.bank_onsets else
+                      'the model bank: none in this plan')
+        bank = self.train_bank(basis, model)
+        self.timing['bank'] = time.monotonic() - t
+        t = self.step(6, total, f'calibrating thresholds on {len(self.plan.calibration)} healthy run(s) '
                                 f'({sum(self.plan.calibration):g} s)')
         thresholds, calibration = self.calibrate(model)
         self.timing['calibrate'] = time.monotonic() - t
-        t = self.step(6, total, 'evaluating the model on a healthy run')
+        t = self.step(7, total, 'evaluating the model on a healthy run')
         evaluation = self.evaluate(model)
         self.timing['evaluate'] = time.monotonic() - t
-        t = self.step(7, total, f'{len(self.plan.faults)} fault scenarios and {self.plan.healthy_runs} healthy runs')
-        results = self.scenarios_run(model, thresholds)
+        t = self.step(8, total, f'{len(self.plan.faults)} fault scenarios and {self.plan.healthy_runs} healthy runs')
+        results = self.scenarios_run(model, thresholds, bank)
         self.timing['scenarios'] = time.monotonic() - t
-        self.step(8, total, 'summary')
+        self.step(9, total, 'summary')
         summary = self.summary(results, calibration, evaluation)
         (self.folder / 'demo.json').write_text(json.dumps(summary, indent=1))
         print(self.table(summary))
         report = self.report(summary)
         print(f'\nall detected: {summary["all_detected"]}, faster than the paper: {summary["faster_than_paper"]}, '
               f'false alarms: {summary["false_alarms_total"]}; report: {report}')
+        print(isolation_note(summary['isolation'], self.plan))
         return summary
 
 

@@ -64,8 +64,37 @@ def test_table_marks_misses_and_paper_delays(tmp_path):
     assert not summary['all_detected'] and summary['false_alarms_total'] == 1
     assert summary['samples_lost_total'] == 4                     # what fd_monitor missed, over both runs
     table = demo.table(summary)
-    assert '| fault_segment_stuck | segment_stuck (segment 0) | 10.00 | - | missed | - | 2.89 | 0 | 0 / 2 |' in table
-    assert '| healthy_1 | none | - | - | - | - | - | 1 | 0 / 2 |' in table
+    assert '| fault_segment_stuck | segment_stuck (segment 0) | 10.00 | - | missed | - | 2.89 | - | 0 | 0 / 2 |' in table
+    assert '| healthy_1 | none | - | - | - | - | - | - | 1 | 0 / 2 |' in table
+    assert summary['isolation'] is None                            # no bank: no isolation counted
+
+
+@pytest.mark.parametrize('isolated, cell', [
+    (None, 'no answer'),
+    ({'type': None, 'segment': None, 'at': 11.5}, 'unknown at 11.50'),
+    ({'type': 'tube_blocked', 'segment': 1, 'at': 11.25}, 'tube_blocked (segment 1) at 11.25: right'),
+    ({'type': 'tube_blocked', 'segment': 2, 'at': 11.25}, 'tube_blocked (segment 2) at 11.25: type right'),
+    ({'type': 'tube_blocked', 'segment': None, 'at': 12.0}, 'tube_blocked (segment not told) at 12.00: type right'),
+    ({'type': 'segment_stuck', 'segment': 1, 'at': 11.0}, 'segment_stuck (segment 1) at 11.00: wrong')])
+def test_the_table_says_how_each_alarm_was_isolated(tmp_path, isolated, cell):
+    from softfd_monitor.demo import isolated_as
+    demo = Demo(Plan.quick(), tmp_path)
+    lost = {'samples_lost': {'mocap_state': 0, 'fd_monitor': 0}, 'gaps': {'mocap_state': 0, 'fd_monitor': 0}}
+    fault = {'type': 'tube_blocked', 'segment': 1, 'onset': 10.0, 'detected_at': 10.5, 'delay': 0.5, 'isolated': isolated}
+    results = [('fault_tube_blocked', {'faults': [fault], 'false_alarms': [], 'wall_time': 1.0, **lost}),
+               ('healthy_1', {'faults': [], 'false_alarms': [], 'wall_time': 1.0, **lost})]
+    calibration = {'thresholds': [1.0] * 6, 'rule': 'rate', 'target_rate_per_hour': 0.01, 'runs': 1,
+                   'monitored_time': 50.0, 'blocks': 12, 'block_length': 4.0, 'predicted_rate_per_hour': 0.01,
+                   'model_id': 'abc', 'rules': {'margin': {'thresholds': [2.0] * 6, 'predicted_rate_per_hour': 1e-9}}}
+    evaluation = {'channels': ['x', 'y', 'z', 'vx', 'vy', 'vz'], 'observer': {'gain': 2.0, 'nrmse': [0.1] * 6},
+                  'open_loop': {'horizon': 1.0, 'nrmse': [0.2] * 6}, 'baselines': {}}
+    summary = demo.summary(results, calibration, evaluation)
+    assert f'| 0.50 | - | 1.09 | {cell} | 0 | 0 / 0 |' in demo.table(summary)
+    assert isolated_as(summary['rows'][1]) == '-'                   # a healthy run has no diagnosis to show
+    right = isolated is not None and isolated['type'] == 'tube_blocked'
+    assert summary['isolation'] == {'faults': 1, 'type_right': int(right),
+                                    'type_and_segment_right': int(right and isolated['segment'] == 1),
+                                    'unknown': int(isolated is not None and isolated['type'] is None)}
 
 
 def test_quick_demo_end_to_end(installed, tmp_path):
@@ -86,8 +115,15 @@ def test_quick_demo_end_to_end(installed, tmp_path):
     (fault,) = [r for r in summary['rows'] if r['fault'] != 'none']
     assert fault['onset'] < fault['detected_at'] < fault['onset'] + 5.0
     assert summary['false_alarms_total'] == 0 and summary['healthy_runs'] == 1
-    for step in ('=== [1/8]', '=== [4/8]', '=== [8/8]', 'train: 100%'):
+    for step in ('=== [1/9]', '=== [4/9]', '=== [5/9]', '=== [9/9]', 'train: 100%', 'tube_blocked_0: 100%',
+                 'supply_overvoltage: 100%'):
         assert step in stdout + stderr
+    # the bank: the healthy model and one per fault mode; the fault's alarm isolated (an answer, in time) or not
+    from softfd_identify.model_bank import ModelBank
+    assert len(ModelBank.load(out / 'bank').entries) == 8
+    assert (fault['isolated'] is None
+            or fault['detected_at'] <= fault['isolated']['at'] <= fault['detected_at'] + 3.0 + 0.1)
+    assert summary['isolation']['faults'] == 1 and '| isolated as (sim s) |' in (out / 'report.md').read_text()
     report = (out / 'report.md').read_text()
     for model in ('softfd identifier', 'linear', 'sindy_linear', 'sindy_quadratic', 'persistence'):
         assert f'| {model} | ' in report                           # the baselines beside the learned model
