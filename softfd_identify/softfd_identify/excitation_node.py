@@ -4,8 +4,13 @@ The program is an input-program YAML file (the shared schema,
 `softfd_sim.input_program`; default: softfd_sim's
 ``config/training_program.yaml``, three 8 s sines 120 deg apart). u(t) is
 evaluated at t = node clock - start (sim time under ``use_sim_time``, so it
-follows ``fem_sim``'s /clock) at ``rate`` Hz. After ``duration`` s (0: never)
-it sends one zero command and stops, so the pumps go idle.
+follows ``fem_sim``'s /clock) at ``rate`` Hz, each command stamped with its
+tick's time. Under sim time a tick the clock jumped over (the node was
+descheduled while the simulator stepped) is published too, late but with
+its own stamp and value, so the program a simulation receives does not
+depend on the machine's load; on the wall clock only the current tick is
+(a robot must not get a burst of stale commands). After ``duration`` s (0:
+never) it sends one zero command and stops, so the pumps go idle.
 
 With ``wait_for_subscriber`` (default true) the program starts (t = 0) at the
 first tick at which ``actuator_cmd`` has a subscriber (the bridge, fem_sim or
@@ -18,6 +23,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from rclpy.duration import Duration
 from rclpy.node import Node
 from softfd_msgs.msg import ActuatorCommand
 
@@ -47,8 +53,9 @@ class ExcitationNode(Node):
             raise ValueError(f'parameter duration: must be >= 0 s, got {self.duration}')
         self.wait = self.get_parameter('wait_for_subscriber').value
         self.pub = self.create_publisher(ActuatorCommand, 'actuator_cmd', STREAM)
-        self.start = None
-        self.timer = self.create_timer(1.0 / rate, self.on_tick)
+        self.start, self.period, self.tick = None, 1.0 / rate, 0      # the tick published last: start + tick period
+        self.published = 0
+        self.timer = self.create_timer(self.period, self.on_tick)
         self.get_logger().info(f'{self.program.type} program from {path} at {rate:g} Hz'
                                + (f' for {self.duration:g} s' if self.duration else '')
                                + (', from the first subscriber on actuator_cmd' if self.wait else ''))
@@ -59,15 +66,31 @@ class ExcitationNode(Node):
             if self.wait and self.pub.get_subscription_count() == 0:
                 return
             self.start = now
-        t = (now - self.start).nanoseconds * 1e-9
-        done = self.duration and t >= self.duration
+            self.publish(0)
+            return
+        due = int((now - self.start).nanoseconds * 1e-9 / self.period + 1e-6)
+        first = self.tick + 1 if self.get_parameter('use_sim_time').value else due
+        for k in range(max(first, self.tick + 1), due + 1):
+            if not self.publish(k):
+                return
+
+    def publish(self, k: int) -> bool:
+        """Publish tick ``k`` (program time k period, stamped start + k period); False once the program is done."""
+        t = k * self.period
+        done = self.duration and t >= self.duration - 1e-9
         msg = ActuatorCommand()
-        msg.header.stamp = now.to_msg()
+        msg.header.stamp = (self.start + Duration(nanoseconds=round(t * 1e9))).to_msg()
         msg.u = [0.0, 0.0, 0.0] if done else self.program(t).tolist()
         self.pub.publish(msg)
+        self.tick, self.published = k, self.published + 1
         if done:
             self.get_logger().info(f'program finished after {t:.2f} s; pumps idle')
             self.timer.cancel()
+        return not done
+
+    def destroy_node(self):
+        self.get_logger().info(f'{self.published} commands published')
+        return super().destroy_node()
 
 
 def main(args=None) -> int:

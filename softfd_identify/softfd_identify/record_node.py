@@ -19,6 +19,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
@@ -73,7 +74,9 @@ class RecordNode(Node):
         self.writer.open()
         self.connections, self.counts = {}, {}
         self.start = self.get_clock().now()
-        self.create_timer(0.2, self.discover)
+        # the wall clock: under use_sim_time a sim-clock timer would not fire before the simulator's first /clock,
+        # and the topics' first samples (published from t = 0 on) would be lost while it subscribed
+        self.create_timer(0.2, self.discover, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f'recording {", ".join(self.topics)} to {output} ({storage})')
 
     def discover(self) -> None:
