@@ -170,7 +170,7 @@ def ros_node(ros_context):
         node.node.destroy_node()
 
 
-@pytest.fixture
+@pytest.fixture(scope='session')
 def installed():
     """installed(pkg, exe) -> the executable's path in install/<pkg>/lib/<pkg>/."""
     def path(package: str, executable: str) -> Path:

@@ -29,15 +29,13 @@ from pathlib import Path
 
 import numpy as np
 
-from softfd_identify.model import ConstantModel
 from softfd_identify.model_bank import SEGMENTED, ModelBank, mode_name
 from softfd_identify.training_data import Samples
-from softfd_monitor.demo import Plan
+from softfd_monitor.demo import Plan, outputs
 from softfd_monitor.fault_detector import DetectorConfig, FaultDetector
 from softfd_monitor.fault_isolator import FaultIsolator, IsolatorConfig
 from softfd_monitor.fault_recordings import BANK_MODES, fault_of
 from softfd_monitor.plant_runs import branches, joined
-from softfd_monitor.ros_scenario import ros_parameters
 from softfd_sim.sim_bench import write_results
 from softfd_sim.sim_driver import DriverConfig
 
@@ -108,12 +106,9 @@ def main(argv=None) -> int:
     for name, value in asdict(IsolatorConfig()).items():
         ap.add_argument(f'--{name}', type=float, default=value, help=f'isolation {name} (default {value:g})')
     args = ap.parse_args(argv)
-    plan = Plan.from_dict(json.loads((args.demo / 'demo.json').read_text())['plan'])
-    p = ros_parameters(args.demo / 'thresholds.yaml', 'fd_monitor')
-    config = DetectorConfig(thresholds=tuple(p['thresholds']), window_length=p['window_length'],
-                            observer_gain=p['observer_gain'], warmup=p['warmup'])
+    plan, model, config = outputs(args.demo)
     iso = IsolatorConfig(**{name: getattr(args, name) for name in asdict(IsolatorConfig())})
-    model, bank = ConstantModel.load(args.demo / 'model.npz'), ModelBank.load(args.bank)
+    bank = ModelBank.load(args.bank)
     dt = DriverConfig().dt
     rng = np.random.default_rng(args.seeds[0])
     earliest, latest = plan.warmup + 1.0, plan.warmup + 2 * plan.period

@@ -23,6 +23,7 @@ setup(
     entry_points={
         'console_scripts': [
             'fem_sim = softfd_sim.fem_sim_node:main',
+            'link_relay = softfd_sim.link_relay_node:main',
             'sim_bench = softfd_sim.sim_bench:main',
             'sim_snapshots = softfd_sim.sim_snapshots:main',
         ],

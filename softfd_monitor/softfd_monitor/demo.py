@@ -124,6 +124,19 @@ class Plan:
         return doc
 
 
+def outputs(folder: Path):
+    """(plan, model, detector configuration) of the finished demo in ``folder``: its ``demo.json``, ``model.npz``
+    and ``thresholds.yaml`` (what the benches replay the demo's detector with)."""
+    from softfd_identify.model import ConstantModel
+    from softfd_monitor.fault_detector import DetectorConfig
+    from softfd_monitor.ros_scenario import ros_parameters
+    plan = Plan.from_dict(json.loads((folder / 'demo.json').read_text())['plan'])
+    p = ros_parameters(folder / 'thresholds.yaml', 'fd_monitor')
+    config = DetectorConfig(thresholds=tuple(p['thresholds']), window_length=p['window_length'],
+                            observer_gain=p['observer_gain'], warmup=p['warmup'])
+    return plan, ConstantModel.load(folder / 'model.npz'), config
+
+
 def _rate(value) -> str:
     return 'an unestimated number of' if value is None else f'{value:.3g}'
 

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
 import signal
 import subprocess
 import sys
@@ -123,7 +124,7 @@ class Watcher(Node):
     def on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
             node = status.name.split(':')[0]
-            if node in COUNTING:
+            if node in COUNTING or node.startswith('link_'):
                 self.diagnostics[node] = (time.monotonic(), {kv.key: kv.value for kv in status.values})
 
     def losses(self, nodes) -> dict:
@@ -167,6 +168,23 @@ class Watcher(Node):
             self.spin(0.1)
         return False
 
+    def wait_for_endpoints(self, pairs: list[tuple[str, str]], timeout: float, check) -> list[tuple[str, str]]:
+        """Wait until, for every (topic, node) pair, the node subscribes the topic and the topic has a publisher
+        in this graph; returns the pairs still missing at ``timeout`` (none: all matched)."""
+        def missing():
+            out = []
+            for topic, node in pairs:
+                name = f'/{topic}'
+                subscribers = {info.node_name for info in self.get_subscriptions_info_by_topic(name)}
+                if node not in subscribers or not self.get_publishers_info_by_topic(name):
+                    out.append((topic, node))
+            return out
+        deadline = time.monotonic() + timeout
+        while missing() and time.monotonic() < deadline:
+            check()
+            self.spin(0.1)
+        return missing()
+
     def spin(self, timeout: float) -> None:
         """Handle a ready callback, waiting up to ``timeout`` s for one (the executor keeps its wait set)."""
         self.spinner.spin_once(timeout_sec=timeout)
@@ -199,12 +217,17 @@ def node_parameters(folder: Path, node: str, *layers: dict) -> Path:
     return out
 
 
+#: topics whose publishers run before fem_sim starts, and their publishing node: a recorder must have them matched
+#: before the simulation moves, or the bag misses its first samples (across hosts discovery takes ~0.5 s)
+EARLY_PUBLISHED = {'end_effector': 'mocap_state', 'actuator_cmd': 'excitation'}
+
 #: fd_monitor parameters its thresholds were calibrated with: a scenario may not run them otherwise
 CALIBRATED = ('window_length', 'observer_gain')
 
 
 def commands(sc: Scenario, folder: Path) -> dict[str, list[str]]:
-    """The argv of each node the scenario needs, in start order (fem_sim last)."""
+    """The argv of each node the scenario needs, in start order (fem_sim last; a link's relay, ``link_<k>``,
+    just before fem_sim)."""
     sim = ['--ros-args', '-p', 'use_sim_time:=true']
     (folder / 'program.yaml').write_text(yaml.safe_dump({'input': sc.program.source}))
     (folder / 'faults.yaml').write_text(yaml.safe_dump(sc.fault_document()))
@@ -228,12 +251,23 @@ def commands(sc: Scenario, folder: Path) -> dict[str, list[str]]:
                          '-p', f'output:={folder / "bag"}']
     out['excitation'] = [executable('softfd_identify', 'excitation'), *sim, '-p', f'program:={folder / "program.yaml"}',
                          '-p', f'duration:={sc.duration}']
+    for k, link in enumerate(sc.links):        # the relay starts before its consumer; the consumer reads its output
+        c = link.config
+        out[f'link_{k}'] = [executable('softfd_sim', 'link_relay'), *sim, '-r', f'__node:=link_{k}',
+                            '-p', f'input:={link.topic}',
+                            '-p', f'output:={link.output}', '-p', f'type:={link.type}', '-p', f'drop_rate:={c.drop_rate}',
+                            '-p', f'delay:={c.delay}', '-p', f'jitter:={c.jitter}',
+                            '-p', f'keep_order:={str(c.keep_order).lower()}', '-p', f'seed:={c.seed}']
+        out[link.to] += ['-r', f'{link.topic}:={link.output}']
     m = sc.mocap
     out['fem_sim'] = [executable('softfd_sim', 'fem_sim'), '--ros-args', '-p', f'mesh:={sc.mesh}', '-p', f'plant:={sc.plant}',
                       '-p', f'duration:={sc.duration}', '-p', f'seed:={sc.seed}',
                       '-p', f'mocap_noise_std:={float(m["noise_std"])}', '-p', f'mocap_dropout_rate:={float(m["dropout_rate"])}',
                       '-p', f'mocap_latency:={float(m["latency"])}', '-p', f'fault_schedule:={folder / "faults.yaml"}',
-                      '-p', 'start_when_connected:=true', '-p', 'lockstep:=true']
+                      '-p', 'start_when_connected:=true', '-p', 'lockstep:=true',
+                      # never more than 1 s of sim time ahead of the monitor: its queue (2 s) loses nothing however
+                      # slow the machine (docs/fault_detection.md section 1)
+                      *(['-p', 'pace_topic:=fd_status'] if 'fd_monitor' in out else [])]
     return out
 
 
@@ -250,9 +284,19 @@ def interruptible() -> None:
     signal.signal(signal.SIGTERM, _terminate)
 
 
+def host_of(node: str, sc: Scenario) -> str:
+    """The node a process stands beside: a link's relay runs where the node it feeds runs."""
+    if node.startswith('link_'):
+        return sc.links[int(node[5:])].to
+    return node
+
+
 def run_scenario(sc: Scenario, folder: Path, timeout: float | None = None, quiet: bool = False,
-                 stall: float = 60.0) -> dict:
+                 stall: float = 60.0, prefixes: dict[str, list[str]] | None = None) -> dict:
     """Run ``sc`` with its outputs in ``folder``; returns the result (also written to result.json).
+
+    ``prefixes``: {node: argv} a node is started under (e.g. ``ip netns exec robot``: the multi-host test
+    puts each host's nodes in a network namespace of its own); a link's relay gets its consumer's.
 
     RuntimeError if the simulation's time stands still for ``stall`` s of wall time (a hung
     pipeline; how fast it runs depends on the mesh and the machine) or the run exceeds ``timeout``
@@ -261,6 +305,11 @@ def run_scenario(sc: Scenario, folder: Path, timeout: float | None = None, quiet
     if (folder / 'bag').exists() and sc.record:
         raise ValueError(f'{folder / "bag"} exists; refusing to overwrite a bag')
     argv = commands(sc, folder)
+    prefixes = prefixes or {}
+    unknown = sorted(set(prefixes) - set(argv))
+    if unknown:
+        raise ValueError(f'prefixes for node(s) this scenario does not run: {", ".join(unknown)}')
+    argv = {name: [*prefixes.get(host_of(name, sc), []), *args] for name, args in argv.items()}
     processes = Processes(folder)
     # no rclpy signal handlers: Ctrl-C must raise KeyboardInterrupt here, so the finally below stops the nodes
     rclpy.init(args=['--ros-args', '-p', 'use_sim_time:=false'], signal_handler_options=SignalHandlerOptions.NO)
@@ -271,6 +320,12 @@ def run_scenario(sc: Scenario, folder: Path, timeout: float | None = None, quiet
             if name == 'fem_sim' and not watcher.wait_for_nodes([n for n in argv if n != 'fem_sim'], 60.0,
                                                                 processes.check):
                 raise RuntimeError('nodes did not come up within 60 s: ' + ', '.join(argv))
+            if name == 'fem_sim':
+                unmatched = watcher.wait_for_endpoints([(t, 'record') for t in sc.record if t in EARLY_PUBLISHED],
+                                                       30.0, processes.check)
+                if unmatched:
+                    raise RuntimeError('the recorder did not see a publisher within 30 s on: '
+                                       + ', '.join(t for t, _ in unmatched))
             processes.start(name, args)
         progress = sim_time_bar(sc.duration, 'scenario', disable=quiet)
         last_time, last_change = watcher.sim_time, time.monotonic()
@@ -291,9 +346,10 @@ def run_scenario(sc: Scenario, folder: Path, timeout: float | None = None, quiet
         # the last samples and alarms still in flight, and diagnostics sent after the end (1 Hz, wall clock)
         end = time.monotonic()
         counting = [n for n in COUNTING if n in argv]
+        reporting = counting + [n for n in argv if n.startswith('link_')]
         while time.monotonic() < end + 1.0 or (
                 time.monotonic() < end + 5.0 and any(watcher.diagnostics.get(n, (0,))[0] < end + 0.5
-                                                     for n in counting)):
+                                                     for n in reporting)):
             watcher.spin(0.05)
         progress.close()
     finally:
@@ -307,6 +363,9 @@ def run_scenario(sc: Scenario, folder: Path, timeout: float | None = None, quiet
     out['alarms'] = [{'detection_time': to_seconds(a.detection_time), 'channels': list(a.channels),
                       'message': a.message} for a in watcher.alarms]
     out.update(watcher.losses(counting))
+    if sc.links:            # what each relay did, from its diagnostics after the end
+        out['links'] = [{'topic': link.topic, 'to': link.to, **{k: int(v) for k, v in
+                         watcher.diagnostics.get(f'link_{k}', (0, {}))[1].items()}} for k, link in enumerate(sc.links)]
     out['scenario'] = sc.source
     (folder / 'result.json').write_text(json.dumps(out, indent=1))
     if watcher.status:
@@ -324,11 +383,19 @@ def main(argv=None) -> int:
     ap.add_argument('--timeout', type=float, help='wall-time limit, s (default: none)')
     ap.add_argument('--stall', type=float, default=60.0,
                     help='stop if the sim time stands still this long, s (default 60)')
+    ap.add_argument('--prefix', action='append', default=[], metavar='NODE=COMMAND',
+                    help="start NODE under COMMAND (e.g. 'fem_sim=ip netns exec robot'); repeatable")
     args = ap.parse_args(argv)
     interruptible()
     try:
         sc = Scenario.from_yaml(args.scenario)
-        out = run_scenario(sc, Path(args.output), args.timeout, stall=args.stall)
+        prefixes = {}
+        for entry in args.prefix:
+            node, sep, command = entry.partition('=')
+            if not (sep and node and command.strip()):
+                raise ValueError(f'--prefix {entry!r}: expected NODE=COMMAND')
+            prefixes[node] = shlex.split(command)
+        out = run_scenario(sc, Path(args.output), args.timeout, stall=args.stall, prefixes=prefixes)
     except (ValueError, FileNotFoundError, RuntimeError) as exc:
         print(f'scenario: {exc}', file=sys.stderr)
         return 2

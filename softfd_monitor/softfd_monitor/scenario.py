@@ -19,8 +19,12 @@ and optionally
     mesh: default                # fem_sim mesh
     plant: prototype             # fem_sim plant (softfd_sim.trunk.PLANTS: prototype | legacy)
     record: [actuator_cmd, end_effector]   # topics recorded to <output folder>/bag
+    links:                       # lossy, late hops (softfd_sim.network_link), one link_relay each
+      - {topic: mocap/markers, to: mocap_state, drop_rate: 0.01, delay: 0.015, jitter: 0.01, seed: 1}
 
-Relative paths are relative to the scenario file. Unknown keys and invalid
+A link puts a ``link_relay`` between ``topic``'s publisher and the node ``to`` (its subscription remapped
+to the relay's output); ``keep_order`` (default true) and ``seed`` (default 0) are optional. Relative
+paths are relative to the scenario file. Unknown keys and invalid
 values raise ValueError naming them. The result (`result`) is the JSON of
 ARCHITECTURE.md: ``faults`` (type, segment, onset, detected_at, delay, and with a bank ``isolated``:
 {type, segment, at} of the alarm's diagnosis, type and segment null when it answered unknown, segment
@@ -42,10 +46,15 @@ from softfd_monitor.fault_detector import FAULT, MONITORING
 from softfd_sim.faults import SEGMENT_ALL, Fault, parse_faults
 from softfd_sim.input_program import InputProgram
 from softfd_sim.mesh import RESOLUTIONS
+from softfd_sim.network_link import LinkConfig
 from softfd_sim.trunk import plant
 
 REQUIRED = ('seed', 'duration', 'input', 'mocap', 'model', 'faults')
-OPTIONAL = ('thresholds', 'bank', 'monitor', 'mocap_state', 'mesh', 'plant', 'record')
+OPTIONAL = ('thresholds', 'bank', 'monitor', 'mocap_state', 'mesh', 'plant', 'record', 'links')
+#: topics a link may carry, with their type, and the nodes that subscribe them
+LINKABLE = {'mocap/markers': ('softfd_msgs/msg/Markers', ('mocap_state',)),
+            'end_effector': ('softfd_msgs/msg/EndEffectorState', ('fd_monitor', 'record'))}
+LINK_KEYS = ('topic', 'to', 'drop_rate', 'delay', 'jitter', 'keep_order', 'seed')
 MOCAP_KEYS = {'noise_std': 0.0, 'dropout_rate': 0.0, 'latency': 0.0}
 MONITOR_KEYS = ('warmup', 'resume_warmup', 'window_length', 'observer_gain', 'stale_timeout')
 MOCAP_STATE_KEYS = ('velocity_window', 'max_fit_residual', 'min_markers', 'max_gap', 'stale_timeout')
@@ -70,6 +79,56 @@ def _mapping(doc, key: str, allowed) -> dict:
     return value
 
 
+@dataclass(frozen=True)
+class Link:
+    """A lossy hop on ``topic`` (a key of LINKABLE) in front of the node ``to``."""
+
+    topic: str
+    to: str
+    config: LinkConfig
+
+    @property
+    def type(self) -> str:
+        return LINKABLE[self.topic][0]
+
+    @property
+    def output(self) -> str:
+        """The relay's output topic, which ``to`` subscribes instead of ``topic``."""
+        return f'{self.topic}_link'
+
+
+def _links(entries) -> list[Link]:
+    if not isinstance(entries, list):
+        raise ValueError(f'links must be a list, got {type(entries).__name__}')
+    links = []
+    for k, entry in enumerate(entries):
+        where = f'links[{k}]'
+        if not isinstance(entry, dict):
+            raise ValueError(f'{where} must be a mapping')
+        unknown = sorted(set(entry) - set(LINK_KEYS))
+        if unknown:
+            raise ValueError(f'{where}: unknown key(s) {", ".join(unknown)} (allowed: {", ".join(LINK_KEYS)})')
+        topic, to = entry.get('topic'), entry.get('to')
+        if topic not in LINKABLE:
+            raise ValueError(f'{where}.topic must be one of {", ".join(LINKABLE)}, got {topic!r}')
+        if to not in LINKABLE[topic][1]:
+            raise ValueError(f'{where}.to: {topic} is subscribed by {", ".join(LINKABLE[topic][1])}, got {to!r}')
+        if any(link.topic == topic and link.to == to for link in links):
+            raise ValueError(f'{where}: a second link on {topic} to {to}')
+        seed = entry.get('seed', 0)
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise ValueError(f'{where}.seed must be an integer >= 0, got {seed!r}')
+        if not isinstance(entry.get('keep_order', True), bool):
+            raise ValueError(f'{where}.keep_order must be true or false')
+        numbers = {key: _number(entry.get(key, 0.0), f'{where}.{key}') for key in ('drop_rate', 'delay', 'jitter')}
+        try:
+            config = LinkConfig(**numbers, keep_order=entry.get('keep_order', True), seed=seed)
+        except ValueError as exc:
+            raise ValueError(f'{where}: {exc}') from None
+        links.append(Link(topic, to, config))
+    return links
+
+
 @dataclass
 class Scenario:
     seed: int
@@ -86,6 +145,7 @@ class Scenario:
     record: list = field(default_factory=list)
     source: str = ''
     bank: Path | None = None
+    links: list = field(default_factory=list)     # [Link]
 
     @classmethod
     def from_mapping(cls, doc, base: Path = Path('.'), source: str = '') -> 'Scenario':
@@ -140,12 +200,17 @@ class Scenario:
             raise ValueError(f'bank must be a model bank folder, got {bank!r}')
         if (model is None) and (thresholds is not None or monitor or bank is not None):
             raise ValueError('thresholds, bank and monitor need a model')
+        links = _links(doc.get('links') or [])
+        for link in links:
+            if (link.to == 'fd_monitor' and model is None) or (link.to == 'record' and link.topic not in record):
+                raise ValueError(f'links: {link.to} does not run in this scenario'
+                                 + (' (no model)' if link.to == 'fd_monitor' else f' ({link.topic} not recorded)'))
         resolve = lambda p: Path(p) if Path(p).is_absolute() else base / p   # noqa: E731
         if bank is not None and not resolve(bank).is_dir():
             raise ValueError(f'bank: {resolve(bank)} is not a folder (train_bank writes one)')
         return cls(seed, duration, program, mocap, resolve(model) if model else None, faults,
                    resolve(thresholds) if isinstance(thresholds, str) else thresholds, monitor, mocap_state, mesh,
-                   plant_name, record, source, resolve(bank) if bank else None)
+                   plant_name, record, source, resolve(bank) if bank else None, links)
 
     @classmethod
     def from_yaml(cls, path) -> 'Scenario':

@@ -3,9 +3,6 @@ nodes (a fault detected after its onset, no false alarm, the report and its figu
 
 import json
 import re
-import signal
-import subprocess
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -97,20 +94,13 @@ def test_the_table_says_how_each_alarm_was_isolated(tmp_path, isolated, cell):
                                     'unknown': int(isolated is not None and isolated['type'] is None)}
 
 
-def test_quick_demo_end_to_end(installed, tmp_path):
+def test_quick_demo_end_to_end(quick_demo):
     """On the legacy plant: the prototype plant's quick demo took 990 s on this 2-core machine (passed, in
     BENCHMARKS.md), the legacy one 523 s inside the suite, and CI has 30 min for the whole suite (23 min with
-    this test); the prototype plan's scenario files are checked above."""
-    out = tmp_path / 'demo'
-    proc = subprocess.Popen([str(installed('softfd_monitor', 'demo')), '--quick', '--plant', 'legacy',
-                             '--output', str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        stdout, stderr = proc.communicate(timeout=1800)
-    except subprocess.TimeoutExpired:
-        proc.send_signal(signal.SIGINT)        # the demo stops every node it started (SIGKILL would orphan them)
-        stdout, stderr = proc.communicate(timeout=60)
-    assert proc.returncode == 0, stdout[-3000:] + stderr[-3000:]
+    this test); the prototype plan's scenario files are checked above. The run itself: the ``quick_demo``
+    fixture (conftest.py), shared with the multi-host test."""
+    out, returncode, stdout, stderr = quick_demo
+    assert returncode == 0, stdout[-3000:] + stderr[-3000:]
     summary = json.loads((out / 'demo.json').read_text())
     (fault,) = [r for r in summary['rows'] if r['fault'] != 'none']
     assert fault['onset'] < fault['detected_at'] < fault['onset'] + 5.0

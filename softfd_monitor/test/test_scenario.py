@@ -25,6 +25,21 @@ def test_a_valid_file_loads_with_paths_relative_to_it(tmp_path):
     assert sc.plant == 'prototype'
 
 
+def test_a_link_starts_a_relay_and_remaps_its_consumer(tmp_path):
+    from softfd_monitor.ros_scenario import commands, host_of
+    link = {'topic': 'mocap/markers', 'to': 'mocap_state', 'drop_rate': 0.05, 'delay': 0.02, 'jitter': 0.01, 'seed': 4}
+    sc = Scenario.from_mapping({**GOOD, 'links': [link]}, tmp_path)
+    argv = commands(sc, tmp_path)
+    assert list(argv)[-2:] == ['link_0', 'fem_sim']                  # the relay is up before the simulator starts
+    relay = argv['link_0']
+    for arg in ('__node:=link_0', 'input:=mocap/markers', 'output:=mocap/markers_link', 'type:=softfd_msgs/msg/Markers',
+                'drop_rate:=0.05', 'delay:=0.02', 'jitter:=0.01', 'keep_order:=true', 'seed:=4'):
+        assert arg in relay
+    assert argv['mocap_state'][-2:] == ['-r', 'mocap/markers:=mocap/markers_link']
+    assert not any('markers_link' in a for a in argv['fd_monitor'] + argv['fem_sim'])
+    assert host_of('link_0', sc) == 'mocap_state' and host_of('fd_monitor', sc) == 'fd_monitor'
+
+
 def test_the_scenario_plant_reaches_fem_sim(tmp_path):
     from softfd_monitor.ros_scenario import commands
     sc = Scenario.from_mapping({**GOOD, 'plant': 'prototype'}, tmp_path)
@@ -50,6 +65,17 @@ def test_the_scenario_plant_reaches_fem_sim(tmp_path):
     ({'plant': 'real'}, 'plant must be one of legacy, prototype'),
     ({'record': 'end_effector'}, 'record must be a list of topic names'),
     ({'model': None, 'thresholds': 'th.yaml'}, 'thresholds, bank and monitor need a model'),
+    ({'links': {'topic': 'end_effector'}}, 'links must be a list'),
+    ({'links': [{'topic': 'actuator_cmd', 'to': 'fem_sim'}]}, r'links\[0\].topic must be one of mocap/markers, end_effector'),
+    ({'links': [{'topic': 'end_effector', 'to': 'mocap_state'}]},
+     r'links\[0\].to: end_effector is subscribed by fd_monitor, record'),
+    ({'links': [{'topic': 'end_effector', 'to': 'fd_monitor', 'loss': 0.1}]}, r'links\[0\]: unknown key\(s\) loss'),
+    ({'links': [{'topic': 'end_effector', 'to': 'fd_monitor', 'drop_rate': 1.5}]}, r'links\[0\]: drop_rate must be in'),
+    ({'links': [{'topic': 'end_effector', 'to': 'fd_monitor', 'delay': 0.01, 'jitter': 0.02}]},
+     r'links\[0\]: need delay >= 0 and 0 <= jitter <= delay'),
+    ({'links': [{'topic': 'end_effector', 'to': 'fd_monitor'}] * 2}, r'links\[1\]: a second link on end_effector'),
+    ({'links': [{'topic': 'end_effector', 'to': 'record'}]}, r'links: record does not run in this scenario'),
+    ({'model': None, 'links': [{'topic': 'end_effector', 'to': 'fd_monitor'}]}, r'fd_monitor does not run .*no model'),
 ])
 def test_invalid_files_are_refused_naming_the_key(tmp_path, change, message):
     path = tmp_path / 'bad.yaml'

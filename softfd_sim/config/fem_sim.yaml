@@ -13,6 +13,8 @@ fem_sim:
                              # by the host's load); false: the newest command received acts (any controller)
     command_latency: 0.01    # s from a command's stamp to the first step it acts in (lockstep)
     lockstep_timeout: 1.0    # wall s a step waits for its command before stepping without it (counted; from the first command on)
+    pace_topic: ''           # a FaultStatus topic (fd_monitor's fd_status): steps wait while the sim is max_lead ahead of it
+    max_lead: 1.0            # s of sim time the simulation may run ahead of pace_topic's newest stamp
     mocap_noise_std: 1.0e-4  # m, Gaussian noise per marker coordinate (optical systems: 0.02-0.15 mm)
     mocap_dropout_rate: 0.01 # probability that a marker is hidden in a frame
     mocap_latency: 0.01      # s between capture and delivery (stamps stay capture times)

@@ -21,8 +21,14 @@ and counts a late command in /diagnostics; before the first one it waits for a
 peer's start-up, however slow) until the command it needs has arrived, so the plant's input is
 fixed by the stamps, not by how fast the peers ran (docs/fault_detection.md
 section 7); without it the newest command received acts, for controllers that
-do not publish every step. A bad value stops the node at start with a message
-naming it.
+do not publish every step. pace_topic, max_lead: with a topic of
+FaultStatus (fd_monitor's ``fd_status``), a step waits while the sim time is
+more than ``max_lead`` s ahead of the newest status's stamp (up to
+``lockstep_timeout`` s of wall time, then it steps and counts a pace timeout):
+a simulation run as fast as possible never outruns the monitor by more than its
+input queue holds, however busy the machine (a lab's robot does not wait: there
+the monitor must keep up, BENCHMARKS.md). A bad value stops the node at start
+with a message naming it.
 """
 
 from __future__ import annotations
@@ -37,14 +43,15 @@ from geometry_msgs.msg import Point
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
-from softfd_msgs.msg import ActuatorCommand, ActuatorState, EndEffectorState, Fault, FaultTruth, Markers, ReducedState
+from softfd_msgs.msg import (ActuatorCommand, ActuatorState, EndEffectorState, Fault, FaultStatus, FaultTruth, Markers,
+                             ReducedState)
 from softfd_msgs.srv import ClearFault, InjectFault
 
 from softfd_sim.faults import Fault as SimFault
 from softfd_sim.faults import parse_faults
 from softfd_sim.ros_time import to_seconds, to_stamp
 from softfd_sim.sim_driver import MARKER_LABELS, DriverConfig, SimDriver
-from softfd_sim.ros_qos import CLOCK, LATCHED, STREAM
+from softfd_sim.ros_qos import CLOCK, LATCHED, STREAM, STREAM_DEPTH
 from softfd_sim.ros_spin import run
 from softfd_sim.threads import element_threads, single_threaded_blas
 
@@ -60,7 +67,7 @@ class FemSimNode(Node):
             'command_latency': defaults.command_latency, 'lockstep': False, 'lockstep_timeout': 1.0,
             'real_time': False, 'real_time_factor': 1.0, 'duration': 0.0,
             'frame_id': 'softfd_base', 'mocap_frame_id': 'mocap', 'fault_schedule': '',
-            'start_when_connected': False, 'threads': 1,
+            'start_when_connected': False, 'threads': 1, 'pace_topic': '', 'max_lead': 1.0,
         }
         for name, value in params.items():
             self.declare_parameter(name, value)
@@ -86,6 +93,15 @@ class FemSimNode(Node):
         self.lockstep, self.lockstep_timeout = get('lockstep'), get('lockstep_timeout')
         if not self.lockstep_timeout > 0:
             raise ValueError(f'parameter lockstep_timeout: must be > 0 s, got {self.lockstep_timeout}')
+        self.max_lead = get('max_lead')
+        if not 0 < self.max_lead <= STREAM_DEPTH * defaults.dt / 2:
+            raise ValueError(f'parameter max_lead: must be in (0, {STREAM_DEPTH * defaults.dt / 2:g}] s (half of what '
+                             f'a stream queue holds), got {self.max_lead}')
+        self._paced_stamp = None        # the newest status stamp of pace_topic (sim s)
+        self._pace_progress = 0.0       # wall time that stamp last moved
+        self._pace_free = False         # pacing suspended after a timeout, until the monitor moves again
+        self._pace_wait_start = None    # wall time the current wait for the monitor began
+        self.pace_timeouts = 0
         self._waiting_since = None      # wall time the step began waiting for its command (lockstep)
         self._free_running = False      # lockstep suspended after a timeout, until the next command
         self.late_commands = 0
@@ -99,6 +115,8 @@ class FemSimNode(Node):
                             if self.driver.projector else None)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', STREAM)
         self.create_subscription(ActuatorCommand, 'actuator_cmd', self.on_command, STREAM)
+        if get('pace_topic'):
+            self.create_subscription(FaultStatus, get('pace_topic'), self.on_pace, STREAM)
         self.create_service(InjectFault, 'sim/inject_fault', self.on_inject)
         self.create_service(ClearFault, 'sim/clear_fault', self.on_clear)
 
@@ -120,6 +138,29 @@ class FemSimNode(Node):
         self._free_running = False
         if problem:
             self.get_logger().warn(f'rejected: {problem}', throttle_duration_sec=1.0)
+
+    def on_pace(self, msg: FaultStatus) -> None:
+        stamp = to_seconds(msg.header.stamp)
+        if self._paced_stamp is None or stamp > self._paced_stamp:
+            self._paced_stamp, self._pace_progress, self._pace_free = stamp, time.monotonic(), False
+
+    def outrunning(self) -> bool:
+        """pace_topic: the sim is more than max_lead ahead of the monitor, which has made progress within
+        lockstep_timeout s (a monitor that stopped is not waited for: counted, and the sim runs free until the
+        monitor reports again)."""
+        if self._pace_free or self._paced_stamp is None or self.driver.sim.time - self._paced_stamp <= self.max_lead:
+            self._pace_wait_start = None
+            return False
+        now = time.monotonic()
+        if self._pace_wait_start is None:
+            self._pace_wait_start = now
+        if now - max(self._pace_progress, self._pace_wait_start) < self.lockstep_timeout:
+            return True
+        self.pace_timeouts += 1
+        self._pace_free = True
+        self.get_logger().warn(f'pace: the monitor, {self.driver.sim.time - self._paced_stamp:.2f} s behind, made no '
+                               f'progress for {self.lockstep_timeout:g} s: stepping on', throttle_duration_sec=5.0)
+        return False
 
     def on_inject(self, request, response):
         f = request.fault
@@ -153,6 +194,8 @@ class FemSimNode(Node):
             self.start_when_connected = False
             self._wall_start = time.monotonic()
             self.get_logger().info('peers connected: stepping')
+        if self.outrunning():
+            return
         if self.lockstep and not self._free_running and not self.driver.ready():
             now = time.monotonic()
             if self._waiting_since is None:
@@ -240,6 +283,7 @@ class FemSimNode(Node):
             'rejected_commands': str(self.driver.counters.rejected_commands),
             'watchdog_trips': str(self.driver.counters.watchdog_trips),
             'late_commands': str(self.late_commands),
+            'pace_timeouts': str(self.pace_timeouts),
         }
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         self._step_seconds = []

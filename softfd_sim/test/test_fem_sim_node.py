@@ -169,6 +169,43 @@ def test_in_lockstep_the_first_command_is_awaited_however_long_and_a_later_one_f
     assert 'lockstep: no command for t = 0.030 s' in processes.output(sim)
 
 
+def test_with_a_pace_topic_the_sim_never_runs_more_than_max_lead_ahead_of_the_monitor(processes, ros_node, installed):
+    """A monitor that reports stamps it has processed (FaultStatus) holds the simulation max_lead s ahead of
+    it; when it moves on, so does the sim; a monitor that stops is waited for lockstep_timeout of wall time,
+    then the sim steps on and counts it."""
+    from softfd_msgs.msg import FaultStatus
+    sim = processes.start([str(installed('softfd_sim', 'fem_sim')), '--ros-args', '-p', 'plant:=legacy',
+                           '-p', 'pace_topic:=fd_status', '-p', 'max_lead:=0.2', '-p', 'lockstep_timeout:=1.0',
+                           '-p', 'mocap_dropout_rate:=0.0', '-p', 'start_when_connected:=true'])
+    node = ros_node.node
+    clock = []
+    node.create_subscription(Clock, '/clock', clock.append, STREAM)
+    status = node.create_publisher(FaultStatus, 'fd_status', STREAM)
+    seconds = (lambda c: c.clock.sec + c.clock.nanosec * 1e-9)
+    assert ros_node.spin_until(lambda: status.get_subscription_count(), 60), processes.output(sim)
+
+    def report(t):
+        msg = FaultStatus()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = int(t), round((t % 1) * 1e9)
+        status.publish(msg)
+
+    report(0.05)                                            # before the sim starts (start_when_connected)
+    ros_node.spin_for(0.5)
+    node.create_subscription(Markers, 'mocap/markers', lambda m: None, STREAM)
+    node.create_publisher(ActuatorCommand, 'actuator_cmd', STREAM)
+    assert ros_node.spin_until(lambda: clock, 60), processes.output(sim)
+    ros_node.spin_for(0.7)                                  # within lockstep_timeout: held
+    held = max(seconds(c) for c in clock)
+    assert held == pytest.approx(0.26, abs=0.011), processes.output(sim)      # 0.05 + 0.2, then one step
+    for t in (0.3, 0.6):                                    # the monitor moves: the sim follows, max_lead ahead
+        report(t)
+        assert ros_node.spin_until(lambda: seconds(clock[-1]) >= t + 0.2, 30), processes.output(sim)
+        ros_node.spin_for(0.3)
+        assert max(seconds(c) for c in clock) <= t + 0.2 + 0.011
+    assert ros_node.spin_until(lambda: seconds(clock[-1]) >= 1.5, 30), processes.output(sim)   # monitor silent
+    assert 'pace: the monitor, 0.21 s behind, made no progress for 1 s: stepping on' in processes.output(sim)
+
+
 def test_in_lockstep_the_plant_takes_each_command_a_fixed_step_after_its_stamp_whatever_the_load(
         processes, ros_node, installed, tmp_path):
     """fem_sim and excitation in lockstep beside a busy process: the trunk's path is SimDriver's fed the same
@@ -211,4 +248,4 @@ def test_in_lockstep_the_plant_takes_each_command_a_fixed_step_after_its_stamp_w
             p = got[round(r.time, 6)]
             worst = max(worst, np.abs(np.array([p.x, p.y, p.z]) - r.y[:3]).max())
     assert len(got) >= 140, f'{len(got)} truth samples'
-    assert worst < 1e-9, f'the nodes\' trunk left the offline one by {worst:.3g} m'
+    assert worst < 1e-9, f'the nodes\' trunk left the offline one by {worst:.3g} m\n' + processes.output(sim)
