@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shlex
 import signal
 import subprocess
@@ -298,12 +299,16 @@ def run_scenario(sc: Scenario, folder: Path, timeout: float | None = None, quiet
     ``prefixes``: {node: argv} a node is started under (e.g. ``ip netns exec robot``: the multi-host test
     puts each host's nodes in a network namespace of its own); a link's relay gets its consumer's.
 
+    DDS discovery stays on this machine (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) unless the environment
+    sets a range: the simulated trunk's commands must never reach a real robot's bridge on the lab's network.
+
     RuntimeError if the simulation's time stands still for ``stall`` s of wall time (a hung
     pipeline; how fast it runs depends on the mesh and the machine) or the run exceeds ``timeout``
     s of wall time (None: no limit)."""
     folder.mkdir(parents=True, exist_ok=True)
     if (folder / 'bag').exists() and sc.record:
         raise ValueError(f'{folder / "bag"} exists; refusing to overwrite a bag')
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     argv = commands(sc, folder)
     prefixes = prefixes or {}
     unknown = sorted(set(prefixes) - set(argv))
