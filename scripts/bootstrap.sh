@@ -65,10 +65,11 @@ venv_step() {
   if ((FORCE == 0)) && [[ -x "$VENV/bin/python" && -f "$stamp" && "$(cat "$stamp")" == "$want" ]]; then
     return 0
   fi
-  if [[ ! -x "$VENV/bin/python" ]]; then
+  # a venv without pip is one whose creation was interrupted (Ctrl-C during set-up): made again
+  if [[ ! -x "$VENV/bin/python" ]] || ! "$VENV/bin/python" -m pip --version >/dev/null 2>&1; then
     local py; py="$(pick_python)"
     say "creating venv $VENV with $py"
-    "$py" -m venv "$VENV"
+    "$py" -m venv --clear "$VENV"
   fi
   # colcon must never crawl the venv: its share/ holds the wheels' package.xml files.
   touch "$VENV/COLCON_IGNORE"

@@ -74,7 +74,7 @@ class Plan:
         # x at 1.10-1.14 x threshold, below 0.6 x by 8.5 s) on a loaded machine (docs/demo.md)
         return cls(period=4.0, train_duration=16.0, passes=12, run_duration=20.0, onset=14.0, warmup=12.0,
                    calibration=(56.0,), healthy_runs=1, faults=(('segment_stuck', 0),),
-                   bank_onsets=(14.5, 16.5), bank_after=4.0)
+                   bank_onsets=(14.5,), bank_after=4.0)
 
     def on_legacy(self) -> 'Plan':
         """This plan on the 7 mm plant of sessions 1-7, as its demo ran (issue #14: old plant beside new): the

@@ -2,7 +2,7 @@
 
 `PlantRun` steps what the nodes run, in one loop: fem_sim's simulator and mocap model (`SimDriver`), and
 mocap_state's estimator (`EndEffectorEstimator`), on a demo's input program (its `Plan`), and keeps the
-series: commands u as applied, the true outputs, and the estimated y with their stamps.
+series: commands u as applied, the true outputs, the chamber pressures, and the estimated y with their stamps.
 
 `branches` runs one healthy run and, at each fault's onset, forks the process (``os.fork``): the child
 takes the simulator's state with it, injects the fault and runs on for ``after`` s, so every faulty
@@ -26,13 +26,14 @@ from softfd_sim.input_program import InputProgram
 from softfd_sim.sim_driver import MARKER_LABELS, DriverConfig, SimDriver
 from softfd_sim.trunk import DEFAULT_MARKERS
 
-FIELDS = ('t', 'u', 'y_true', 't_y', 'y')
+FIELDS = ('t', 'u', 'y_true', 'p', 't_y', 'y')
 
 
 class PlantRun:
     """The simulator, mocap and mocap_state's estimator stepped together; the series they produced:
-    ``t`` (n,) step ends, ``u`` (n, m) the command applied over the step ending at t, ``y_true`` (n, p),
-    ``t_y`` (k,) and ``y`` (k, p) the estimator's stamps and outputs (SI)."""
+    ``t`` (n,) step ends, ``u`` (n, m) the command applied over the step ending at t, ``y_true`` (n, 6),
+    ``p`` (n, 3) the chambers' gauge pressures at t (Pa), ``t_y`` (k,) and ``y`` (k, 6) the estimator's stamps
+    and outputs (SI)."""
 
     def __init__(self, plan: Plan, seed: int):
         self.driver = SimDriver(DriverConfig(mesh=plan.mesh, plant=plan.plant, mocap_noise_std=plan.mocap_noise,
@@ -57,6 +58,7 @@ class PlantRun:
         s['t'].append(r.time)
         s['u'].append(r.u_applied)
         s['y_true'].append(r.y)
+        s['p'].append(r.pressure)
         for stamp, y in self.estimator.outputs(r.frames, MARKER_LABELS):
             s['t_y'].append(stamp)
             s['y'].append(y)

@@ -218,9 +218,9 @@ def node_parameters(folder: Path, node: str, *layers: dict) -> Path:
     return out
 
 
-#: topics whose publishers run before fem_sim starts, and their publishing node: a recorder must have them matched
+#: topics published before fem_sim starts (by mocap_state and excitation): a recorder must have subscribed them
 #: before the simulation moves, or the bag misses its first samples (across hosts discovery takes ~0.5 s)
-EARLY_PUBLISHED = {'end_effector': 'mocap_state', 'actuator_cmd': 'excitation'}
+EARLY_PUBLISHED = ('end_effector', 'actuator_cmd')
 
 #: fd_monitor parameters its thresholds were calibrated with: a scenario may not run them otherwise
 CALIBRATED = ('window_length', 'observer_gain')
@@ -329,7 +329,7 @@ def run_scenario(sc: Scenario, folder: Path, timeout: float | None = None, quiet
                 unmatched = watcher.wait_for_endpoints([(t, 'record') for t in sc.record if t in EARLY_PUBLISHED],
                                                        30.0, processes.check)
                 if unmatched:
-                    raise RuntimeError('the recorder did not see a publisher within 30 s on: '
+                    raise RuntimeError('the recorder had not subscribed within 30 s: '
                                        + ', '.join(t for t, _ in unmatched))
             processes.start(name, args)
         progress = sim_time_bar(sc.duration, 'scenario', disable=quiet)

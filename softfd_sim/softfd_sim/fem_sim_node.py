@@ -94,8 +94,8 @@ class FemSimNode(Node):
         if not self.lockstep_timeout > 0:
             raise ValueError(f'parameter lockstep_timeout: must be > 0 s, got {self.lockstep_timeout}')
         self.max_lead = get('max_lead')
-        if not 0 < self.max_lead <= STREAM_DEPTH * defaults.dt / 2:
-            raise ValueError(f'parameter max_lead: must be in (0, {STREAM_DEPTH * defaults.dt / 2:g}] s (half of what '
+        if not 0 < self.max_lead <= STREAM_DEPTH * config.dt / 2:
+            raise ValueError(f'parameter max_lead: must be in (0, {STREAM_DEPTH * config.dt / 2:g}] s (half of what '
                              f'a stream queue holds), got {self.max_lead}')
         self._paced_stamp = None        # the newest status stamp of pace_topic (sim s)
         self._pace_progress = 0.0       # wall time that stamp last moved
