@@ -6,7 +6,7 @@ series: commands u as applied, the true outputs, the chamber pressures, and the 
 
 `branches` runs one healthy run and, at each fault's onset, forks the process (``os.fork``): the child
 takes the simulator's state with it, injects the fault and runs on for ``after`` s, so every faulty
-run shares the healthy run's history up to its onset exactly (one child at a time beside the parent:
+run shares the healthy run's history up to its onset exactly (two children at a time, the parent waiting:
 two cores). Used by `bench/fd_onsets.py` (detection delay against the onset), `fault_recordings` (the
 fault bags a model bank is trained on) and `bench/fd_isolation.py` (the bank's confusion matrix).
 """
@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import os
 import time
+import traceback
 from pathlib import Path
 
 import numpy as np
@@ -67,23 +68,37 @@ class PlantRun:
         return {k: np.asarray(v, float) for k, v in self.series.items()}
 
 
+def _reap(children: set, keep: int) -> None:
+    """Wait until at most ``keep`` of the ``children`` (pids) still run."""
+    while len(children) > keep:
+        for pid in list(children):
+            if os.waitpid(pid, os.WNOHANG)[0]:
+                children.discard(pid)
+        if len(children) > keep:
+            time.sleep(0.02)
+
+
 def branches(plan: Plan, seed: int, faults: list[Fault], after: float, folder: Path,
-             log=print) -> tuple[dict, list[dict]]:
+             log=print, workers: int = 2) -> tuple[dict, list[dict]]:
     """The healthy run (up to the last onset + ``after``) and, per fault (its ``onset`` in sim s), the
-    faulty run's series from its onset on, ``after`` s long; ``folder`` holds the children's results."""
+    faulty run's series from its onset on, ``after`` s long; ``folder`` holds the children's results.
+    At most ``workers`` children run at once (the parent waits for one to end before forking the next, so
+    it mostly sleeps: 2 on this 2-core machine)."""
+    if not (isinstance(workers, int) and workers >= 1):
+        raise ValueError(f'workers must be an integer >= 1, got {workers!r}')
     faults = sorted(enumerate(faults), key=lambda item: item[1].onset)
     run = PlantRun(plan, seed)
     end = faults[-1][1].onset + after
-    child, k, start = None, 0, time.monotonic()
+    children, k, start = set(), 0, time.monotonic()
     paths = {}
     while run.time < end - 1e-9:
         while k < len(faults) and run.time >= faults[k][1].onset - 1e-9:
             index, fault = faults[k]
-            if child:
-                os.waitpid(child, 0)
+            _reap(children, workers - 1)
             path = folder / f'branch_{index}.npz'
             child = os.fork()
             if child == 0:                     # the faulty branch: same state, the fault from now on
+                code = 1
                 try:
                     run.driver.sim.inject_fault(Fault(fault.type, fault.segment, fault.magnitude, run.time))
                     run.clear()
@@ -91,15 +106,18 @@ def branches(plan: Plan, seed: int, faults: list[Fault], after: float, folder: P
                     while run.time < stop - 1e-9:
                         run.step()
                     np.savez(path, **run.arrays())
+                    code = 0
+                except BaseException:
+                    traceback.print_exc()      # the parent only sees the file missing
                 finally:
-                    os._exit(0)
+                    os._exit(code)
+            children.add(child)
             paths[index] = path
             k += 1
             log(f'[plant_runs] {fault.type.name.lower()} at {fault.onset:.2f} s branched ({k}/{len(faults)}), '
                 f'{run.time / (time.monotonic() - start):.2f} sim s/s')
         run.step()
-    if child:
-        os.waitpid(child, 0)
+    _reap(children, 0)
     missing = [i for i, p in paths.items() if not p.exists()]
     if missing:
         raise RuntimeError(f'fault branches {missing} did not finish (a child process failed)')
