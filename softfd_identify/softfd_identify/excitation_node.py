@@ -68,7 +68,7 @@ class ExcitationNode(Node):
             self.start = now
             self.publish(0)
             return
-        due = int((now - self.start).nanoseconds * 1e-9 / self.period + 1e-6)
+        due = round((now - self.start).nanoseconds * 1e-9 / self.period)   # the tick nearest now (timers jitter)
         first = self.tick + 1 if self.get_parameter('use_sim_time').value else due
         for k in range(max(first, self.tick + 1), due + 1):
             if not self.publish(k):
