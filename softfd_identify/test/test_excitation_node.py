@@ -24,7 +24,9 @@ def test_publishes_the_program_then_stops_the_pumps(processes, ros_node, install
     assert np.all(np.diff(stamps) > 0)
     ros_node.spin_for(0.3)
     assert list(got[-1].u) == [0.0, 0.0, 0.0], 'nothing after the final zero command'
-    assert 0.96 <= stamps[-2] - stamps[0] < 1.0                       # the whole second, then the zero
+    # stamped at their ticks (start + k / rate): the program's last tick before 1 s, the zero at or after it
+    # (on the wall clock a tick the timer was late for is skipped, so the count depends on the load)
+    assert stamps[-2] - stamps[0] < 1.0 - 1e-9 and stamps[-1] - stamps[0] >= 1.0 - 1e-6
 
 
 def test_waits_for_a_subscriber_before_it_starts(processes, ros_node, installed, tmp_path):
@@ -35,9 +37,13 @@ def test_waits_for_a_subscriber_before_it_starts(processes, ros_node, installed,
     assert ros_node.spin_until(lambda: ros_node.node.count_publishers('/actuator_cmd') == 1, 30), processes.output(proc)
     ros_node.spin_for(1.0)                                           # longer than the program: nobody listens
     got = []
+    subscribed = ros_node.node.get_clock().now().nanoseconds * 1e-9
     ros_node.node.create_subscription(ActuatorCommand, 'actuator_cmd', got.append, STREAM)
     assert ros_node.spin_until(lambda: got and list(got[-1].u) == [0.0, 0.0, 0.0], 30), processes.output(proc)
-    assert [list(m.u) for m in got[:-1]] == [[0.5, 0.0, 0.0]] * (len(got) - 1) and len(got) >= 20
+    assert [list(m.u) for m in got[:-1]] == [[0.5, 0.0, 0.0]] * (len(got) - 1) and len(got) >= 2
+    stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in got]
+    # the program began once this subscriber was there (not during the second nobody listened), and ran whole
+    assert stamps[0] >= subscribed - 0.05 and stamps[-1] - stamps[0] >= 0.5 - 1e-6
 
 
 def test_default_program_is_the_training_program(processes, ros_node, installed):
