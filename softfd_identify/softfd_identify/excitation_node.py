@@ -69,8 +69,9 @@ class ExcitationNode(Node):
             self.publish(0)
             return
         due = round((now - self.start).nanoseconds * 1e-9 / self.period)   # the tick nearest now (timers jitter)
-        first = self.tick + 1 if self.get_parameter('use_sim_time').value else due
-        for k in range(max(first, self.tick + 1), due + 1):
+        # sim time: every tick the clock passed; the wall clock: the current one only
+        first = self.tick + 1 if self.get_clock().ros_time_is_active else max(due, self.tick + 1)
+        for k in range(first, due + 1):
             if not self.publish(k):
                 return
 

@@ -88,10 +88,7 @@ class Network:
                 _ip('link', 'set', veth, 'netns', self.hub)
                 _ip('-n', self.hub, 'link', 'set', veth, 'master', 'br0')
                 if self.block_multicast:
-                    result = subprocess.run(['ip', 'netns', 'exec', self.hub, 'bridge', 'link', 'set', 'dev', veth,
-                                             'mcast_flood', 'off'], capture_output=True, text=True)
-                    if result.returncode != 0:
-                        raise RuntimeError(f'bridge link set dev {veth} mcast_flood off: {result.stderr.strip()}')
+                    _ip('netns', 'exec', self.hub, 'bridge', 'link', 'set', 'dev', veth, 'mcast_flood', 'off')
                 _ip('-n', self.hub, 'link', 'set', veth, 'up')
                 _ip('-n', host.name, 'addr', 'add', f'{host.address}/24', 'dev', 'eth0')
                 _ip('-n', host.name, 'link', 'set', 'eth0', 'up')

@@ -69,6 +69,12 @@ def _number(value, where: str, low: float = -np.inf, high: float = np.inf, low_o
     return float(value)
 
 
+def _seed(value, where: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+        raise ValueError(f'{where} must be an integer >= 0, got {value!r}')
+    return value
+
+
 def _mapping(doc, key: str, allowed) -> dict:
     value = doc.get(key) or {}
     if not isinstance(value, dict):
@@ -115,9 +121,7 @@ def _links(entries) -> list[Link]:
             raise ValueError(f'{where}.to: {topic} is subscribed by {", ".join(LINKABLE[topic][1])}, got {to!r}')
         if any(link.topic == topic and link.to == to for link in links):
             raise ValueError(f'{where}: a second link on {topic} to {to}')
-        seed = entry.get('seed', 0)
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-            raise ValueError(f'{where}.seed must be an integer >= 0, got {seed!r}')
+        seed = _seed(entry.get('seed', 0), f'{where}.seed')
         if not isinstance(entry.get('keep_order', True), bool):
             raise ValueError(f'{where}.keep_order must be true or false')
         numbers = {key: _number(entry.get(key, 0.0), f'{where}.{key}') for key in ('drop_rate', 'delay', 'jitter')}
@@ -157,9 +161,7 @@ class Scenario:
         missing = [k for k in REQUIRED if k not in doc]
         if missing:
             raise ValueError(f'missing key(s) {", ".join(missing)}')
-        seed = doc['seed']
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-            raise ValueError(f'seed must be an integer >= 0, got {seed!r}')
+        seed = _seed(doc['seed'], 'seed')
         duration = _number(doc['duration'], 'duration', 0.0, 1e6, low_open=True)
         program = InputProgram.from_mapping(doc['input'])
         mocap = {**MOCAP_KEYS, **_mapping(doc, 'mocap', MOCAP_KEYS)}
