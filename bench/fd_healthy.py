@@ -46,11 +46,10 @@ import numpy as np
 
 from softfd_identify.model import ConstantModel
 from softfd_identify.training_data import Samples
-from softfd_monitor.calibrate import GumbelTail, block_maxima, healthy_signals, thresholds_by
+from softfd_monitor.calibrate import GumbelTail, block_maxima, healthy_signals, read_thresholds, thresholds_by
 from softfd_monitor.demo import Plan
 from softfd_monitor.end_effector import EndEffectorEstimator, EstimatorConfig
 from softfd_monitor.fault_detector import DetectorConfig
-from softfd_monitor.ros_scenario import ros_parameters
 from softfd_sim.input_program import InputProgram
 from softfd_sim.mocap_model import MocapModel
 from softfd_sim.sim_bench import write_results
@@ -200,10 +199,7 @@ def main(argv=None) -> int:
     if args.split is not None and not plan.warmup < args.split < args.duration:
         ap.error('--split must lie between the warm-up and --duration')
     thresholds_file = args.thresholds or args.demo / 'thresholds.yaml'
-    p = ros_parameters(thresholds_file, 'fd_monitor')
-    config = DetectorConfig(thresholds=tuple(p['thresholds']), window_length=p['window_length'],
-                            observer_gain=p['observer_gain'], warmup=p['warmup'])
-    note = p.get('thresholds_note', '')
+    config, note = read_thresholds(thresholds_file)
     block = float(re.search(r'blocks of ([0-9.]+) s', note).group(1)) if 'blocks of' in note else plan.block
     predicted = float(re.search(r'predicted ([0-9.e+-]+) false alarms/h', note).group(1)) \
         if 'predicted' in note else None

@@ -41,12 +41,12 @@ import sys
 from dataclasses import replace
 
 import numpy as np
-import yaml
 from scipy import stats
 
 from softfd_identify import training_data
 from softfd_identify.model import ConstantModel
 from softfd_monitor.fault_detector import MONITORING, DetectorConfig, FaultDetector
+from softfd_monitor.parameter_file import read_parameters, write_parameters
 from softfd_sim.npz_io import FileFormatError
 
 RULES = ('rate', 'margin')
@@ -173,6 +173,29 @@ def note(report: dict) -> str:
             + f'; model {report["model_id"][:12]}')
 
 
+def write_thresholds(path, report: dict, config: DetectorConfig) -> None:
+    """The thresholds file: fd_monitor's parameters (``--params-file``) with the detector settings the
+    thresholds hold for and the `note`; its header names the bags."""
+    write_parameters(path, 'fd_monitor', {
+        'thresholds': [float(x) for x in report['thresholds']], 'window_length': config.window_length,
+        'observer_gain': config.observer_gain, 'warmup': config.warmup, 'thresholds_note': note(report)},
+        header=f'fd_monitor thresholds, written by calibrate_thresholds: {note(report)}\n'
+               f'bags: {", ".join(report["bags"])}')
+
+
+def read_thresholds(path) -> tuple[DetectorConfig, str]:
+    """(the detector configuration, the note) of a thresholds file `write_thresholds` wrote: what the offline
+    replays (the benches, the demo's report) run fd_monitor's detector with. ValueError if it is not one."""
+    p = read_parameters(path, 'fd_monitor')
+    missing = [k for k in ('thresholds', 'window_length', 'observer_gain', 'warmup') if k not in p]
+    if missing:
+        raise ValueError(f'{path}: not a thresholds file (no {", ".join(missing)} for fd_monitor)')
+    config = DetectorConfig(thresholds=tuple(float(x) for x in p['thresholds']),
+                            window_length=float(p['window_length']), observer_gain=float(p['observer_gain']),
+                            warmup=float(p['warmup']))
+    return config, str(p.get('thresholds_note', ''))
+
+
 def main(argv=None) -> int:
     d = DetectorConfig()
     ap = argparse.ArgumentParser(prog='calibrate_thresholds', description=__doc__.splitlines()[0])
@@ -201,13 +224,7 @@ def main(argv=None) -> int:
         print(f'calibrate_thresholds: {exc}', file=sys.stderr)
         return 2
     report['bags'] = [str(b) for b in args.bags]
-    params = {'fd_monitor': {'ros__parameters': {
-        'thresholds': [float(x) for x in report['thresholds']], 'window_length': config.window_length,
-        'observer_gain': config.observer_gain, 'warmup': config.warmup, 'thresholds_note': note(report)}}}
-    header = (f'# fd_monitor thresholds, written by calibrate_thresholds: {note(report)}\n'
-              f'# bags: {", ".join(report["bags"])}\n')
-    with open(args.output, 'w') as f:
-        f.write(header + yaml.safe_dump(params, sort_keys=False))
+    write_thresholds(args.output, report, config)
     if args.json:
         with open(args.json, 'w') as f:
             json.dump(report, f, indent=1)

@@ -128,12 +128,9 @@ def outputs(folder: Path):
     """(plan, model, detector configuration) of the finished demo in ``folder``: its ``demo.json``, ``model.npz``
     and ``thresholds.yaml`` (what the benches replay the demo's detector with)."""
     from softfd_identify.model import ConstantModel
-    from softfd_monitor.fault_detector import DetectorConfig
-    from softfd_monitor.ros_scenario import ros_parameters
+    from softfd_monitor.calibrate import read_thresholds
     plan = Plan.from_dict(json.loads((folder / 'demo.json').read_text())['plan'])
-    p = ros_parameters(folder / 'thresholds.yaml', 'fd_monitor')
-    config = DetectorConfig(thresholds=tuple(p['thresholds']), window_length=p['window_length'],
-                            observer_gain=p['observer_gain'], warmup=p['warmup'])
+    config, _ = read_thresholds(folder / 'thresholds.yaml')
     return plan, ConstantModel.load(folder / 'model.npz'), config
 
 
@@ -413,7 +410,8 @@ class Demo:
         t = self.step(4, total, f'training the identifier ({self.plan.passes} passes)')
         model = self.train(bag, basis)
         self.timing['train'] = time.monotonic() - t
-        t = self.step(5, total, f'the model bank: {len(self.plan.bank_onsets)} onsets x 7 fault modes, '
+        from softfd_monitor.fault_recordings import BANK_MODES       # (it imports this module: here, not above)
+        t = self.step(5, total, f'the model bank: {len(self.plan.bank_onsets)} onsets x {len(BANK_MODES)} fault modes, '
                                 f'{self.plan.bank_after:g} s each, then training' if self.plan.bank_onsets else
                       'the model bank: none in this plan')
         bank = self.train_bank(basis, model)

@@ -41,6 +41,7 @@ from rosgraph_msgs.msg import Clock
 from softfd_msgs.msg import Fault, FaultAlarm, FaultDiagnosis, FaultStatus
 
 from softfd_monitor import scenario as scenario_core
+from softfd_monitor.parameter_file import read_parameters, write_parameters
 from softfd_monitor.scenario import Scenario
 from softfd_sim.faults import FaultType
 from softfd_sim.ros_qos import CLOCK, LATCHED, STREAM
@@ -191,16 +192,6 @@ class Watcher(Node):
         self.spinner.spin_once(timeout_sec=timeout)
 
 
-def ros_parameters(path: Path, node: str) -> dict:
-    """The ros__parameters a parameter file gives ``node`` (its ``/**`` entry, then its own); ValueError if none."""
-    doc = yaml.safe_load(Path(path).read_text()) or {}
-    entries = [doc[k]['ros__parameters'] for k in ('/**', node, f'/{node}')
-               if isinstance(doc.get(k), dict) and isinstance(doc[k].get('ros__parameters'), dict)]
-    if not entries:
-        raise ValueError(f'{path}: no ros__parameters for {node}')
-    return {k: v for entry in entries for k, v in entry.items()}
-
-
 def node_parameters(folder: Path, node: str, *layers: dict) -> Path:
     """Write ``folder/<node>.params.yaml`` with the parameters of ``layers``, a later layer winning.
 
@@ -212,10 +203,7 @@ def node_parameters(folder: Path, node: str, *layers: dict) -> Path:
     runner's ``-p velocity_window:=0.2`` after the file was silently ignored. Kept in the run folder:
     what each node ran with.
     """
-    merged = {k: v for layer in layers for k, v in layer.items()}
-    out = folder / f'{node}.params.yaml'
-    out.write_text(yaml.safe_dump({node: {'ros__parameters': merged}}, sort_keys=False))
-    return out
+    return write_parameters(folder / f'{node}.params.yaml', node, {k: v for layer in layers for k, v in layer.items()})
 
 
 #: topics published before fem_sim starts (by mocap_state and excitation): a recorder must have subscribed them
@@ -232,11 +220,11 @@ def commands(sc: Scenario, folder: Path) -> dict[str, list[str]]:
     sim = ['--ros-args', '-p', 'use_sim_time:=true']
     (folder / 'program.yaml').write_text(yaml.safe_dump({'input': sc.program.source}))
     (folder / 'faults.yaml').write_text(yaml.safe_dump(sc.fault_document()))
-    shipped = ros_parameters(share('softfd_monitor', 'config', 'mocap_state.yaml'), 'mocap_state')
+    shipped = read_parameters(share('softfd_monitor', 'config', 'mocap_state.yaml'), 'mocap_state')
     params = node_parameters(folder, 'mocap_state', shipped, {'use_sim_time': True}, sc.mocap_state)
     out = {'mocap_state': [executable('softfd_monitor', 'mocap_state'), '--ros-args', '--params-file', str(params)]}
     if sc.model is not None:
-        calibrated = ros_parameters(sc.thresholds, 'fd_monitor') if isinstance(sc.thresholds, Path) else {}
+        calibrated = read_parameters(sc.thresholds, 'fd_monitor') if isinstance(sc.thresholds, Path) else {}
         for key in CALIBRATED:
             if key in sc.monitor and key in calibrated and float(sc.monitor[key]) != float(calibrated[key]):
                 raise ValueError(f'monitor.{key} {sc.monitor[key]:g} differs from the {calibrated[key]:g} the '
@@ -285,11 +273,9 @@ def interruptible() -> None:
     signal.signal(signal.SIGTERM, _terminate)
 
 
-def host_of(node: str, sc: Scenario) -> str:
-    """The node a process stands beside: a link's relay runs where the node it feeds runs."""
-    if node.startswith('link_'):
-        return sc.links[int(node[5:])].to
-    return node
+def relay_hosts(sc: Scenario) -> dict[str, str]:
+    """{relay node: the node it feeds} for the scenario's links: a relay runs where its consumer runs."""
+    return {f'link_{k}': link.to for k, link in enumerate(sc.links)}
 
 
 def run_scenario(sc: Scenario, folder: Path, timeout: float | None = None, quiet: bool = False,
@@ -314,7 +300,8 @@ def run_scenario(sc: Scenario, folder: Path, timeout: float | None = None, quiet
     unknown = sorted(set(prefixes) - set(argv))
     if unknown:
         raise ValueError(f'prefixes for node(s) this scenario does not run: {", ".join(unknown)}')
-    argv = {name: [*prefixes.get(host_of(name, sc), []), *args] for name, args in argv.items()}
+    beside = relay_hosts(sc)
+    argv = {name: [*prefixes.get(beside.get(name, name), []), *args] for name, args in argv.items()}
     processes = Processes(folder)
     # no rclpy signal handlers: Ctrl-C must raise KeyboardInterrupt here, so the finally below stops the nodes
     rclpy.init(args=['--ros-args', '-p', 'use_sim_time:=false'], signal_handler_options=SignalHandlerOptions.NO)

@@ -18,7 +18,8 @@ import yaml
 from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.parameter import parameter_value_to_python
 
-from softfd_monitor.ros_scenario import executable, ros_parameters
+from softfd_monitor.parameter_file import read_parameters
+from softfd_monitor.ros_scenario import executable
 from test_fault_detector import zero_model
 
 LAUNCH_FILES = sorted((Path(__file__).parents[2]).glob('softfd_*/launch/*.launch.py'))
@@ -104,7 +105,7 @@ def test_nodes_run_with_the_parameters_the_launch_file_sets(path, monkeypatch, p
             else:
                 p = defaults[p.name] if isinstance(p, rec.LaunchConfiguration) else p
                 assert Path(p).exists(), f'{path.name}: parameter file {p} does not exist'
-                layer = ros_parameters(Path(p), node['name'])
+                layer = read_parameters(Path(p), node['name'])
             expected.update(layer)
             argv += ['--params-file', str(p)]
         proc = processes.start(argv)

@@ -26,7 +26,7 @@ def test_a_valid_file_loads_with_paths_relative_to_it(tmp_path):
 
 
 def test_a_link_starts_a_relay_and_remaps_its_consumer(tmp_path):
-    from softfd_monitor.ros_scenario import commands, host_of
+    from softfd_monitor.ros_scenario import commands, relay_hosts
     link = {'topic': 'mocap/markers', 'to': 'mocap_state', 'drop_rate': 0.05, 'delay': 0.02, 'jitter': 0.01, 'seed': 4}
     sc = Scenario.from_mapping({**GOOD, 'links': [link]}, tmp_path)
     argv = commands(sc, tmp_path)
@@ -37,7 +37,7 @@ def test_a_link_starts_a_relay_and_remaps_its_consumer(tmp_path):
         assert arg in relay
     assert argv['mocap_state'][-2:] == ['-r', 'mocap/markers:=mocap/markers_link']
     assert not any('markers_link' in a for a in argv['fd_monitor'] + argv['fem_sim'])
-    assert host_of('link_0', sc) == 'mocap_state' and host_of('fd_monitor', sc) == 'fd_monitor'
+    assert relay_hosts(sc) == {'link_0': 'mocap_state'}             # started on the host of the node it feeds
 
 
 def test_the_scenario_plant_reaches_fem_sim(tmp_path):
