@@ -21,3 +21,7 @@ fd_monitor:
     isolation_accept: 3.0       # the leading mode's score (largest residual / threshold) at most this
     isolation_hold: 0.5         # s the same mode must lead before it is the answer
     isolation_deadline: 3.0     # s after detection: unknown if no mode has held
+    # where actuator_state reports chamber pressures (not on the prototype): a stuck segment's segment from
+    # the chamber that no longer moves the tip (held_segment.py), answered at the deadline
+    isolation_pressure_margin: 1.2   # the second smallest pressure-to-tip gain over the smallest
+    isolation_pressure_swing: 2000.0 # Pa every chamber's pressure must swing by over the window

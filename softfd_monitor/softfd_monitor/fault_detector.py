@@ -38,7 +38,8 @@ change nothing.
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -46,6 +47,9 @@ from softfd_identify.fd_observer import FDObserver
 from softfd_monitor.command_history import CommandHistory
 from softfd_monitor.l1_window import SlidingL1Norm
 from softfd_monitor.stream_gaps import StreamGaps
+
+if TYPE_CHECKING:
+    from softfd_identify.training_data import Samples
 
 WARMUP, MONITORING, FAULT, STALE = 0, 1, 2, 3
 STATE_NAMES = {WARMUP: 'warm-up', MONITORING: 'monitoring', FAULT: 'fault', STALE: 'stale'}
@@ -111,6 +115,7 @@ class Counters:
     samples: int = 0
     rejected_samples: int = 0
     rejected_commands: int = 0
+    rejected_pressures: int = 0
     bridged: int = 0          # gaps bridged by the model
     restarts: int = 0         # gaps longer than max_bridge: observer restarted
 
@@ -138,6 +143,7 @@ class FaultDetector:
         self._decide_from = None               # stamp from which decisions are made
         self._warmup_next = config.warmup
         self._pending: deque = deque()         # (t, y, arrival) submitted, waiting for their commands
+        self._last_pressure = -np.inf          # stamp of the last chamber pressures accepted
 
     def command(self, t: float, u) -> str | None:
         """Actuator command u (m,) stamped t (s), in force from t; None, or why it was rejected (counted)."""
@@ -145,6 +151,21 @@ class FaultDetector:
         if problem:
             self.counters.rejected_commands += 1
         return problem
+
+    def pressure(self, t: float, p) -> str | None:
+        """Chamber gauge pressures p (3,) Pa stamped t (s), where the actuators report them: to the isolator (the
+        segment of a stuck segment, `fault_isolator`); None, or why they were rejected (counted)."""
+        p = np.asarray(p, float)
+        if p.shape != (self.model.m,) or not np.all(np.isfinite(p)) or not np.isfinite(t):
+            self.counters.rejected_pressures += 1
+            return f'pressures must be {self.model.m} finite values with a finite stamp'
+        if t <= self._last_pressure:
+            self.counters.rejected_pressures += 1
+            return f'stamped {t:.3f} s, not after the last pressures ({self._last_pressure:.3f} s)'
+        self._last_pressure = t
+        if self.isolator is not None:
+            self.isolator.pressure(t, p)
+        return None
 
     def sample(self, t: float, y, arrival: float | None = None) -> Status | None:
         """Process one measurement y (p,) stamped t (s), received at ``arrival`` (s on the clock
@@ -247,15 +268,19 @@ class FaultDetector:
     def latest_alarm(self) -> Alarm | None:
         return self.alarms[-1] if self.alarms else None
 
-    def run(self, u: 'Samples', y: 'Samples') -> list[Status]:
-        """Replay recorded commands and measurements (`softfd_identify.training_data.Samples`) in stamp
-        order, a command before a measurement with the same stamp (as the live node gets them when y
-        comes later than u); the statuses of the accepted samples."""
-        events = sorted([(t, 0, k) for k, t in enumerate(u.t)] + [(t, 1, k) for k, t in enumerate(y.t)])
+    def run(self, u: Samples, y: Samples, pressures: Samples | None = None) -> list[Status]:
+        """Replay recorded commands, measurements and (optionally) chamber pressures
+        (`softfd_identify.training_data.Samples`) in stamp order, a command and a pressure before a measurement
+        with the same stamp (as the live node gets them when y comes later than u); the statuses of the
+        accepted samples."""
+        events = sorted([(t, 0, k) for k, t in enumerate(u.t)] + [(t, 2, k) for k, t in enumerate(y.t)]
+                        + ([] if pressures is None else [(t, 1, k) for k, t in enumerate(pressures.t)]))
         out = []
         for t, kind, k in events:
             if kind == 0:
                 self.command(t, u.values[k])
+            elif kind == 1:
+                self.pressure(t, pressures.values[k])
             else:
                 status = self.sample(t, y.values[k])
                 if status is not None:

@@ -29,19 +29,29 @@ at each sample, with j* = argmin s_j:
 bonded to, so which one is held shows little in the tip's motion; the operator still learns "look for an
 obstacle".)
 
+**Chamber pressures**, where the actuators report them (`pressure`; ``ActuatorState.pressure_known``): a
+stuck segment's segment is then not the bank's but `held_segment`'s (the chamber that no longer moves the
+tip, over the data from t_d to the deadline), answered at t_d + ``deadline`` once the type has held; the
+type alone if that test does not tell. Without pressures (the prototype) nothing changes.
+
 The bank's observers run from the start (their windows are full at t_d, so a fault that began before t_d
 is judged on the data since its onset). Cost: one model evaluation per bank entry per sample.
 """
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 
 from softfd_identify.fd_observer import FDObserver
 from softfd_identify.model_bank import HEALTHY, SEGMENTED
+from softfd_monitor.held_segment import held_segment
 from softfd_monitor.l1_window import SlidingL1Norm
+
+#: the type whose segment the chamber pressures tell (`held_segment`), when the actuators report them
+STUCK = 'segment_stuck'
 
 
 @dataclass(frozen=True)
@@ -53,9 +63,13 @@ class IsolatorConfig:
     accept: float = 3.0        # the leader's score at most this (in thresholds): else no model explains y
     hold: float = 0.5          # s the same mode must lead before it is the answer
     deadline: float = 3.0      # s after t_d: unknown if nothing has held
+    pressure_margin: float = 1.2    # held_segment: the second smallest pressure-to-tip gain over the smallest
+    pressure_swing: float = 2000.0  # Pa: held_segment's least swing of every chamber's pressure
 
     def validate(self) -> None:
-        for name in ('window', 'accept', 'deadline'):
+        if not (np.isfinite(self.pressure_margin) and self.pressure_margin >= 1):
+            raise ValueError(f'isolation pressure_margin: must be >= 1, got {self.pressure_margin}')
+        for name in ('window', 'accept', 'deadline', 'pressure_swing'):
             if not (np.isfinite(getattr(self, name)) and getattr(self, name) > 0):
                 raise ValueError(f'isolation {name}: must be > 0, got {getattr(self, name)}')
         if not (np.isfinite(self.margin) and self.margin >= 1):
@@ -70,7 +84,8 @@ class Diagnosis:
     for a tube or a stuck segment means the type was isolated and the segment not (for the supply: every
     segment). ``at`` (s): the stamp of the sample that decided; the scores of every mode then, and the
     runner-up's score over the winner's (the runner-up of another type when the segment was not told; the
-    confidence: >= margin when answered)."""
+    confidence: >= margin when answered); ``evidence`` what told the segment: 'bank', or 'chamber_pressure'
+    (then ``ratio`` is `held_segment`'s gain ratio)."""
 
     alarm_id: int
     mode: tuple | None
@@ -79,6 +94,7 @@ class Diagnosis:
     scores: np.ndarray
     ratio: float
     reason: str
+    evidence: str = 'bank'
 
     @property
     def message(self) -> str:
@@ -86,9 +102,10 @@ class Diagnosis:
             return f'fault not isolated ({self.reason}), {self.at - self.t_d:.2f} s after detection'
         kind, segment = self.mode
         where = f' on segment {segment}' if segment is not None else \
-            ' (its segment not told apart)' if kind in SEGMENTED else ''
-        return (f'isolated: {kind}{where}, {self.at - self.t_d:.2f} s after detection '
-                f'(runner-up / best score {self.ratio:.2f})')
+            f' (its segment not told apart: {self.reason})' if kind in SEGMENTED else ''
+        why = (f'from the chamber pressures: its chamber moves the tip least, gain ratio {self.ratio:.2f}'
+               if self.evidence == 'chamber_pressure' else f'runner-up / best score {self.ratio:.2f}')
+        return f'isolated: {kind}{where}, {self.at - self.t_d:.2f} s after detection ({why})'
 
 
 class FaultIsolator:
@@ -116,6 +133,8 @@ class FaultIsolator:
         self._alarm = None                  # (alarm_id, t_d) being isolated
         self._lead = None                   # (type, since): the type leading by the margin
         self._segment_lead = None           # (index, since): the mode leading its own type's too
+        self._pressures: deque = deque()    # (t, p (3,) Pa) reported, the last `deadline` s (all while deciding)
+        self._tip: list = []                # (t, tip position (3,) m) since t_d while deciding
         self.diagnoses: list[Diagnosis] = []
 
     # --- driven by the detector, with its own observer's arguments -----------------------------------
@@ -137,13 +156,22 @@ class FaultIsolator:
         for k, (observer, window) in enumerate(zip(self.observers, self.windows)):
             self.scores[k] = np.max(window.update(t, observer.y_bar - y, gap=gap) / self.thresholds)
         if self._alarm is not None:
+            self._tip.append((t, np.asarray(y[:3], float)))
             self._decide(t)
         return self.scores
+
+    def pressure(self, t: float, p: np.ndarray) -> None:
+        """Chamber gauge pressures p (3,) Pa stamped t (s), from the actuators (the caller checks them)."""
+        self._pressures.append((t, np.asarray(p, float)))
+        if self._alarm is None:                   # keep what a decision starting now could use
+            while self._pressures and self._pressures[0][0] < t - self.config.deadline:
+                self._pressures.popleft()
 
     # --- the decision --------------------------------------------------------------------------------
     def start(self, alarm_id: int, t_d: float) -> None:
         """An alarm at t_d: decide from this sample on (`update` was called for it already)."""
         self._alarm, self._lead, self._segment_lead = (alarm_id, t_d), None, None
+        self._tip = []
         self._decide(t_d)
 
     def _decide(self, t: float) -> None:
@@ -163,13 +191,22 @@ class FaultIsolator:
         kind_held = self._lead is not None and t - self._lead[1] >= c.hold - 1e-9
         segment_held = self._segment_lead is not None and t - self._segment_lead[1] >= c.hold - 1e-9
         late = t - t_d >= c.deadline - 1e-9
+        by_pressure = kind == STUCK and bool(self._pressures) and self._pressures[-1][0] >= t_d
         if kind_held and self.modes[j] == HEALTHY:
             self._answer(None, t, kind_ratio, 'the healthy model explains the data best')
-        elif segment_held:
+        elif kind_held and late and by_pressure:
+            tip, pressures = np.array([y for _, y in self._tip]), np.array([p for _, p in self._pressures])
+            held = held_segment([tt for tt, _ in self._tip], tip, [tp for tp, _ in self._pressures], pressures,
+                                c.pressure_margin, c.pressure_swing)
+            if held.segment is None:
+                self._answer((kind, None), t, kind_ratio, f'the chamber pressures did not tell: {held.reason}')
+            else:
+                self._answer((kind, held.segment), t, held.ratio, held.reason, 'chamber_pressure')
+        elif segment_held and not by_pressure:
             ratio = float(np.partition(s, 1)[1] / best) if best > 0 else np.inf
             self._answer(self.modes[j], t, ratio, 'held')
         elif kind_held and late:
-            self._answer((kind, None), t, kind_ratio, 'the type held, its segment was not told apart')
+            self._answer((kind, None), t, kind_ratio, 'the models of its segments explain the data alike')
         elif late:
             why = 'no mode led by the margin' if np.isfinite(best) else 'the bank diverged'
             self._answer(None, t, kind_ratio, f'{why} within {c.deadline:g} s')
@@ -181,14 +218,14 @@ class FaultIsolator:
             return None
         return lead if lead is not None and lead[0] == key else (key, t)
 
-    def _answer(self, mode, t: float, ratio: float, reason: str) -> None:
+    def _answer(self, mode, t: float, ratio: float, reason: str, evidence: str = 'bank') -> None:
         alarm_id, t_d = self._alarm
-        self.diagnoses.append(Diagnosis(alarm_id, mode, t, t_d, self.scores.copy(), ratio, reason))
-        self._alarm, self._lead, self._segment_lead = None, None, None
+        self.diagnoses.append(Diagnosis(alarm_id, mode, t, t_d, self.scores.copy(), ratio, reason, evidence))
+        self.cancel()
 
     def cancel(self) -> None:
         """The alarm was re-armed before an answer: no diagnosis for it."""
-        self._alarm, self._lead, self._segment_lead = None, None, None
+        self._alarm, self._lead, self._segment_lead, self._tip = None, None, None, []
 
     @property
     def deciding(self) -> bool:

@@ -8,7 +8,8 @@ publishes ``fd_status`` (FaultStatus) for every sample processed,
 ``fault_alarm`` (FaultAlarm, reliable + transient local: a late subscriber
 still gets it) once per detection, with a model bank (``bank_folder``, train_bank)
 ``fault_diagnosis`` (FaultDiagnosis, latched too) once per alarm: the fault mode and segment
-isolated by `FaultIsolator`, or unknown, and ``/diagnostics`` at 1 Hz of wall time
+isolated by `FaultIsolator`, or unknown (with a bank it also subscribes ``actuator_state``: chamber
+pressures, where reported, tell a stuck segment's segment), and ``/diagnostics`` at 1 Hz of wall time
 (also while the sim clock is paused): OK while warming up or monitoring,
 ERROR with a latched fault, STALE when no valid sample arrived within
 ``stale_timeout`` (on the node clock) or none yet; its values count the
@@ -26,7 +27,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from softfd_msgs.msg import ActuatorCommand, EndEffectorState, Fault, FaultAlarm, FaultDiagnosis, FaultStatus
+from softfd_msgs.msg import ActuatorCommand, ActuatorState, EndEffectorState, Fault, FaultAlarm, FaultDiagnosis, FaultStatus
 from softfd_msgs.srv import Rearm
 
 from softfd_identify.model import ConstantModel
@@ -69,6 +70,8 @@ class FDMonitorNode(Node):
         self.model_id, self.frame_id, self.thresholds_note = model.model_id, p['frame_id'], p['thresholds_note']
         self.create_subscription(ActuatorCommand, 'actuator_cmd', self.on_command, STREAM)
         self.create_subscription(EndEffectorState, 'end_effector', self.on_end_effector, STREAM)
+        if self.detector.isolator is not None:
+            self.create_subscription(ActuatorState, 'actuator_state', self.on_actuator_state, STREAM)
         self.status_pub = self.create_publisher(FaultStatus, 'fd_status', STREAM)
         self.alarm_pub = self.create_publisher(FaultAlarm, 'fault_alarm', LATCHED)
         self.diagnosis_pub = self.create_publisher(FaultDiagnosis, 'fault_diagnosis', LATCHED)
@@ -101,6 +104,12 @@ class FDMonitorNode(Node):
             self.get_logger().warn(f'actuator_cmd rejected: {problem}', throttle_duration_sec=5.0)
         for status in self.detector.release():          # samples that waited for this command
             self.publish_status(status)
+
+    def on_actuator_state(self, msg: ActuatorState) -> None:
+        if msg.pressure_known:                         # the prototype reports none: then the bank alone isolates
+            problem = self.detector.pressure(to_seconds(msg.header.stamp), msg.chamber_pressure)
+            if problem:
+                self.get_logger().warn(f'actuator_state pressures rejected: {problem}', throttle_duration_sec=5.0)
 
     def on_end_effector(self, msg: EndEffectorState) -> None:
         if msg.header.frame_id not in ('', self.frame_id):
@@ -151,7 +160,7 @@ class FDMonitorNode(Node):
         segment_isolated = d.mode is not None and (d.mode[1] is not None or d.mode[0] not in SEGMENTED)
         msg = FaultDiagnosis(alarm_id=d.alarm_id, detection_time=to_stamp(d.t_d), isolation_time=to_stamp(d.at),
                              isolated=d.mode is not None, fault=fault, segment_isolated=segment_isolated,
-                             ratio=float(min(d.ratio, 1e300)),
+                             ratio=float(min(d.ratio, 1e300)), segment_evidence=d.evidence,
                              modes=[mode_name(m) for m in modes], scores=[float(x) for x in d.scores],
                              message=d.message)
         msg.header.stamp, msg.header.frame_id = self.get_clock().now().to_msg(), self.frame_id
@@ -181,7 +190,8 @@ class FDMonitorNode(Node):
         c = det.counters
         values = {'samples': c.samples, 'rejected_samples': c.rejected_samples, 'invalid_samples': self.invalid,
                   **det.gaps.as_dict(), 'bridged_gaps': c.bridged, 'restarts': c.restarts,
-                  'rejected_commands': c.rejected_commands, 'late_commands': det.commands.late,
+                  'rejected_commands': c.rejected_commands, 'rejected_pressures': c.rejected_pressures,
+                  'late_commands': det.commands.late,
                   'alarms': len(det.alarms), 'model_id': self.model_id, 'thresholds': self.thresholds_note}
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         msg = DiagnosticArray(status=[status])

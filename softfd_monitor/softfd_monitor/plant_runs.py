@@ -125,7 +125,9 @@ def branches(plan: Plan, seed: int, faults: list[Fault], after: float, folder: P
 
 
 def joined(healthy: dict, branch: dict, onset: float) -> dict:
-    """The healthy series up to the onset, then the branch's (``t``, ``u``, ``t_y``, ``y``)."""
+    """The healthy series up to the onset, then the branch's (``t``, ``u``, ``t_y``, ``y``, and ``p`` where
+    both have it)."""
     i, j = np.searchsorted(healthy['t'], onset - 1e-9), np.searchsorted(healthy['t_y'], onset - 1e-9)
     return {'t': np.r_[healthy['t'][:i], branch['t']], 'u': np.vstack([healthy['u'][:i], branch['u']]),
-            't_y': np.r_[healthy['t_y'][:j], branch['t_y']], 'y': np.vstack([healthy['y'][:j], branch['y']])}
+            't_y': np.r_[healthy['t_y'][:j], branch['t_y']], 'y': np.vstack([healthy['y'][:j], branch['y']]),
+            **({'p': np.vstack([healthy['p'][:i], branch['p']])} if 'p' in healthy and 'p' in branch else {})}

@@ -38,20 +38,25 @@ def u_of(t):
     return np.array([np.sin(2.0 * t), np.sin(1.3 * t + 1.0), np.sin(0.7 * t + 2.0)])
 
 
-def run(g_fault, duration=12.0, noise=2e-6, seed=0, config=IsolatorConfig(), bank=BANK):
+def run(g_fault, duration=12.0, noise=2e-6, seed=0, config=IsolatorConfig(), bank=BANK, pressures=False,
+        pressure_gain=5e3):
     """The plant x' = g u (G before ONSET, g_fault after), sampled every DT with noise; the detector with
-    the bank's isolator. Returns the detector."""
+    the bank's isolator; with ``pressures``, chamber pressures p' = pressure_gain u (Pa) reported each sample.
+    Returns the detector."""
     rng = np.random.default_rng(seed)
     det_config = DetectorConfig(thresholds=(4e-5,) * 6, window_length=1.0, observer_gain=8.0, warmup=3.0)
     isolator = FaultIsolator(bank, det_config.thresholds, det_config.observer_gain, config)
     det = FaultDetector(LinearModel(G), det_config, isolator)
-    x = np.zeros(6)
+    x, p = np.zeros(6), np.zeros(3)
     for k in range(int(round(duration / DT))):
         t = k * DT
         u = u_of(t)
         det.command(t, u)
+        if pressures:
+            det.pressure(t, p)
         det.sample(t, x + noise * rng.standard_normal(6))
         x = x + DT * ((G if t < ONSET else g_fault) @ u)
+        p = p + DT * pressure_gain * u
     return det
 
 
@@ -110,4 +115,43 @@ def test_a_type_whose_segments_look_alike_is_answered_without_its_segment_at_the
     (alarm,) = det.alarms
     (diagnosis,) = det.isolator.diagnoses
     assert diagnosis.mode == ('tube_blocked', None) and diagnosis.at == pytest.approx(alarm.t_d + 3.0, abs=DT)
-    assert diagnosis.ratio >= 1.5 and 'tube_blocked (its segment not told apart)' in diagnosis.message
+    assert diagnosis.ratio >= 1.5 and 'tube_blocked (its segment not told apart: the models of its segments explain the data alike)' \
+        in diagnosis.message
+
+
+def stuck(k):
+    """Holding segment k holds the cap: the tip moves little, and chamber k not at all."""
+    g = 0.05 * G
+    g[:, k] = 0.0
+    return g
+
+
+ALIKE_STUCK = [(HEALTHY, LinearModel(G))] + [(('segment_stuck', k), LinearModel(0.05 * G)) for k in range(3)] + \
+              [(('supply_overvoltage', None), LinearModel(1.4 * G))]
+
+
+@pytest.mark.parametrize('held', [0, 2])
+def test_a_stuck_segment_is_named_by_the_chamber_pressures_where_they_are_reported(held):
+    """The bank's stuck models explain the run alike (the segment is not in them); the chamber pressures
+    (p' = 5 kPa/s x u: what the pumps do) tell it: chamber ``held`` no longer moves the tip."""
+    without = run(stuck(held), bank=ALIKE_STUCK)
+    (diagnosis,) = without.isolator.diagnoses
+    assert diagnosis.mode == ('segment_stuck', None) and diagnosis.evidence == 'bank'
+    det = run(stuck(held), bank=ALIKE_STUCK, pressures=True)
+    (alarm,) = det.alarms
+    (diagnosis,) = det.isolator.diagnoses
+    assert diagnosis.mode == ('segment_stuck', held) and diagnosis.evidence == 'chamber_pressure'
+    assert diagnosis.at == pytest.approx(alarm.t_d + 3.0, abs=DT) and diagnosis.ratio > 10
+    assert f'segment_stuck on segment {held}, 3.00 s after detection (from the chamber pressures' in diagnosis.message
+
+
+def test_pressures_that_cannot_tell_leave_the_type_alone_and_bad_pressures_are_refused():
+    det = run(stuck(1), bank=ALIKE_STUCK, pressures=True, pressure_gain=0.0)     # the pressures stand still
+    (diagnosis,) = det.isolator.diagnoses
+    assert diagnosis.mode == ('segment_stuck', None)
+    assert diagnosis.reason == 'the chamber pressures did not tell: chamber 0 pressure swung by 0 Pa, less than 2000'
+    assert f'(its segment not told apart: {diagnosis.reason})' in diagnosis.message
+    assert det.pressure(1.0, [np.nan, 0.0, 0.0]) == 'pressures must be 3 finite values with a finite stamp'
+    assert det.pressure(1.0, [0.0, 0.0]) is not None
+    assert det.pressure(0.5, [0.0, 0.0, 0.0]).startswith('stamped 0.500 s, not after the last pressures')
+    assert det.counters.rejected_pressures == 3

@@ -181,21 +181,25 @@ def affine_model(g):
                          basis_id='test-basis', A1_bar=np.zeros((7, 6), np.float32), A2_bar=A2)
 
 
-def test_the_diagnosis_is_published_latched_within_the_deadline_after_the_alarm(processes, ros_node, installed,
-                                                                                 tmp_path):
-    """A plant x' = g u whose tube 0 blocks at 6 s; the bank holds that mode exactly: fault_diagnosis names it."""
+def diagnosed(processes, ros_node, installed, tmp_path, bank_entries, g_fault, pressures=False):
+    """fd_monitor with the bank ``bank_entries`` (modes and `test_fault_isolator.LinearModel` s) on a plant x' = g u
+    that turns to ``g_fault`` at ONSET, fed over DDS (y 0.1 s behind u; with ``pressures``, actuator_state with
+    the chamber pressures p' = 5 kPa/s x u, else with pressure_known false); the alarm and the diagnosis a late
+    subscriber gets, latched."""
     from softfd_identify.model_bank import HEALTHY, ModelBank
-    from softfd_msgs.msg import Fault, FaultDiagnosis
+    from softfd_msgs.msg import ActuatorState, FaultDiagnosis
     from softfd_sim.ros_time import to_stamp
-    from test_fault_isolator import BANK, ONSET, G, blocked, u_of
-    bank = ModelBank([(mode, affine_model(m.g)) for mode, m in BANK])
+    from test_fault_isolator import ONSET, G, u_of
+    bank = ModelBank([(mode, affine_model(m.g)) for mode, m in bank_entries])
     bank.save(tmp_path / 'bank')
     proc = start(processes, installed, tmp_path, '-p', 'thresholds:=[4e-5, 4e-5, 4e-5, 4e-5, 4e-5, 4e-5]',
                  '-p', 'window_length:=1.0', '-p', 'warmup:=3.0', '-p', 'stale_timeout:=5.0',
                  '-p', 'command_wait:=2.0', '-p', f'bank_folder:={tmp_path / "bank"}',
                  model=dict(bank.entries)[HEALTHY])
     ee, cmd, status = connect(ros_node, processes, proc)
-    t0, x, rng = 100.0, np.zeros(6), np.random.default_rng(0)
+    state = ros_node.node.create_publisher(ActuatorState, 'actuator_state', STREAM)
+    assert ros_node.spin_until(state.get_subscription_count, 30), processes.output(proc)
+    t0, x, p, rng = 100.0, np.zeros(6), np.zeros(3), np.random.default_rng(0)
     for k in range(1000):                                        # 10 s of stamps, y 0.1 s behind u
         t = t0 + 0.01 * k
         u = u_of(t - t0)
@@ -203,22 +207,47 @@ def test_the_diagnosis_is_published_latched_within_the_deadline_after_the_alarm(
         msg.header.stamp = to_stamp(t)
         cmd.publish(msg)
         if k >= 10:
+            reported = ActuatorState(pressure_known=pressures,
+                                     chamber_pressure=(p if pressures else np.full(3, np.nan)).tolist())
+            reported.header.stamp = to_stamp(t - 0.1)
+            state.publish(reported)
             s = EndEffectorState(valid=True, velocity_valid=True)
             s.header.stamp, s.header.frame_id = to_stamp(t - 0.1), 'softfd_base'
             s.position.x, s.position.y, s.position.z = x[:3] + 2e-6 * rng.standard_normal(3)
             s.velocity.x, s.velocity.y, s.velocity.z = x[3:] + 2e-6 * rng.standard_normal(3)
             ee.publish(s)
-            x = x + 0.01 * ((G if t - 0.1 - t0 < ONSET else blocked(0)) @ u_of(t - 0.1 - t0))
+            x = x + 0.01 * ((G if t - 0.1 - t0 < ONSET else g_fault) @ u_of(t - 0.1 - t0))
+            p = p + 0.01 * 5e3 * u_of(t - 0.1 - t0)
         ros_node.spin_for(0.001)
-    # a late subscriber gets both, latched
     alarms, diagnoses = [], []
     ros_node.node.create_subscription(FaultAlarm, 'fault_alarm', alarms.append, LATCHED)
     ros_node.node.create_subscription(FaultDiagnosis, 'fault_diagnosis', diagnoses.append, LATCHED)
     assert ros_node.spin_until(lambda: alarms and diagnoses, 20), processes.output(proc)
     (alarm,), (d,) = alarms, diagnoses
-    t_d, at = to_seconds(alarm.detection_time), to_seconds(d.isolation_time)
+    t_d = to_seconds(alarm.detection_time)
     assert t0 + ONSET < t_d < t0 + ONSET + 1.0 and to_seconds(d.detection_time) == t_d and d.alarm_id == alarm.alarm_id
+    return t_d, d
+
+
+def test_the_diagnosis_is_published_latched_within_the_deadline_after_the_alarm(processes, ros_node, installed,
+                                                                                 tmp_path):
+    """A plant whose tube 0 blocks at 6 s; the bank holds that mode exactly: fault_diagnosis names it (the
+    actuators report no pressures, as the prototype's)."""
+    from softfd_msgs.msg import Fault
+    from test_fault_isolator import BANK, blocked
+    t_d, d = diagnosed(processes, ros_node, installed, tmp_path, BANK, blocked(0))
     assert d.isolated and d.segment_isolated and (d.fault.type, d.fault.segment) == (Fault.TYPE_TUBE_BLOCKED, 0)
-    assert t_d + 0.5 - 1e-6 <= at <= t_d + 3.0                    # after the hold, before the deadline
+    assert t_d + 0.5 - 1e-6 <= to_seconds(d.isolation_time) <= t_d + 3.0     # after the hold, before the deadline
     assert d.modes[int(np.argmin(d.scores))] == 'tube_blocked_0' and d.ratio >= 1.5
-    assert 'isolated: tube_blocked on segment 0' in d.message
+    assert d.segment_evidence == 'bank' and 'isolated: tube_blocked on segment 0' in d.message
+
+
+def test_a_stuck_segment_is_named_from_the_chamber_pressures_of_actuator_state(processes, ros_node, installed,
+                                                                               tmp_path):
+    """The bank's stuck models alike (the segment is not in them); actuator_state's pressures tell segment 2."""
+    from softfd_msgs.msg import Fault
+    from test_fault_isolator import ALIKE_STUCK, stuck
+    t_d, d = diagnosed(processes, ros_node, installed, tmp_path, ALIKE_STUCK, stuck(2), pressures=True)
+    assert d.isolated and d.segment_isolated and (d.fault.type, d.fault.segment) == (Fault.TYPE_SEGMENT_STUCK, 2)
+    assert to_seconds(d.isolation_time) == pytest.approx(t_d + 3.0, abs=0.011) and d.ratio > 10
+    assert d.segment_evidence == 'chamber_pressure' and 'segment_stuck on segment 2' in d.message

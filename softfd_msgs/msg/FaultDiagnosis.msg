@@ -25,7 +25,13 @@ Fault fault
 # supply.
 bool segment_isolated
 
-# The runner-up's score over the winner's at isolation_time (>= the margin when isolated).
+# What told the segment: "bank" (the models' scores) or "chamber_pressure" (a stuck segment's segment from
+# the chamber pressures in actuator_state, where the actuators report them: the chamber that no longer
+# moves the tip; docs/fault_detection.md section 8).
+string segment_evidence
+
+# With "bank": the runner-up's score over the winner's at isolation_time (>= the margin when isolated).
+# With "chamber_pressure": the second smallest pressure-to-tip gain over the held chamber's.
 float64 ratio
 
 # The bank's modes ("none", "tube_blocked_0", ..., "supply_overvoltage") and their scores at
