@@ -193,12 +193,12 @@ def main(argv=None) -> int:
     wall = time.monotonic() - start
     for name, (summary, _) in sets.items():
         print(name, json.dumps(summary, indent=1))
-    write_results(args.json, 'fd_isolation', [c for name in evidence for c in cases[name]], demo=str(args.demo),
+    write_results(args.json, 'fd_isolation', [{**c, 'set': name} for name in evidence for c in cases[name]], demo=str(args.demo),
                   bank=str(args.bank), isolator=asdict(iso), detector=config.__dict__, seeds=args.seeds,
                   draws=args.draws, wall_time=wall,
                   sets={name: {'pressure_noise': evidence[name], 'summary': summary,
-                               'confusion': {'rows': rows, 'columns': cols, 'matrix': matrix.tolist()},
-                               'cases': cases[name]} for name, (summary, matrix) in sets.items()})
+                               'confusion': {'rows': rows, 'columns': cols, 'matrix': matrix.tolist()}}
+                            for name, (summary, matrix) in sets.items()})
     plot(args.json.with_suffix('.png'), (rows, cols), {name: matrix for name, (_, matrix) in sets.items()})
     print(f'wrote {args.json} and {args.json.with_suffix(".png")}')
     return 0
