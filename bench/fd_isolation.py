@@ -85,8 +85,8 @@ def plot(path: Path, labels: list, matrices: dict) -> None:
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
     rows, cols = labels[0], labels[1]
-    fig, axes = plt.subplots(1, len(matrices), figsize=(len(matrices) * (1.0 + 0.75 * len(cols)), 1.0 + 0.6 * len(rows)),
-                             squeeze=False)
+    width, height = 1.0 + 0.75 * len(cols), 1.0 + 0.6 * len(rows)
+    fig, axes = plt.subplots(1, len(matrices), figsize=(len(matrices) * width, height), squeeze=False)
     for ax, (name, matrix) in zip(axes[0], matrices.items()):
         ax.imshow(matrix / np.maximum(matrix.sum(axis=1, keepdims=True), 1), cmap='Blues', vmin=0, vmax=1)
         for i in range(len(rows)):
@@ -193,8 +193,8 @@ def main(argv=None) -> int:
     wall = time.monotonic() - start
     for name, (summary, _) in sets.items():
         print(name, json.dumps(summary, indent=1))
-    write_results(args.json, 'fd_isolation', [{**c, 'set': name} for name in evidence for c in cases[name]], demo=str(args.demo),
-                  bank=str(args.bank), isolator=asdict(iso), detector=config.__dict__, seeds=args.seeds,
+    write_results(args.json, 'fd_isolation', [{**c, 'set': name} for name in evidence for c in cases[name]],
+                  demo=str(args.demo), bank=str(args.bank), isolator=asdict(iso), detector=config.__dict__, seeds=args.seeds,
                   draws=args.draws, wall_time=wall,
                   sets={name: {'pressure_noise': evidence[name], 'summary': summary,
                                'confusion': {'rows': rows, 'columns': cols, 'matrix': matrix.tolist()}}

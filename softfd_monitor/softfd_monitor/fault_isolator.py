@@ -49,9 +49,10 @@ from softfd_identify.fd_observer import FDObserver
 from softfd_identify.model_bank import HEALTHY, SEGMENTED
 from softfd_monitor.held_segment import held_segment
 from softfd_monitor.l1_window import SlidingL1Norm
+from softfd_sim.faults import FaultType
 
 #: the type whose segment the chamber pressures tell (`held_segment`), when the actuators report them
-STUCK = 'segment_stuck'
+STUCK = FaultType.SEGMENT_STUCK.name.lower()
 
 
 @dataclass(frozen=True)

@@ -27,7 +27,8 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from softfd_msgs.msg import ActuatorCommand, ActuatorState, EndEffectorState, Fault, FaultAlarm, FaultDiagnosis, FaultStatus
+from softfd_msgs.msg import (ActuatorCommand, ActuatorState, EndEffectorState, Fault, FaultAlarm, FaultDiagnosis,
+                             FaultStatus)
 from softfd_msgs.srv import Rearm
 
 from softfd_identify.model import ConstantModel

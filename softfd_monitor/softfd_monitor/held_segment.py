@@ -64,9 +64,10 @@ def held_segment(t_y: np.ndarray, y_pos: np.ndarray, t_p: np.ndarray, p: np.ndar
         return HeldSegment(None, nan, np.nan, f'{int(used.sum())} tip samples with pressures, too few')
     dp = np.column_stack([np.interp(t_y[used], t_p, p[:, j]) for j in range(n)])
     dp -= dp[0]
-    if np.ptp(dp, axis=0).min() < swing:
-        return HeldSegment(None, nan, np.nan, f'chamber {int(np.argmin(np.ptp(dp, axis=0)))} pressure swung by '
-                                              f'{np.ptp(dp, axis=0).min():.0f} Pa, less than {swing:g}')
+    swung = np.ptp(dp, axis=0)
+    if swung.min() < swing:
+        return HeldSegment(None, nan, np.nan, f'chamber {int(np.argmin(swung))} pressure swung by '
+                                              f'{swung.min():.0f} Pa, less than {swing:g}')
     dy = y_pos[used] - y_pos[used][0]
     G, *_ = np.linalg.lstsq(np.column_stack([dp, np.ones(len(dp))]), dy, rcond=None)
     gains = np.linalg.norm(G[:n], axis=1)

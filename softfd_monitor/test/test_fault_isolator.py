@@ -115,8 +115,8 @@ def test_a_type_whose_segments_look_alike_is_answered_without_its_segment_at_the
     (alarm,) = det.alarms
     (diagnosis,) = det.isolator.diagnoses
     assert diagnosis.mode == ('tube_blocked', None) and diagnosis.at == pytest.approx(alarm.t_d + 3.0, abs=DT)
-    assert diagnosis.ratio >= 1.5 and 'tube_blocked (its segment not told apart: the models of its segments explain the data alike)' \
-        in diagnosis.message
+    assert diagnosis.ratio >= 1.5
+    assert 'tube_blocked (its segment not told apart: the models of its segments explain the data alike)' in diagnosis.message
 
 
 def stuck(k):
