@@ -19,8 +19,11 @@ def last(store):
 
 
 def test_fem_sim_runs_bends_and_takes_faults(processes, ros_node, installed):
+    # The simulator runs as fast as it can while this test's commands come on the wall clock: on a busy
+    # machine they can arrive more than the default 0.25 sim s apart and the watchdog would zero u. This test
+    # is about bending and faults (the watchdog has its own test below), so the timeout outlasts the run.
     sim = processes.start([str(installed('softfd_sim', 'fem_sim')), '--ros-args', '-p', 'duration:=60.0',
-                           '-p', 'mocap_dropout_rate:=0.0'])
+                           '-p', 'mocap_dropout_rate:=0.0', '-p', 'command_timeout:=120.0'])
     node = ros_node.node
     got = {name: [] for name in ('clock', 'markers', 'truth', 'state', 'faults')}
     node.create_subscription(Clock, '/clock', last(got['clock']), 1)
@@ -45,7 +48,7 @@ def test_fem_sim_runs_bends_and_takes_faults(processes, ros_node, installed):
     assert all(m.visible) and np.all(np.isfinite([[p.x, p.y, p.z] for p in m.positions]))
     s = got['state'][-1]
     assert s.source == ActuatorState.SOURCE_SIMULATOR and list(s.u_applied) == [1.0, 0.0, 0.0]
-    assert s.pressure_known and s.chamber_pressure[0] > 1e3 and not s.watchdog_tripped
+    assert s.pressure_known and s.chamber_pressure[0] > 1e3 and not s.watchdog_tripped and s.watchdog_trips == 0
     assert got['faults'] and list(got['faults'][0].active) == []    # healthy at start
 
     client = node.create_client(InjectFault, 'sim/inject_fault')
