@@ -37,7 +37,6 @@ os.environ.setdefault('NUMBA_THREADING_LAYER', 'workqueue')   # fork() is unsafe
 import argparse
 import json
 import multiprocessing
-import re
 import sys
 import time
 from pathlib import Path
@@ -199,10 +198,8 @@ def main(argv=None) -> int:
     if args.split is not None and not plan.warmup < args.split < args.duration:
         ap.error('--split must lie between the warm-up and --duration')
     thresholds_file = args.thresholds or args.demo / 'thresholds.yaml'
-    config, note = read_thresholds(thresholds_file)
-    block = float(re.search(r'blocks of ([0-9.]+) s', note).group(1)) if 'blocks of' in note else plan.block
-    predicted = float(re.search(r'predicted ([0-9.e+-]+) false alarms/h', note).group(1)) \
-        if 'predicted' in note else None
+    config, info = read_thresholds(thresholds_file)
+    block, predicted = info.block_length or plan.block, info.predicted_rate_per_hour
     model = ConstantModel.load(args.demo / 'model.npz')
     start = time.monotonic()
     plant = simulate_plant(plan, args.duration, args.plant_cache)
@@ -233,7 +230,7 @@ def main(argv=None) -> int:
     print(f'[fd_healthy] plant: departs from its previous period by {departure.max() * 1e3:.2f} mm at most '
           f'({plant_summary["departure_mm"]["periods_over_0.5mm"]} of {len(departure)} periods over 0.5 mm)', flush=True)
     write_results(args.json, 'fd_healthy', [], demo=str(args.demo), thresholds_file=str(thresholds_file),
-                  thresholds_note=note, plan=plan.__dict__, detector=config.__dict__, duration=args.duration,
+                  thresholds_note=info.note, plan=plan.__dict__, detector=config.__dict__, duration=args.duration,
                   plant_wall_time=plant_wall, plant=plant_summary, plant_departure_mm=(departure * 1e3).tolist(),
                   sets=sets)
     plot(args.json.with_suffix('.png'), plan, sets, departure)

@@ -13,6 +13,8 @@ fd_monitor:
     max_bridge: 0.5             # s: a shorter gap is bridged by the model (no restart), a longer one restarts
     command_wait: 0.1           # s of newer samples a sample waits at most for the commands up to its stamp
     thresholds_note: ""         # the thresholds' rule and data (calibrate_thresholds writes it)
+    thresholds_block_length: .nan    # s, the blocks of the thresholds' extreme-value fit (calibrate_thresholds)
+    thresholds_predicted_rate: .nan  # false alarms per hour the thresholds predict (.nan: not estimated)
     frame_id: softfd_base       # end_effector samples in another frame are refused
     # fault isolation (issue #16; docs/fault_detection.md section 8): off without a bank
     bank_folder: ""             # model bank folder (train_bank; its healthy model must be model_file)

@@ -30,7 +30,8 @@ thresholds from all bags but one against the one left out, the margin a
 healthy run not seen in calibration gets (< 1 would have been a false
 alarm). The output is a ROS parameter file for fd_monitor (``--params-file``)
 whose ``thresholds_note`` and header say the rule, the data and the
-predicted rate.
+predicted rate, and whose ``thresholds_block_length`` and
+``thresholds_predicted_rate`` give those two numbers as numbers.
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy import stats
@@ -175,17 +176,33 @@ def note(report: dict) -> str:
 
 def write_thresholds(path, report: dict, config: DetectorConfig) -> None:
     """The thresholds file: fd_monitor's parameters (``--params-file``) with the detector settings the
-    thresholds hold for and the `note`; its header names the bags."""
+    thresholds hold for, the block length (s) and false-alarm rate (per hour; NaN: not estimated) the rule
+    gives them, and the `note`; its header names the bags."""
+    rate = report['predicted_rate_per_hour']
     write_parameters(path, 'fd_monitor', {
         'thresholds': [float(x) for x in report['thresholds']], 'window_length': config.window_length,
-        'observer_gain': config.observer_gain, 'warmup': config.warmup, 'thresholds_note': note(report)},
+        'observer_gain': config.observer_gain, 'warmup': config.warmup,
+        'thresholds_block_length': float(report['block_length']),
+        'thresholds_predicted_rate': float('nan') if rate is None else float(rate), 'thresholds_note': note(report)},
         header=f'fd_monitor thresholds, written by calibrate_thresholds: {note(report)}\n'
                f'bags: {", ".join(report["bags"])}')
 
 
-def read_thresholds(path) -> tuple[DetectorConfig, str]:
-    """(the detector configuration, the note) of a thresholds file `write_thresholds` wrote: what the offline
-    replays (the benches, the demo's report) run fd_monitor's detector with. ValueError if it is not one."""
+@dataclass(frozen=True)
+class ThresholdsInfo:
+    """What a thresholds file says of its thresholds: the `note`, the block length (s) of the extreme-value
+    fit and the false-alarm rate (per hour) predicted; None where the file does not say (the rate: where it
+    was not estimated)."""
+
+    note: str
+    block_length: float | None
+    predicted_rate_per_hour: float | None
+
+
+def read_thresholds(path) -> tuple[DetectorConfig, ThresholdsInfo]:
+    """(the detector configuration, what the file says of its thresholds) of a thresholds file
+    `write_thresholds` wrote: what the offline replays (the benches, the demo's report) run fd_monitor's
+    detector with. ValueError if it is not one."""
     p = read_parameters(path, 'fd_monitor')
     missing = [k for k in ('thresholds', 'window_length', 'observer_gain', 'warmup') if k not in p]
     if missing:
@@ -193,7 +210,9 @@ def read_thresholds(path) -> tuple[DetectorConfig, str]:
     config = DetectorConfig(thresholds=tuple(float(x) for x in p['thresholds']),
                             window_length=float(p['window_length']), observer_gain=float(p['observer_gain']),
                             warmup=float(p['warmup']))
-    return config, str(p.get('thresholds_note', ''))
+    known = lambda key: float(p[key]) if key in p and np.isfinite(float(p[key])) else None   # noqa: E731
+    return config, ThresholdsInfo(str(p.get('thresholds_note', '')), known('thresholds_block_length'),
+                                  known('thresholds_predicted_rate'))
 
 
 def main(argv=None) -> int:

@@ -49,7 +49,8 @@ class FDMonitorNode(Node):
                     'observer_gain': d.observer_gain, 'warmup': d.warmup, 'resume_warmup': d.resume_warmup,
                     'stale_timeout': d.stale_timeout, 'max_bridge': d.max_bridge, 'command_wait': d.command_wait,
                     'frame_id': 'softfd_base',
-                    'thresholds_note': '', 'bank_folder': '',
+                    'thresholds_note': '', 'thresholds_block_length': float('nan'),
+                    'thresholds_predicted_rate': float('nan'), 'bank_folder': '',
                     **{f'isolation_{name}': value for name, value in vars(IsolatorConfig()).items()}}
         p = {name: self.declare_parameter(name, value).value for name, value in declared.items()}
         if not p['model_file']:
@@ -69,6 +70,7 @@ class FDMonitorNode(Node):
             self.get_logger().warn('no thresholds set: residuals are published, no fault can be detected '
                                    '(calibrate_thresholds writes them)')
         self.model_id, self.frame_id, self.thresholds_note = model.model_id, p['frame_id'], p['thresholds_note']
+        self.predicted_rate = p['thresholds_predicted_rate']
         self.create_subscription(ActuatorCommand, 'actuator_cmd', self.on_command, STREAM)
         self.create_subscription(EndEffectorState, 'end_effector', self.on_end_effector, STREAM)
         if self.detector.isolator is not None:
@@ -193,7 +195,8 @@ class FDMonitorNode(Node):
                   **det.gaps.as_dict(), 'bridged_gaps': c.bridged, 'restarts': c.restarts,
                   'rejected_commands': c.rejected_commands, 'rejected_pressures': c.rejected_pressures,
                   'late_commands': det.commands.late,
-                  'alarms': len(det.alarms), 'model_id': self.model_id, 'thresholds': self.thresholds_note}
+                  'alarms': len(det.alarms), 'model_id': self.model_id, 'thresholds': self.thresholds_note,
+                  'predicted_false_alarms_per_hour': self.predicted_rate}
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()

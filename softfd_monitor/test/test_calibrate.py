@@ -102,11 +102,13 @@ def test_the_rate_rule_on_bags_records_rule_data_and_predicted_rate(tmp_path):
     assert params['thresholds_note'].startswith('rate rule (0.01 false alarms/h targeted) on 3 healthy run(s), 168 s')
     assert 'predicted 0.01 false alarms/h' in out.read_text().splitlines()[0]
     assert len(report['leave_one_out_margin']) == 6
-    config, note = calibrate.read_thresholds(out)      # what the benches and the demo's report replay with
+    config, info = calibrate.read_thresholds(out)      # what the benches and the demo's report replay with
     assert config.thresholds == tuple(params['thresholds']) and config.warmup == 4.0
     assert (config.window_length, config.observer_gain) == (DetectorConfig().window_length,
                                                             DetectorConfig().observer_gain)
-    assert note == params['thresholds_note']
+    assert info.note == params['thresholds_note']
+    assert info.block_length == report['block_length'] == 10.0
+    assert info.predicted_rate_per_hour == report['predicted_rate_per_hour']
 
 
 def test_a_file_that_is_not_a_thresholds_file_is_refused_by_name(tmp_path):

@@ -80,13 +80,20 @@ def test_alarm_is_latched_for_late_subscribers_and_rearm_restarts(processes, ros
 
 
 def test_no_data_is_stale_in_diagnostics(processes, ros_node, installed, tmp_path):
-    proc = start(processes, installed, tmp_path)
+    # the installed defaults (their .nan and .inf must parse), then a thresholds file's rate
+    exe = installed('softfd_monitor', 'fd_monitor')
+    zero_model().save(tmp_path / 'model.npz')
+    proc = processes.start([str(exe), '--ros-args', '--params-file',
+                            str(exe.parents[2] / 'share' / 'softfd_monitor' / 'config' / 'fd_monitor.yaml'),
+                            '-p', f'model_file:={tmp_path / "model.npz"}', '-p', 'thresholds_predicted_rate:=0.01'])
     diags = []
     ros_node.node.create_subscription(DiagnosticArray, '/diagnostics',
                                       lambda m: diags.extend(s for s in m.status if s.name.startswith('fd_monitor')),
                                       STREAM)
     assert ros_node.spin_until(lambda: diags, 30), processes.output(proc)
     assert diags[-1].level == DiagnosticStatus.STALE
+    values = {v.key: v.value for v in diags[-1].values}
+    assert values['predicted_false_alarms_per_hour'] == '0.01' and values['thresholds'] == ''
 
 
 def test_a_model_that_does_not_fit_or_bad_thresholds_stop_it(installed, tmp_path):
