@@ -18,12 +18,15 @@ model scores above 1 at t_d by definition.
 at each sample, with j* = argmin s_j:
 
 - its *type leads* when s_j* * ``margin`` <= every score of another type and s_j* <= ``accept``; its
-  *segment leads* when, besides, s_j* * ``margin`` <= the scores of its type on the other segments;
-- the answer is j* (type and segment) as soon as its segment has led without a break for ``hold`` s;
-- at t_d + ``deadline``: the type alone (segment unknown) if the type has led for ``hold`` s but its
-  segment has not; else *unknown*. Unknown too if the type that holds is the healthy model's (the data
-  no longer look faulty: a transient, or a fault the bank does not hold that has passed), or if the
-  bank's observers diverged.
+  *segment leads* when, besides, s_j* * ``margin`` <= the scores of its type on the other segments; a
+  type that has led without a break for ``hold`` s is the *held type* until another type has;
+- the answer is j* (type and segment) as soon as its segment has led without a break for ``hold`` s,
+  unless j* is the healthy model (healthy data leading for a while after t_d do not end the decision:
+  a fault that shows intermittently, e.g. a blocked tube while its pump idles, shows again);
+- at t_d + ``deadline``, by the held type: none, or the healthy model's (the data no longer look faulty:
+  a transient, or a fault the bank does not hold that has passed), unknown; a type without segments
+  (the supply), that type; else the type alone (segment unknown). Unknown too if the bank's observers
+  diverged.
 
 (The type alone matters: a segment held by a hand or an obstacle holds the cap all three segments are
 bonded to, so which one is held shows little in the tip's motion; the operator still learns "look for an
@@ -31,8 +34,9 @@ obstacle".)
 
 **Chamber pressures**, where the actuators report them (`pressure`; ``ActuatorState.pressure_known``): a
 stuck segment's segment is then not the bank's but `held_segment`'s (the chamber that no longer moves the
-tip, over the data from t_d to the deadline), answered at t_d + ``deadline`` once the type has held; the
-type alone if that test does not tell. Without pressures (the prototype) nothing changes.
+tip, over the data from t_d to the last sample at which the stuck type led: a segment released before the
+deadline is not judged on the free columns' motion), answered at t_d + ``deadline`` when the stuck type is
+the held type; the type alone if that test does not tell. Without pressures (the prototype) nothing changes.
 
 The bank's observers run from the start (their windows are full at t_d, so a fault that began before t_d
 is judged on the data since its onset). Cost: one model evaluation per bank entry per sample.
@@ -134,6 +138,7 @@ class FaultIsolator:
         self._alarm = None                  # (alarm_id, t_d) being isolated
         self._lead = None                   # (type, since): the type leading by the margin
         self._segment_lead = None           # (index, since): the mode leading its own type's too
+        self._held_type = None              # (type, ratio, t): the type that last led for `hold` s, until t
         self._pressures: deque = deque()    # (t, p (3,) Pa) reported, the last `deadline` s (all while deciding)
         self._tip: list = []                # (t, tip position (3,) m) since t_d while deciding
         self.diagnoses: list[Diagnosis] = []
@@ -171,7 +176,7 @@ class FaultIsolator:
     # --- the decision --------------------------------------------------------------------------------
     def start(self, alarm_id: int, t_d: float) -> None:
         """An alarm at t_d: decide from this sample on (`update` was called for it already)."""
-        self._alarm, self._lead, self._segment_lead = (alarm_id, t_d), None, None
+        self._alarm, self._lead, self._segment_lead, self._held_type = (alarm_id, t_d), None, None, None
         self._tip = []
         self._decide(t_d)
 
@@ -189,26 +194,33 @@ class FaultIsolator:
         segment_leads = kind_leads and (not len(rivals) or best * c.margin <= rivals.min())
         self._lead = self._held(self._lead, kind if kind_leads else None, t)
         self._segment_lead = self._held(self._segment_lead, j if segment_leads else None, t)
-        kind_held = self._lead is not None and t - self._lead[1] >= c.hold - 1e-9
+        if self._lead is not None and t - self._lead[1] >= c.hold - 1e-9:
+            self._held_type = (kind, kind_ratio, t)
         segment_held = self._segment_lead is not None and t - self._segment_lead[1] >= c.hold - 1e-9
-        late = t - t_d >= c.deadline - 1e-9
-        by_pressure = kind == STUCK and bool(self._pressures) and self._pressures[-1][0] >= t_d
-        if kind_held and self.modes[j] == HEALTHY:
-            self._answer(None, t, kind_ratio, 'the healthy model explains the data best')
-        elif kind_held and late and by_pressure:
-            tip, pressures = np.array([y for _, y in self._tip]), np.array([p for _, p in self._pressures])
-            held = held_segment([tt for tt, _ in self._tip], tip, [tp for tp, _ in self._pressures], pressures,
-                                c.pressure_margin, c.pressure_swing)
-            if held.segment is None:
-                self._answer((kind, None), t, kind_ratio, f'the chamber pressures did not tell: {held.reason}')
-            else:
-                self._answer((kind, held.segment), t, held.ratio, held.reason, 'chamber_pressure')
-        elif segment_held and not by_pressure:
+        held_kind, held_ratio, held_until = self._held_type or (None, kind_ratio, t)
+        by_pressure = bool(self._pressures) and self._pressures[-1][0] >= t_d
+        if segment_held and self.modes[j] != HEALTHY and not (kind == STUCK and by_pressure):
             ratio = float(np.partition(s, 1)[1] / best) if best > 0 else np.inf
             self._answer(self.modes[j], t, ratio, 'held')
-        elif kind_held and late:
-            self._answer((kind, None), t, kind_ratio, 'the models of its segments explain the data alike')
-        elif late:
+        elif t - t_d < c.deadline - 1e-9:
+            return
+        elif held_kind == HEALTHY[0]:
+            self._answer(None, t, held_ratio, 'the healthy model explains the data best')
+        elif held_kind == STUCK and by_pressure:
+            # the data while the stuck type led (a segment released before the deadline: the free columns'
+            # motion after the release is not the held segment's)
+            tip = [(tt, y) for tt, y in self._tip if tt <= held_until]
+            pressures = [(tp, p) for tp, p in self._pressures if tp <= held_until]
+            held = held_segment([tt for tt, _ in tip], np.array([y for _, y in tip]), [tp for tp, _ in pressures],
+                                np.array([p for _, p in pressures]), c.pressure_margin, c.pressure_swing)
+            if held.segment is None:
+                self._answer((STUCK, None), t, held_ratio, f'the chamber pressures did not tell: {held.reason}')
+            else:
+                self._answer((STUCK, held.segment), t, held.ratio, held.reason, 'chamber_pressure')
+        elif held_kind is not None:
+            self._answer((held_kind, None), t, held_ratio, 'the models of its segments explain the data alike'
+                         if held_kind in SEGMENTED else 'held')
+        else:
             why = 'no mode led by the margin' if np.isfinite(best) else 'the bank diverged'
             self._answer(None, t, kind_ratio, f'{why} within {c.deadline:g} s')
 
@@ -226,7 +238,7 @@ class FaultIsolator:
 
     def cancel(self) -> None:
         """The alarm was re-armed before an answer: no diagnosis for it."""
-        self._alarm, self._lead, self._segment_lead, self._tip = None, None, None, []
+        self._alarm, self._lead, self._segment_lead, self._held_type, self._tip = None, None, None, None, []
 
     @property
     def deciding(self) -> bool:

@@ -40,9 +40,9 @@ def u_of(t):
 
 def run(g_fault, duration=12.0, noise=2e-6, seed=0, config=IsolatorConfig(), bank=BANK, pressures=False,
         pressure_gain=5e3):
-    """The plant x' = g u (G before ONSET, g_fault after), sampled every DT with noise; the detector with
-    the bank's isolator; with ``pressures``, chamber pressures p' = pressure_gain u (Pa) reported each sample.
-    Returns the detector."""
+    """The plant x' = g u (G before ONSET, g_fault after; or g_fault(t) if it is a function), sampled every DT
+    with noise; the detector with the bank's isolator; with ``pressures``, chamber pressures
+    p' = pressure_gain u (Pa) reported each sample. Returns the detector."""
     rng = np.random.default_rng(seed)
     det_config = DetectorConfig(thresholds=(4e-5,) * 6, window_length=1.0, observer_gain=8.0, warmup=3.0)
     isolator = FaultIsolator(bank, det_config.thresholds, det_config.observer_gain, config)
@@ -55,7 +55,7 @@ def run(g_fault, duration=12.0, noise=2e-6, seed=0, config=IsolatorConfig(), ban
         if pressures:
             det.pressure(t, p)
         det.sample(t, x + noise * rng.standard_normal(6))
-        x = x + DT * ((G if t < ONSET else g_fault) @ u)
+        x = x + DT * ((g_fault(t) if callable(g_fault) else G if t < ONSET else g_fault) @ u)
         p = p + DT * pressure_gain * u
     return det
 
@@ -84,6 +84,28 @@ def test_a_fault_the_bank_does_not_hold_is_unknown():
     (diagnosis,) = det.isolator.diagnoses
     assert diagnosis.mode is None and alarm.t_d <= diagnosis.at <= alarm.t_d + 3.0 + DT
     assert 'not isolated' in diagnosis.message
+
+
+def intermittent(k, pause, resume):
+    """Tube k blocked from ONSET on, except from ``pause`` to ``resume`` s (as a blocked tube looks healthy
+    while its pump idles)."""
+    return lambda t: G if t < ONSET or pause <= t < resume else blocked(k)
+
+
+def test_data_that_look_healthy_for_a_while_after_the_alarm_do_not_end_the_decision():
+    # the fault pauses 0.5 s after its onset (just after the alarm) for 1 s: the healthy model leads for
+    # longer than `hold` and the decision goes on; the fault shows again and is named
+    det = run(intermittent(0, ONSET + 0.5, ONSET + 1.5), duration=14.0)
+    (alarm,) = det.alarms
+    (diagnosis,) = det.isolator.diagnoses
+    assert alarm.t_d < ONSET + 0.5 and diagnosis.mode == ('tube_blocked', 0)
+    assert ONSET + 1.5 + det.isolator.config.hold <= diagnosis.at <= alarm.t_d + 3.0 + 1e-9
+    # a fault that has passed for good: unknown, at the deadline, because the healthy model explains the data
+    det = run(intermittent(0, ONSET + 0.5, np.inf), duration=14.0)
+    (alarm,) = det.alarms
+    (diagnosis,) = det.isolator.diagnoses
+    assert diagnosis.mode is None and diagnosis.at == pytest.approx(alarm.t_d + 3.0, abs=DT)
+    assert diagnosis.reason == 'the healthy model explains the data best'
 
 
 def test_no_alarm_no_diagnosis_and_a_rearm_before_the_answer_cancels_it():
