@@ -9,6 +9,7 @@ parameter file as ``--params-file``, each dict written to a temporary file under
 dict placed after a file whose entry is node-named does override it; this test checks that it holds."""
 
 import importlib.util
+import math
 import sys
 import types
 from pathlib import Path
@@ -120,5 +121,8 @@ def test_nodes_run_with_the_parameters_the_launch_file_sets(path, monkeypatch, p
         response = ros_node.call(client, GetParameters.Request(names=keys), 30)
         assert response is not None, processes.output(proc)
         got = {k: python_value(v) for k, v in zip(keys, response.values)}
-        assert got == {k: expected[k] for k in keys}, f'{path.name}: {node["name"]}'
+        unset = {k for k in keys if isinstance(expected[k], float) and math.isnan(expected[k])}   # .nan != .nan
+        assert all(isinstance(got[k], float) and math.isnan(got[k]) for k in unset), f'{path.name}: {node["name"]}'
+        assert {k: got[k] for k in keys if k not in unset} == {k: expected[k] for k in keys if k not in unset}, \
+            f'{path.name}: {node["name"]}'
         processes.stop_all()
