@@ -163,14 +163,15 @@ def main(argv=None) -> int:
         faults = [fault_of(m, onset, magnitude) for m, onset, magnitude in draws]
         healthy, runs = simulated(plan, seed, faults, args.after, args.cache)
         for name, noise in evidence.items():
-            t_d, diagnosis, _ = replay(model, config, bank, iso, healthy, dt, noise, seed)
+            t_d, diagnosis, _ = replay(model, config, bank, iso, healthy, dt, noise, 1000 * seed)
             cases[name].append({'seed': seed, 'true': 'none', 'onset': None, 'magnitude': None,
                                 't_d': t_d, 'isolated': None if diagnosis is None else
                                 (mode_name(diagnosis.mode) if diagnosis.mode else 'unknown'), 'at': None})
-        for (m, onset, magnitude), fault, run in zip(draws, faults, runs):
+        for k, ((m, onset, magnitude), fault, run) in enumerate(zip(draws, faults, runs), start=1):
             answers = []
             for name, noise in evidence.items():
-                t_d, diagnosis, _ = replay(model, config, bank, iso, joined(healthy, run, onset), dt, noise, seed)
+                t_d, diagnosis, _ = replay(model, config, bank, iso, joined(healthy, run, onset), dt, noise,
+                                           1000 * seed + k)       # each run its own pressure-noise draw
                 unseen = magnitude == 0.5 and m == UNKNOWN_MODE
                 answer = None if diagnosis is None else (mode_name(diagnosis.mode) if diagnosis.mode else 'unknown')
                 cases[name].append({
