@@ -178,13 +178,13 @@ def write_thresholds(path, report: dict, config: DetectorConfig) -> None:
     """The thresholds file: fd_monitor's parameters (``--params-file``) with the detector settings the
     thresholds hold for, the block length (s) and false-alarm rate (per hour; NaN: not estimated) the rule
     gives them, and the `note`; its header names the bags."""
-    rate = report['predicted_rate_per_hour']
+    rate, line = report['predicted_rate_per_hour'], note(report)
     write_parameters(path, 'fd_monitor', {
         'thresholds': [float(x) for x in report['thresholds']], 'window_length': config.window_length,
         'observer_gain': config.observer_gain, 'warmup': config.warmup,
         'thresholds_block_length': float(report['block_length']),
-        'thresholds_predicted_rate': float('nan') if rate is None else float(rate), 'thresholds_note': note(report)},
-        header=f'fd_monitor thresholds, written by calibrate_thresholds: {note(report)}\n'
+        'thresholds_predicted_rate': float('nan') if rate is None else float(rate), 'thresholds_note': line},
+        header=f'fd_monitor thresholds, written by calibrate_thresholds: {line}\n'
                f'bags: {", ".join(report["bags"])}')
 
 

@@ -194,9 +194,10 @@ class FaultIsolator:
         segment_leads = kind_leads and (not len(rivals) or best * c.margin <= rivals.min())
         self._lead = self._held(self._lead, kind if kind_leads else None, t)
         self._segment_lead = self._held(self._segment_lead, j if segment_leads else None, t)
-        if self._lead is not None and t - self._lead[1] >= c.hold - 1e-9:
+        has_held = lambda lead: lead is not None and t - lead[1] >= c.hold - 1e-9   # noqa: E731
+        if has_held(self._lead):
             self._held_type = (kind, kind_ratio, t)
-        segment_held = self._segment_lead is not None and t - self._segment_lead[1] >= c.hold - 1e-9
+        segment_held = has_held(self._segment_lead)
         held_kind, held_ratio, held_until = self._held_type or (None, kind_ratio, t)
         by_pressure = bool(self._pressures) and self._pressures[-1][0] >= t_d
         if segment_held and self.modes[j] != HEALTHY and not (kind == STUCK and by_pressure):
@@ -208,11 +209,12 @@ class FaultIsolator:
             self._answer(None, t, held_ratio, 'the healthy model explains the data best')
         elif held_kind == STUCK and by_pressure:
             # the data while the stuck type led (a segment released before the deadline: the free columns'
-            # motion after the release is not the held segment's)
-            tip = [(tt, y) for tt, y in self._tip if tt <= held_until]
+            # motion after the release is not the held segment's); held_segment uses the tip samples within
+            # the pressures' stamps, so bounding the pressures bounds both
             pressures = [(tp, p) for tp, p in self._pressures if tp <= held_until]
-            held = held_segment([tt for tt, _ in tip], np.array([y for _, y in tip]), [tp for tp, _ in pressures],
-                                np.array([p for _, p in pressures]), c.pressure_margin, c.pressure_swing)
+            held = held_segment([tt for tt, _ in self._tip], np.array([y for _, y in self._tip]),
+                                [tp for tp, _ in pressures], np.array([p for _, p in pressures]),
+                                c.pressure_margin, c.pressure_swing)
             if held.segment is None:
                 self._answer((STUCK, None), t, held_ratio, f'the chamber pressures did not tell: {held.reason}')
             else:
