@@ -167,6 +167,16 @@ def test_a_stuck_segment_is_named_by_the_chamber_pressures_where_they_are_report
     assert f'segment_stuck on segment {held}, 3.00 s after detection (from the chamber pressures' in diagnosis.message
 
 
+def test_a_segment_released_before_the_deadline_is_not_judged_on_the_free_motion_after_it():
+    """Segment 1 held from ONSET, released 2 s later: the pressures are fitted on the data while the stuck
+    type led, so the free columns' motion after the release does not name a wrong segment."""
+    det = run(lambda t: stuck(1) if ONSET <= t < ONSET + 2.0 else G, bank=ALIKE_STUCK, pressures=True)
+    (alarm,) = det.alarms
+    (diagnosis,) = det.isolator.diagnoses
+    assert diagnosis.mode[0] == 'segment_stuck' and diagnosis.mode[1] in (None, 1)
+    assert diagnosis.at == pytest.approx(alarm.t_d + 3.0, abs=DT)
+
+
 def test_pressures_that_cannot_tell_leave_the_type_alone_and_bad_pressures_are_refused():
     det = run(stuck(1), bank=ALIKE_STUCK, pressures=True, pressure_gain=0.0)     # the pressures stand still
     (diagnosis,) = det.isolator.diagnoses
