@@ -62,10 +62,12 @@ class Plan:
     margin: float = 1.5                   # the margin rule's threshold / largest healthy FD signal, for comparison
     # the model bank's fault recordings (fault_recordings): every mode forked off a healthy run at these onsets,
     # half a second off the scenarios' onset's phase (the scenarios are not training runs), recorded for
-    # bank_after s each with mocap seed bank_seed; () trains no bank (the fault scenarios run without isolation)
+    # bank_after s each; onset k on a healthy run with mocap seed bank_seeds[k % len(bank_seeds)] (two noise
+    # draws generalise better than one: docs/fault_detection.md section 8); () trains no bank (the fault
+    # scenarios run without isolation)
     bank_onsets: tuple = (18.5, 19.5, 20.5, 21.5, 22.5, 23.5, 24.5, 25.5)
     bank_after: float = 8.0
-    bank_seed: int = 7
+    bank_seeds: tuple = (7, 8)
 
     @classmethod
     def quick(cls) -> 'Plan':
@@ -143,7 +145,8 @@ def isolation_note(isolation: dict | None, plan: Plan) -> str:
     if isolation is None:
         return 'No model bank in this plan: alarms are not isolated.'
     return (f'Isolation by the model bank (one model per fault mode, trained on the mode forked off a healthy run at '
-            f'{len(plan.bank_onsets)} onsets, {plan.bank_after:g} s each; docs/fault_detection.md section 8): '
+            f'{len(plan.bank_onsets)} onsets, {plan.bank_after:g} s each, mocap seeds '
+            f'{", ".join(map(str, plan.bank_seeds))}; docs/fault_detection.md section 8): '
             f'the type right in **{isolation["type_right"]} of {isolation["faults"]}** faults, type and segment in '
             f'**{isolation["type_and_segment_right"]}**, unknown in {isolation["unknown"]}. A stuck segment is '
             'often told by its type alone: the segments are parallel columns under one cap.')
@@ -258,8 +261,9 @@ class Demo:
             return None
         bags, bank = self.folder / 'fault_bags', self.folder / 'bank'
         with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context('spawn')) as pool:
-            pool.submit(fault_recordings.record, p, bags, p.bank_onsets, p.bank_after, p.bank_seed,
-                        log=_flushed).result()
+            for k, seed in enumerate(p.bank_seeds):
+                if onsets := p.bank_onsets[k::len(p.bank_seeds)]:
+                    pool.submit(fault_recordings.record, p, bags, onsets, p.bank_after, seed, log=_flushed).result()
         self._check(train_bank.main([str(bags), '--basis', str(basis), '--healthy', str(model), '--output', str(bank),
                                      '--passes', str(p.passes)]), 'train_bank')
         return bank
