@@ -1,11 +1,14 @@
-"""Fault detection cost: per-sample time of the detector core, and the latency from an end_effector
-message to its fault_alarm through the fd_monitor node over DDS.
+"""Fault detection cost: per-sample time of the detector core (alone, and with a model bank's isolator),
+and the latency from an end_effector message to its fault_alarm through the fd_monitor node over DDS.
 
-    ./softfd exec python bench/fd_bench.py --model demo_output/model.npz --json bench/results/fd_bench.json
+    ./softfd exec python bench/fd_bench.py --model demo_output/model.npz --bank demo_output/bank \
+        --json bench/results/fd_bench.json
 
 Per sample: `FaultDetector.sample` (eq. 19 step with the model's f and g on the active nodes, the L1
 window, the decision) along the model's own training orbit (x_bar near it, as in monitoring), median and
-99th percentile over 3000 samples. Latency: fd_monitor started on the model with small thresholds, fed
+99th percentile over 3000 samples. With ``--bank`` also `FaultDetector.sample` with the bank's
+`FaultIsolator` (issue #16: its observers step on every sample, one per bank entry), in rounds alternating
+with the detector alone in one process, so their ratio is measured side by side. Latency: fd_monitor started on the model with small thresholds, fed
 100 Hz samples; after the warm-up the position jumps by 10 mm, and from the sample whose FD signal crosses the
 threshold the wall time until the
 FaultAlarm arrives is taken (the alarm names that sample by its stamp); repeated after each re-arm.
@@ -20,7 +23,9 @@ import time
 import numpy as np
 
 from softfd_identify.model import ConstantModel
+from softfd_identify.model_bank import ModelBank
 from softfd_monitor.fault_detector import DetectorConfig, FaultDetector
+from softfd_monitor.fault_isolator import FaultIsolator
 from softfd_sim.sim_bench import write_results
 
 
@@ -38,8 +43,12 @@ def orbit(model, n):
     return t, u, y
 
 
-def per_sample(model, n=3000):
-    det = FaultDetector(model, DetectorConfig(thresholds=(np.inf,) * 6))
+def per_sample(model, n=3000, bank=None):
+    """Time of `FaultDetector.sample` over ``n`` samples of `orbit` (the first 100 left out: warm caches);
+    with ``bank`` (a `ModelBank` beside ``model``) the detector steps the bank's `FaultIsolator` too."""
+    config = DetectorConfig(thresholds=(np.inf,) * 6)
+    isolator = None if bank is None else FaultIsolator(bank.entries, config.thresholds, config.observer_gain)
+    det = FaultDetector(model, config, isolator)
     t, u, y = orbit(model, n)
     times = np.empty(n)
     for k in range(n):
@@ -50,6 +59,17 @@ def per_sample(model, n=3000):
     times = times[100:]
     return {'median_us': 1e6 * float(np.median(times)), 'p99_us': 1e6 * float(np.percentile(times, 99)),
             'samples_per_s': float(1.0 / np.mean(times)), 'stored_nodes': int(len(model.nodes))}
+
+
+def bank_cost(model, bank, rounds=3):
+    """Per-sample cost with the bank's isolator against the detector alone, alternating ``rounds`` times."""
+    alone, banked = [], []
+    for _ in range(rounds):
+        alone.append(per_sample(model)['median_us'])
+        banked.append(per_sample(model, bank=bank)['median_us'])
+    return {'entries': len(bank.entries), 'alone_median_us': alone, 'bank_median_us': banked,
+            'ratio': [b / a for a, b in zip(alone, banked)],
+            'bank_share_of_a_core_at_100_hz': 100 * 1e-6 * max(banked) / 0.01}
 
 
 def latency(model_path, repeats):
@@ -108,17 +128,26 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument('--model', required=True, help='model .npz (e.g. the demo output)')
     p.add_argument('--json', required=True)
+    p.add_argument('--bank', help='a model bank folder (train_bank) beside --model: its per-sample cost too')
     p.add_argument('--repeats', type=int, default=20)
     args = p.parse_args(argv)
     model = ConstantModel.load(args.model)
     cost = per_sample(model)
     print(f'per sample: median {cost["median_us"]:.0f} us, p99 {cost["p99_us"]:.0f} us '
           f'({cost["samples_per_s"]:.0f} samples/s; {cost["stored_nodes"]} stored nodes)')
+    cases = [{'case': 'per_sample', **cost}]
+    if args.bank:
+        bank = bank_cost(model, ModelBank.load(args.bank))
+        print(f'per sample with the bank ({bank["entries"]} models), alternating rounds: '
+              + ', '.join(f'{b:.0f} us against {a:.0f} us alone ({r:.2f}x)'
+                          for a, b, r in zip(bank['alone_median_us'], bank['bank_median_us'], bank['ratio']))
+              + f'; {bank["bank_share_of_a_core_at_100_hz"]:.1f} % of a core at 100 Hz')
+        cases.append({'case': 'per_sample_with_bank', **bank})
     lat = latency(os.path.abspath(args.model), args.repeats)
     print(f'end_effector -> fault_alarm over DDS: median {lat["median_ms"]:.2f} ms, max {lat["max_ms"]:.2f} ms '
           f'({lat["repeats"]} alarms)')
-    write_results(args.json, 'fd_bench', [{'case': 'per_sample', **cost}, {'case': 'alarm_latency', **lat}],
-                  model=args.model)
+    write_results(args.json, 'fd_bench', cases + [{'case': 'alarm_latency', **lat}], model=args.model,
+                  bank=args.bank)
     return 0
 
 

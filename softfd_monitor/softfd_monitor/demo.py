@@ -62,8 +62,8 @@ class Plan:
     margin: float = 1.5                   # the margin rule's threshold / largest healthy FD signal, for comparison
     # the model bank's fault recordings (fault_recordings): every mode forked off a healthy run at these onsets,
     # half a second off the scenarios' onset's phase (the scenarios are not training runs), recorded for
-    # bank_after s each; onset k on a healthy run with mocap seed bank_seeds[k % len(bank_seeds)] (two noise
-    # draws generalise better than one: docs/fault_detection.md section 8); () trains no bank (the fault
+    # bank_after s each; onset k on a healthy run with mocap seed bank_seeds[k % len(bank_seeds)] (bank_runs; two
+    # noise draws generalise better than one: docs/fault_detection.md section 8); () trains no bank (the fault
     # scenarios run without isolation)
     bank_onsets: tuple = (18.5, 19.5, 20.5, 21.5, 22.5, 23.5, 24.5, 25.5)
     bank_after: float = 8.0
@@ -91,6 +91,13 @@ class Plan:
         def frozen(v):
             return tuple(frozen(x) for x in v) if isinstance(v, list) else v
         return cls(**{f.name: frozen(values[f.name]) for f in fields(cls) if f.name in values})
+
+    def bank_runs(self) -> list[tuple[int, tuple]]:
+        """The bank's fault recordings as (mocap seed, its onsets): onset k on seed bank_seeds[k % len]."""
+        n = len(self.bank_seeds)
+        if self.bank_onsets and not n:
+            raise ValueError(f'bank_seeds: no mocap seed to record the bank_onsets {self.bank_onsets} on')
+        return [(seed, self.bank_onsets[k::n]) for k, seed in enumerate(self.bank_seeds) if self.bank_onsets[k::n]]
 
     @property
     def block(self) -> float:
@@ -261,9 +268,8 @@ class Demo:
             return None
         bags, bank = self.folder / 'fault_bags', self.folder / 'bank'
         with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context('spawn')) as pool:
-            for k, seed in enumerate(p.bank_seeds):
-                if onsets := p.bank_onsets[k::len(p.bank_seeds)]:
-                    pool.submit(fault_recordings.record, p, bags, onsets, p.bank_after, seed, log=_flushed).result()
+            for seed, onsets in p.bank_runs():
+                pool.submit(fault_recordings.record, p, bags, onsets, p.bank_after, seed, log=_flushed).result()
         self._check(train_bank.main([str(bags), '--basis', str(basis), '--healthy', str(model), '--output', str(bank),
                                      '--passes', str(p.passes)]), 'train_bank')
         return bank

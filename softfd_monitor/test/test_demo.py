@@ -28,6 +28,15 @@ def test_a_plan_survives_the_demo_json(tmp_path):
         assert Plan.from_dict(json.loads(json.dumps({**plan.__dict__, 'block': plan.block}))) == plan
 
 
+def test_the_bank_onsets_go_to_the_mocap_seeds_by_turns():
+    """Every onset recorded once, on seeds 7 and 8 by turns; a seed with no onset left records nothing."""
+    assert Plan().bank_runs() == [(7, (18.5, 20.5, 22.5, 24.5)), (8, (19.5, 21.5, 23.5, 25.5))]
+    assert Plan.quick().bank_runs() == [(7, (14.5,))]
+    assert Plan(bank_onsets=()).bank_runs() == []
+    with pytest.raises(ValueError, match='bank_seeds: no mocap seed'):
+        Plan(bank_seeds=()).bank_runs()
+
+
 def test_the_prototype_plan_extends_the_trunk_with_a_common_term():
     """On the prototype plant the chambers' summed command moves (the trunk extends), on the legacy plant it
     stays constant; both keep the input period and |u| <= 1."""
