@@ -6,11 +6,16 @@ and the latency from an end_effector message to its fault_alarm through the fd_m
 
 Per sample: `FaultDetector.sample` (eq. 19 step with the model's f and g on the active nodes, the L1
 window, the decision) along the model's own training orbit (x_bar near it, as in monitoring), median and
-99th percentile over 3000 samples. With ``--bank`` also `FaultDetector.sample` with the bank's
-`FaultIsolator` (issue #16: its observers step on every sample, one per bank entry), in rounds alternating
-with the detector alone in one process, so their ratio is measured side by side. Latency: fd_monitor started on the model with small thresholds, fed
-100 Hz samples; after the warm-up the position jumps by 10 mm, and from the sample whose FD signal crosses the
-threshold the wall time until the
+99th percentile over 3000 samples (run with NUMBA_NUM_THREADS=1 for one core's cost). With ``--bank``
+also `FaultDetector.sample` with the bank's `FaultIsolator` (issue #16: its observers step on every
+sample, one per bank entry), in rounds alternating with the detector alone in one process, so their
+ratio is measured side by side.
+
+Latency: fd_monitor started on the model with thresholds of 0.3 mm on the positions (the FD observer,
+gain 8 /s, follows a 10 mm jump with a time constant of 1/8 s, so the jump's L1 norm over T = 1.5 s is
+about 10 mm x (1/8 s) / T = 0.8 mm), fed 100 Hz samples, each with its actuator command (stamped as the sample,
+published just before it: the sample need not wait for its command); after the warm-up the position
+jumps by 10 mm, and from the sample whose FD signal crosses the threshold the wall time until the
 FaultAlarm arrives is taken (the alarm names that sample by its stamp); repeated after each re-arm.
 """
 
@@ -52,7 +57,7 @@ def per_sample(model, n=3000, bank=None):
     t, u, y = orbit(model, n)
     times = np.empty(n)
     for k in range(n):
-        det.command(u[k])
+        det.command(t[k], u[k])
         start = time.perf_counter()
         det.sample(t[k], y[k])
         times[k] = time.perf_counter() - start
@@ -61,7 +66,7 @@ def per_sample(model, n=3000, bank=None):
             'samples_per_s': float(1.0 / np.mean(times)), 'stored_nodes': int(len(model.nodes))}
 
 
-def bank_cost(model, bank, rounds=3):
+def bank_cost(model, bank, rounds=5):
     """Per-sample cost with the bank's isolator against the detector alone, alternating ``rounds`` times."""
     alone, banked = [], []
     for _ in range(rounds):
@@ -75,18 +80,19 @@ def bank_cost(model, bank, rounds=3):
 def latency(model_path, repeats):
     """Wall time from publishing the sample whose residual crosses the threshold to the FaultAlarm."""
     import rclpy
-    from softfd_msgs.msg import EndEffectorState, FaultAlarm
+    from softfd_msgs.msg import ActuatorCommand, EndEffectorState, FaultAlarm
     from softfd_msgs.srv import Rearm
     from softfd_monitor.ros_scenario import executable
     from softfd_sim.ros_qos import LATCHED, STREAM
     from softfd_sim.ros_time import to_seconds
     model = ConstantModel.load(model_path)
     proc = subprocess.Popen([executable('softfd_monitor', 'fd_monitor'), '--ros-args', '-p', f'model_file:={model_path}',
-                             '-p', 'thresholds:=[2e-3, 2e-3, 2e-3, .inf, .inf, .inf]', '-p', 'warmup:=0.5',
+                             '-p', 'thresholds:=[3e-4, 3e-4, 3e-4, .inf, .inf, .inf]', '-p', 'warmup:=0.5',
                              '-p', 'resume_warmup:=0.5'], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     rclpy.init()
     node = rclpy.create_node('fd_bench')
     pub = node.create_publisher(EndEffectorState, 'end_effector', STREAM)
+    cmd = node.create_publisher(ActuatorCommand, 'actuator_cmd', STREAM)
     alarms = []
     node.create_subscription(FaultAlarm, 'fault_alarm', lambda m: alarms.append((time.perf_counter(), m)), LATCHED)
     rearm = node.create_client(Rearm, 'fd_monitor/rearm')
@@ -100,6 +106,9 @@ def latency(model_path, repeats):
                 jump = 0.01 if time.monotonic() - start > 1.0 else 0.0     # 10 mm after the warm-up
                 msg = EndEffectorState(valid=True, velocity_valid=True)
                 stamp = node.get_clock().now()
+                command = ActuatorCommand(u=[0.0, 0.0, 0.0])        # in force at the sample's stamp
+                command.header.stamp = stamp.to_msg()
+                cmd.publish(command)
                 msg.header.stamp, msg.header.frame_id = stamp.to_msg(), 'softfd_base'
                 msg.position.x, msg.position.y, msg.position.z = (model.y_ref[0] + jump, model.y_ref[1], model.y_ref[2])
                 pub.publish(msg)
