@@ -8,7 +8,8 @@ segment stuck on each segment, supply overvoltage; each at the mode's full magni
 to change them). Every faulty run, from its onset for ``--after`` s, is written as a bag of
 ``actuator_cmd`` and ``end_effector`` (what `record` writes: mocap_state's estimate with the plan's
 mocap noise and dropouts), and ``labels.yaml`` names each bag's mode (`softfd_identify.model_bank`; a
-folder that has one already keeps its entries: runs with other onsets or seeds add to it).
+folder that has one already keeps its entries: runs at other onsets, e.g. on another seed, add to it;
+a bag of the same mode and onset is refused before anything is simulated).
 A lab records the same from its robot (a tube pinched, a segment held, the supply raised) and writes
 the labels by hand. Progress: a line per branch with the simulator's rate.
 """
@@ -48,14 +49,19 @@ def record(plan: Plan, output: Path, onsets, after: float, seed: int, magnitudes
     """Write one bag per (mode, onset) into ``output`` and its labels.yaml; returns the labels."""
     magnitudes = magnitudes or {}
     keys = [(m, float(onset)) for onset in onsets for m in modes]
+    names = [f'{mode_name(m)}_at_{onset:.2f}' for m, onset in keys]
+    taken = sorted({n for n in names if (output / n).exists()} | {n for n in names if names.count(n) > 1})
+    if taken:                                           # before simulating: a bag is never overwritten
+        raise ValueError(f'{output}: a bag per mode and onset, and {", ".join(taken[:3])}'
+                         f'{" ..." if len(taken) > 3 else ""} would be written twice: give other onsets '
+                         '(e.g. another seed at other onsets) or another --output')
     faults = [fault_of(m, onset, magnitudes.get(m[0], 0.0)) for m, onset in keys]
     with tempfile.TemporaryDirectory() as tmp:
         _, runs = branches(plan, seed, faults, after, Path(tmp), log=log)
     output.mkdir(parents=True, exist_ok=True)
     dt = DriverConfig().dt
     labels = {}
-    for (m, onset), fault, run in zip(keys, faults, runs):
-        name = f'{mode_name(m)}_at_{onset:.2f}'
+    for (m, onset), name, fault, run in zip(keys, names, faults, runs):
         # u applied over the step that ended at t was commanded at the step's start (fem_sim's lockstep)
         write_bag(output / name, run['t'] - dt, run['u'], run['t_y'], run['y'])
         labels[name] = {'type': m[0], **({} if m[1] is None else {'segment': m[1]})}
