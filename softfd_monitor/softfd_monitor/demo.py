@@ -6,7 +6,7 @@
 2. POD basis, r = 3 + 3 (paper Section IV-A, Fig. 4);
 3. record the training run through the real nodes (fem_sim -> markers -> mocap_state) to a bag;
 4. train the output-feedback identifier on the bag (eqs. 17-18, 16; Figs. 5-6);
-5. record each fault mode forked off a healthy run at several onsets and train the model bank on
+5. record each fault mode forked off healthy runs (two mocap seeds) at several onsets and train the model bank on
    those bags (issue #16: one model per mode, the same trainer);
 6. record healthy runs (several seeds, one long) and calibrate the FD thresholds on them for a
    stated false-alarm rate;
@@ -60,7 +60,7 @@ class Plan:
     velocity_window: float = 0.05         # mocap_state, s: what every demo measured ran with (docs/demo.md)
     false_alarm_rate: float = 0.01        # per hour: the thresholds' target (calibrate_thresholds, rate rule)
     margin: float = 1.5                   # the margin rule's threshold / largest healthy FD signal, for comparison
-    # the model bank's fault recordings (fault_recordings): every mode forked off a healthy run at these onsets,
+    # the model bank's fault recordings (fault_recordings): every mode forked off healthy runs at these onsets,
     # half a second off the scenarios' onset's phase (the scenarios are not training runs), recorded for
     # bank_after s each; onset k on a healthy run with mocap seed bank_seeds[k % len(bank_seeds)] (bank_runs; two
     # noise draws generalise better than one: docs/fault_detection.md section 8); () trains no bank (the fault
@@ -151,7 +151,7 @@ def isolation_note(isolation: dict | None, plan: Plan) -> str:
     """The report's sentence on the model bank's answers."""
     if isolation is None:
         return 'No model bank in this plan: alarms are not isolated.'
-    return (f'Isolation by the model bank (one model per fault mode, trained on the mode forked off a healthy run at '
+    return (f'Isolation by the model bank (one model per fault mode, trained on the mode forked off healthy runs at '
             f'{len(plan.bank_onsets)} onsets, {plan.bank_after:g} s each, mocap seeds '
             f'{", ".join(map(str, plan.bank_seeds))}; docs/fault_detection.md section 8): '
             f'the type right in **{isolation["type_right"]} of {isolation["faults"]}** faults, type and segment in '
