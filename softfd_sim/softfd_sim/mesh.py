@@ -17,6 +17,9 @@ out of the chamber's layers: the voids are the chambers, and the faces that
 bound them are the pressure surfaces. Layers above ``segment_length`` are the
 cap.
 
+`quadratic_mesh` turns a linear mesh into quadratic (10-node) tetrahedra: a node at the middle of every
+edge, moved onto the chamber or outer circle where the edge runs along one (`softfd_sim.elements`).
+
 All lengths are in metres.
 """
 
@@ -26,6 +29,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 from scipy.spatial import Delaunay
+
+from softfd_sim.elements import TET10_EDGES, integration_cells
 
 MATERIAL_SILICONE = 0
 MATERIAL_CAP = 1
@@ -96,12 +101,13 @@ RESOLUTIONS = {
 
 @dataclass
 class TetMesh:
-    """A linear tetrahedral mesh.
+    """A tetrahedral mesh, linear or quadratic.
 
     Attributes
     ----------
     nodes : (N, 3) float array, rest positions, m.
-    tets : (E, 4) int array, node indices, positively oriented.
+    tets : (E, 4) int array, node indices, positively oriented; or (E, 10) for quadratic tetrahedra (the
+        corners, then the mid-edge nodes in `softfd_sim.elements.TET10_EDGES` order).
     material : (E,) int array, MATERIAL_SILICONE or MATERIAL_CAP.
     chamber_faces : list of (F_i, 3) int arrays, one per chamber (the trunk's three): the triangles bounding
         chamber i, oriented with their normal pointing into the chamber
@@ -128,6 +134,11 @@ class TetMesh:
     @property
     def n_tets(self) -> int:
         return len(self.tets)
+
+    @property
+    def order(self) -> int:
+        """1 for linear tetrahedra, 2 for quadratic ones."""
+        return 1 if self.tets.shape[1] == 4 else 2
 
 
 def tet_volumes(nodes: np.ndarray, tets: np.ndarray) -> np.ndarray:
@@ -472,8 +483,9 @@ def hoop_edges(mesh: TetMesh, centers: np.ndarray, radius: float, tol: float = 0
 
 
 def build_trunk_mesh(geometry: TrunkGeometry | None = None,
-                     resolution: str | MeshResolution = 'default') -> TetMesh:
-    """Mesh the trunk at a named resolution (see RESOLUTIONS) or explicit sizes.
+                     resolution: str | MeshResolution = 'default', order: int = 1) -> TetMesh:
+    """Mesh the trunk at a named resolution (see RESOLUTIONS) or explicit sizes, with linear (``order`` 1)
+    or quadratic (2: `quadratic_mesh` of the linear mesh) tetrahedra.
 
     Raises
     ------
@@ -482,6 +494,8 @@ def build_trunk_mesh(geometry: TrunkGeometry | None = None,
         or degenerate element (which would be a bug, reported with its quality).
     """
     geometry = geometry or TrunkGeometry()
+    if order not in (1, 2):
+        raise ValueError(f'element order must be 1 (linear) or 2 (quadratic tetrahedra), got {order!r}')
     if isinstance(resolution, str):
         if resolution not in RESOLUTIONS:
             raise ValueError(f'unknown mesh resolution {resolution!r}; choose one of {sorted(RESOLUTIONS)}')
@@ -509,8 +523,57 @@ def build_trunk_mesh(geometry: TrunkGeometry | None = None,
         'cross_section_points': len(points),
         'quality_min': float(quality.min()), 'quality_mean': float(quality.mean()),
     }
-    return TetMesh(nodes=nodes, tets=tets, material=material, chamber_faces=chamber_faces,
+    mesh = TetMesh(nodes=nodes, tets=tets, material=material, chamber_faces=chamber_faces,
                    fixed=np.isclose(nodes[:, 2], 0.0), cap_top=top, geometry=geometry, info=info)
+    if order == 2:
+        centers = geometry.segment_centers()
+        circles = [(c, geometry.chamber_radius) for c in centers] + [(c, geometry.segment_width / 2) for c in centers]
+        mesh = quadratic_mesh(mesh, circles)
+    return mesh
+
+
+def quadratic_mesh(mesh: TetMesh, circles=()) -> TetMesh:
+    """The quadratic (10-node) version of a linear mesh: a node at the middle of every edge; where an edge
+    runs along one of the vertical cylinders ``circles`` (a sequence of (center (2,), radius), m: both its
+    nodes on it, next to each other around it), its middle node is moved onto the cylinder, so that the
+    curved chamber and outer walls are followed to second order (their areas and the chambers' volumes to
+    within ~1e-4 rather than the polygon's few per cent). Each chamber face is split into four triangles
+    through its edges' middle nodes (the pressure surfaces: `softfd_sim.pneumatics`); ``fixed`` and
+    ``cap_top`` gain the middle nodes of their faces. ValueError if a moved node inverts an element.
+    """
+    if mesh.order != 1:
+        raise ValueError('quadratic_mesh needs a linear mesh')
+    nodes, tets = mesh.nodes, mesh.tets
+    edges, index = np.unique(np.sort(tets[:, TET10_EDGES].reshape(-1, 2), axis=1), axis=0, return_inverse=True)
+    middle = 0.5 * (nodes[edges[:, 0]] + nodes[edges[:, 1]])
+    for center, radius in circles:
+        radial = nodes[:, :2] - np.asarray(center, float)
+        on = np.abs(np.linalg.norm(radial, axis=1) - radius) <= 1e-6 * radius
+        angle = np.arctan2(radial[:, 1], radial[:, 0])
+        spacing = np.median(np.diff(np.unique(np.round(angle[on], 9))))       # between neighbours around it
+        gap = np.abs(np.angle(np.exp(1j * (angle[edges[:, 1]] - angle[edges[:, 0]]))))
+        along = on[edges].all(axis=1) & (gap <= 1.5 * spacing)
+        r = middle[along, :2] - center
+        middle[along, :2] = center + r * (radius / np.linalg.norm(r, axis=1))[:, None]
+    all_nodes = np.vstack([nodes, middle])
+    quadratic = np.concatenate([tets, len(nodes) + index.reshape(-1, 6)], axis=1)
+    try:
+        integration_cells(all_nodes, quadratic)
+    except ValueError as err:
+        raise ValueError(f'quadratic_mesh: {err} (a middle node moved onto a circle inverted an element)') from None
+    middle_of = {tuple(e): len(nodes) + i for i, e in enumerate(edges)}
+
+    def split(faces):
+        m01, m12, m20 = (np.array([middle_of[tuple(sorted(e))] for e in faces[:, pair]], np.int64).reshape(-1)
+                         for pair in ([0, 1], [1, 2], [2, 0]))
+        return np.concatenate([np.column_stack(t) for t in ((faces[:, 0], m01, m20), (m01, faces[:, 1], m12),
+                                                           (m20, m12, faces[:, 2]), (m01, m12, m20))])
+
+    z = all_nodes[:, 2]
+    info = dict(mesh.info, order=2, n_nodes=len(all_nodes))
+    return TetMesh(nodes=all_nodes, tets=quadratic, material=mesh.material,
+                   chamber_faces=[split(f) for f in mesh.chamber_faces], fixed=np.isclose(z, 0.0),
+                   cap_top=np.flatnonzero(np.isclose(z, z[mesh.cap_top].mean())), geometry=mesh.geometry, info=info)
 
 
 def _used_nodes(nodes, tets):

@@ -38,10 +38,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from softfd_sim.elasticity import Elasticity
+from softfd_sim.elements import lumped_masses
 from softfd_sim.materials import CorotationalLinear, Material, Yeoh, bulk_modulus
 from softfd_sim.faults import STUCK_STIFFNESS, Fault, FaultSchedule, FaultType
 from softfd_sim.implicit_euler import ImplicitEuler, static_equilibrium
-from softfd_sim.mesh import MATERIAL_CAP, TetMesh, build_trunk_mesh, hoop_edges, nearest_axis, tet_volumes
+from softfd_sim.mesh import MATERIAL_CAP, TetMesh, build_trunk_mesh, hoop_edges, nearest_axis
 from softfd_sim.pneumatics import (R_AIR, ChamberSurfaces, PneumaticParams, ambient_mass, gauge_pressure,
                                    mass_flow)
 from softfd_sim.rigid import kabsch
@@ -165,8 +166,7 @@ class TrunkSimulator:
                                               material.ring_stiffness)
         self.elasticity = Elasticity(m.nodes, m.tets, (material.silicone(), material.cap()), region=cap.astype(int),
                                      rings=rings)
-        self.node_mass = np.bincount(m.tets.ravel(), np.repeat(density * tet_volumes(m.nodes, m.tets) / 4, 4),
-                                     minlength=m.n_nodes)
+        self.node_mass = lumped_masses(m.nodes, m.tets, density)
         self.solver = ImplicitEuler(self.node_mass, self.elasticity, m.fixed, self.dt,
                                     material.rayleigh_mass, material.rayleigh_stiffness, tol=solver_tol)
         self.gravity_force = np.zeros((m.n_nodes, 3))

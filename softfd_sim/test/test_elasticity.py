@@ -6,7 +6,8 @@ import pytest
 from softfd_sim.elasticity import Elasticity, polar_rotation
 from softfd_sim.implicit_euler import static_equilibrium
 from softfd_sim.materials import CorotationalLinear, Yeoh
-from softfd_sim.mesh import bar_mesh, build_trunk_mesh, tet_volumes
+from softfd_sim.elements import lumped_masses
+from softfd_sim.mesh import bar_mesh, build_trunk_mesh
 
 E, NU = 5e5, 0.4
 
@@ -179,7 +180,7 @@ def test_cantilever_tip_load_converges_to_timoshenko_beam_theory(name):
         law = CorotationalLinear(young=E_bar, poisson=nu) if name == 'corotational' else \
             Yeoh.neo_hookean(E_bar / (2 * (1 + nu)), nu)
         model = Elasticity(m.nodes, m.tets, law)
-        mass = np.bincount(m.tets.ravel(), np.repeat(1000 * tet_volumes(m.nodes, m.tets) / 4, 4))
+        mass = lumped_masses(m.nodes, m.tets, 1000.0)
         load = np.zeros_like(m.nodes)
         load[m.cap_top, 0] = P / len(m.cap_top)
         x, _ = static_equilibrium(mass, model, m.fixed, lambda _x: load, m.nodes.copy())

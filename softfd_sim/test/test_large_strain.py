@@ -7,7 +7,8 @@ import pytest
 from softfd_sim.elasticity import Elasticity
 from softfd_sim.implicit_euler import ImplicitEuler, static_equilibrium
 from softfd_sim.materials import Yeoh, bulk_modulus
-from softfd_sim.mesh import bar_mesh, tet_volumes
+from softfd_sim.elements import lumped_masses
+from softfd_sim.mesh import bar_mesh
 from uniaxial_stretch import uniaxial
 
 C = (17.0e3, -0.2e3, 0.023e3)                     # Ecoflex 00-30 (Steck et al.), Pa
@@ -29,7 +30,7 @@ def traction_load(m, traction):
 
 def bar(law, width=0.01, length=0.1, n=3, n_length=30):
     m = bar_mesh(width, length, n, n_length)
-    mass = np.bincount(m.tets.ravel(), np.repeat(1070 * tet_volumes(m.nodes, m.tets) / 4, 4))
+    mass = lumped_masses(m.nodes, m.tets, 1070.0)
     return m, mass, Elasticity(m.nodes, m.tets, law)
 
 

@@ -17,10 +17,11 @@ from scipy.optimize import minimize
 from softfd_sim.elasticity import Elasticity
 from softfd_sim.implicit_euler import static_equilibrium
 from softfd_sim.materials import Yeoh, bulk_modulus
-from softfd_sim.mesh import hoop_edges, tet_volumes, tube_mesh
+from softfd_sim.elements import lumped_masses
+from softfd_sim.mesh import hoop_edges, quadratic_mesh, tube_mesh
 from softfd_sim.pneumatics import ChamberSurfaces
 from softfd_sim.rings import Rings
-from softfd_sim.trunk import ECOFLEX_00_30, prototype_plant
+from softfd_sim.trunk import ECOFLEX_00_30
 
 A, B, LENGTH, END_WALL = 0.010, 0.016, 0.108, 0.006
 POISSON, RING = 0.45, 6.0e3
@@ -96,30 +97,52 @@ def test_the_reduced_problem_is_linear_elasticity_at_small_pressure():
     assert a - A == pytest.approx(u_inner, rel=1e-3)
 
 
-def test_reinforced_tube_extends_as_the_axisymmetric_solution():
-    """At 25 kPa the tube extends by 18 %; the FEM (36 around, 4 through the wall) within 5 % in extension
-    (the mid-third's stretch; measured -0.8 %) and within 5 % in the inner radius's growth (a small
-    difference, 0.44 mm on 10 mm; measured -1.2 %); no element inverted. (Coarser tubes: README.)"""
-    p = 2.5e4
-    mesh = tube_mesh(A, B, LENGTH, END_WALL, n_theta=36, n_wall=4, n_z=12)
+def tube_response(mesh, p):
+    """(stretch of the middle third, inner radius at mid-height (m), inverted cells) of the FEM tube at p (Pa)."""
     rings = Rings.from_line_stiffness(mesh.nodes, *hoop_edges(mesh, np.zeros((1, 2)), A), RING)   # axis: z
     model = Elasticity(mesh.nodes, mesh.tets, Yeoh(c1=C1, c2=C2, c3=C3, bulk=KAPPA), rings=rings)
-    mass = np.bincount(mesh.tets.ravel(), np.repeat(1070 * tet_volumes(mesh.nodes, mesh.tets) / 4, 4),
-                       minlength=mesh.n_nodes)
     chamber = ChamberSurfaces(mesh.chamber_faces, mesh.n_nodes)
-    x, _ = static_equilibrium(mass, model, mesh.fixed, lambda y: chamber.forces(y, np.array([p])), mesh.nodes,
-                              tol=1e-6, max_steps=80, mixing=4)
-    assert model.inverted == 0
+    x, _ = static_equilibrium(lumped_masses(mesh.nodes, mesh.tets, 1070.0), model, mesh.fixed,
+                              lambda y: chamber.forces(y, np.array([p])), mesh.nodes, tol=1e-6, max_steps=80, mixing=4)
     z = mesh.nodes[:, 2]
     levels = np.unique(z)
     z1, z2, z_mid = (levels[np.argmin(np.abs(levels - f * LENGTH))] for f in (1 / 3, 2 / 3, 1 / 2))
     stretch = (x[z == z2, 2].mean() - x[z == z1, 2].mean()) / (z2 - z1)
     inner = (z == z_mid) & np.isclose(np.linalg.norm(mesh.nodes[:, :2], axis=1), A)
-    radius = np.linalg.norm(x[inner, :2], axis=1).mean()
+    return stretch, np.linalg.norm(x[inner, :2], axis=1).mean(), model.inverted
+
+
+def test_reinforced_tube_extends_as_the_axisymmetric_solution():
+    """At 25 kPa the tube extends by 18 %; the FEM (36 around, 4 through the wall) within 5 % in extension
+    (the mid-third's stretch; measured -0.8 %) and within 5 % in the inner radius's growth (a small
+    difference, 0.44 mm on 10 mm; measured -1.2 %); no element inverted. (Coarser tubes: README.)"""
+    p = 2.5e4
+    stretch, radius, inverted = tube_response(tube_mesh(A, B, LENGTH, END_WALL, n_theta=36, n_wall=4, n_z=12), p)
     stretch_ref, radius_ref = axisymmetric_solution(p)
     print(f'extension {stretch - 1:.4f} (reference {stretch_ref - 1:.4f}), inner radius growth '
           f'{(radius - A) * 1e3:.3f} mm (reference {(radius_ref - A) * 1e3:.3f} mm)')
+    assert inverted == 0
     assert stretch_ref - 1 > 0.15                          # large strain, where the laws differ from linear
     assert stretch < stretch_ref                            # linear tetrahedra: stiff near incompressibility
     assert stretch - 1 == pytest.approx(stretch_ref - 1, rel=0.05)
     assert radius - A == pytest.approx(radius_ref - A, rel=0.05)
+
+
+def test_quadratic_tetrahedra_on_the_trunks_coarse_wall_match_it():
+    """The trunk's default wall (12 around, 1 element through the 6 mm wall, 9 along): linear tetrahedra are
+    6.1 % short in extension and 9.6 % in the inner radius's growth (README); quadratic ones (the middle
+    nodes on the walls' circles) on the same mesh within 2 % in extension (measured -1.4 %) and 5 % in the
+    radius (measured -4.1 %: the pressure acts on the chamber's 24-sided polygon, not its circle)."""
+    p = 2.5e4
+    linear = tube_mesh(A, B, LENGTH, END_WALL, n_theta=12, n_wall=1, n_z=9)
+    stretch_ref, radius_ref = axisymmetric_solution(p)
+    errors = {}
+    for name, mesh in (('linear', linear), ('quadratic', quadratic_mesh(linear, [((0.0, 0.0), A), ((0.0, 0.0), B)]))):
+        stretch, radius, inverted = tube_response(mesh, p)
+        assert inverted == 0
+        errors[name] = ((stretch - stretch_ref) / (stretch_ref - 1), (radius - radius_ref) / (radius_ref - A))
+        print(f'{name}: extension {stretch - 1:.4f} (reference {stretch_ref - 1:.4f}), inner radius growth '
+              f'{(radius - A) * 1e3:.3f} mm (reference {(radius_ref - A) * 1e3:.3f} mm)')
+    assert abs(errors['linear'][1]) > 0.05                 # the coarse wall fails the tolerance with linear elements
+    assert abs(errors['quadratic'][0]) < 0.02 and abs(errors['quadratic'][1]) < 0.05
+    assert abs(errors['quadratic'][0]) < abs(errors['linear'][0]) / 2
