@@ -123,7 +123,7 @@ def cost(elasticity, repeats: int = 20) -> dict:
     return {'force_s': forces, 'product_s': (time.perf_counter() - start) / repeats}
 
 
-def run(mesh_name: str, element: str, fractions, cases) -> dict:
+def run(mesh_name: str, element: str, fractions, cases, continuation: bool = False) -> dict:
     sim = build(mesh_name, element)
     p_full = full_inflation_pressure(sim.pneumatics)
     result = {'mesh': mesh_name, 'element': element, 'n_nodes': sim.mesh.n_nodes,
@@ -131,9 +131,10 @@ def run(mesh_name: str, element: str, fractions, cases) -> dict:
               'static': []}
     rest = sim.x[sim.mesh.cap_top].mean(axis=0)
     for case in cases:
-        for fraction in fractions:
+        x = None
+        for fraction in sorted(fractions):
             start = time.perf_counter()
-            x = sim.equilibrium(fraction * p_full * np.array(CASES[case]))
+            x = sim.equilibrium(fraction * p_full * np.array(CASES[case]), start=x if continuation else None)
             tip = 1e3 * (x[sim.mesh.cap_top].mean(axis=0) - rest)
             result['static'].append({'case': case, 'fraction': fraction, 'tip_mm': tip.tolist(),
                                      'tip_norm_mm': float(np.linalg.norm(tip)), 'inverted': sim.elasticity.inverted,
@@ -176,6 +177,8 @@ def main(argv=None) -> int:
     p.add_argument('--element', choices=('t4', 'fs', 't10'), default='t4')
     p.add_argument('--pressure', type=float, nargs='+', default=[1.0], help='fractions of full_inflation_pressure')
     p.add_argument('--cases', nargs='+', choices=sorted(CASES), default=sorted(CASES))
+    p.add_argument('--continuation', action='store_true',
+                   help='start each pressure from the equilibrium at the one below (default: from rest)')
     p.add_argument('--json', help='results file to write')
     p.add_argument('--plot', help='PNG of the tip against pressure from the JSON files given')
     p.add_argument('results', nargs='*', help='with --plot: JSON files of earlier runs')
@@ -184,7 +187,7 @@ def main(argv=None) -> int:
     if args.plot:
         plot(args.results, args.plot)
         return 0
-    result = run(args.mesh, args.element, args.pressure, args.cases)
+    result = run(args.mesh, args.element, args.pressure, args.cases, args.continuation)
     if args.json:
         write_results(args.json, 'element_study', [result])
     print(json.dumps(result))

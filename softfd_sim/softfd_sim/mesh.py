@@ -459,6 +459,8 @@ def hoop_edges(mesh: TetMesh, centers: np.ndarray, radius: float, tol: float = 0
 
     Returns (edges (K, 2) node indices, extent (K,) m): each edge's extent is the length of chamber its
     level stands for, half the gaps to the chamber's levels above and below (the end levels: half a gap).
+    On a `quadratic_mesh` (its chamber faces split through the middle nodes) the middle levels carry rings
+    too: without them the wall balloons between the corner levels (softfd_sim/README.md).
     """
     edges, extent = [], []
     nodes = mesh.nodes

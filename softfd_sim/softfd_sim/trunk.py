@@ -212,19 +212,23 @@ class TrunkSimulator:
         """(3,) chamber gauge pressures, Pa."""
         return gauge_pressure(self.air_mass, self.chamber_volume(), self.pneumatics)
 
-    def equilibrium(self, gauge, tol: float = 1e-4) -> np.ndarray:
+    def equilibrium(self, gauge, tol: float = 1e-4, start: np.ndarray | None = None) -> np.ndarray:
         """Node positions (N, 3), m, of the trunk at rest under gravity with its chambers held at the gauge
         pressures ``gauge`` (3,), Pa (a follower load: `static_equilibrium` with mixing, stopped when an
-        iteration moves no node by more than ``tol`` of the largest displacement), from the rest shape and
-        without stuck-segment restraints. The simulation state (x, v, air, time) is left alone; the
+        iteration moves no node by more than ``tol`` of the largest displacement), from the rest shape (or
+        from ``start`` (N, 3), m: an equilibrium at nearby pressures, for a continuation) and without
+        stuck-segment restraints. The simulation state (x, v, air, time) is left alone; the
         elasticity's element rotations and tangents (`R`, `state`, `J`, `inverted`) are then those of the
         equilibrium until the next step. RuntimeError if it does not converge in 200 iterations."""
         gauge = np.asarray(gauge, float).reshape(-1)
         if gauge.shape != (3,) or not np.all(np.isfinite(gauge)):
             raise ValueError(f'gauge must be 3 finite pressures, got {gauge}')
+        if start is not None and (np.shape(start) != self.x.shape or not np.all(np.isfinite(start))):
+            raise ValueError(f'start must be finite node positions of shape {self.x.shape}, got shape {np.shape(start)}')
         x, _ = static_equilibrium(self.node_mass, self.elasticity, self.mesh.fixed,
-                                  lambda x: self.gravity_force + self.chambers.forces(x, gauge), self._settled,
-                                  tol=tol, max_steps=200, mixing=4)
+                                  lambda x: self.gravity_force + self.chambers.forces(x, gauge),
+                                  self._settled if start is None else np.asarray(start, float), tol=tol,
+                                  max_steps=200, mixing=4)
         return x
 
     # --- outputs -------------------------------------------------------------------------------

@@ -39,6 +39,19 @@ def test_equilibrium_refuses_pressures_that_are_not_three_finite_numbers(sim):
             sim.equilibrium(bad)
 
 
+def test_equilibrium_continued_from_a_nearby_one_is_the_same_shape(sim):
+    """From the equilibrium at 90 % of full inflation (a continuation: `start`) to the one reached from rest,
+    within 1e-3 of the tip's 52 mm rise; a start of the wrong shape or with NaN refused."""
+    top = sim.mesh.cap_top
+    from_rest = sim.equilibrium(np.full(3, P_FULL))
+    continued = sim.equilibrium(np.full(3, P_FULL), start=sim.equilibrium(np.full(3, 0.9 * P_FULL)))
+    rise = from_rest[top, 2].mean() - sim.x[top, 2].mean()
+    np.testing.assert_allclose(continued[top].mean(axis=0), from_rest[top].mean(axis=0), atol=1e-3 * rise)
+    for bad in (from_rest[:-1], np.full_like(from_rest, np.nan)):
+        with pytest.raises(ValueError, match='start must be finite node positions'):
+            sim.equilibrium(np.full(3, P_FULL), start=bad)
+
+
 def test_full_inflation_lifts_the_tip_by_50_to_70_mm(sim):
     d = tip_displacement(sim, np.full(3, P_FULL))
     assert 0.050 <= d[2] <= 0.070, f'{d[2] * 1e3:.1f} mm'
