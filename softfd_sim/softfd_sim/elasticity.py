@@ -126,10 +126,10 @@ class Elasticity:
     def stiffness_product(self, dx: np.ndarray, state: tuple | None = None) -> np.ndarray:
         """K dx (N, 3), N, for node displacements dx (N, 3), with the tangents of the last `forces`
         (or of ``state``, a `tangent_state` kept from an earlier one)."""
-        cells, blocks = (self.state, None) if state is None else state
+        cell_states, blocks = (self.state, None) if state is None else state
         out = np.empty_like(self.rest)
         dx = np.ascontiguousarray(dx, float)
-        kernels.element_product(dx, self.cells, self.grads, self.weights, self.fibre, cells, out,
+        kernels.element_product(dx, self.cells, self.grads, self.weights, self.fibre, cell_states, out,
                                 numba.get_num_threads())
         if self.rings is not None:
             self.rings.product(dx, out, blocks)
@@ -154,8 +154,8 @@ class Elasticity:
     def stiffness_matrix(self, state: tuple | None = None) -> sp.csr_matrix:
         """Assembled K (3N, 3N), N/m, DOF order (node, axis), at ``state`` (a `tangent_state`; default: the
         rest shape, where the rings count as taut)."""
-        cells, blocks = (None, None) if state is None else state
-        K = self.cell_stiffness(cells)
+        cell_states, blocks = (None, None) if state is None else state
+        K = self.cell_stiffness(cell_states)
         k = K.shape[1]
         dof = (3 * self.cells[:, :, None] + np.arange(3)).reshape(-1, k)
         rows = np.repeat(dof, k, axis=1).ravel()
