@@ -154,14 +154,17 @@ def plot(paths, out):
             results.append(json.load(f)['results'][0])
     cases = [c for c in CASES if any(s['case'] == c for r in results for s in r['static'])]
     fig, axes = plt.subplots(1, len(cases), figsize=(5.5 * len(cases), 4.5), constrained_layout=True, squeeze=False)
+    colours = {}
     for r in results:
+        series = f"{r['element']}, {r['mesh']} ({r['n_nodes']} nodes)"
+        colour = colours.setdefault(series, f'C{len(colours)}')        # one colour per element and mesh
         for ax, case in zip(axes[0], cases):
             rows = sorted((s for s in r['static'] if s['case'] == case), key=lambda s: s['fraction'])
             if rows:         # a sweep as a line from rest, a single pressure as a point
                 style = {'t4': 'o', 'fs': 's', 't10': '^'}[r['element']] + ('-' if len(rows) > 1 else '')
                 ax.plot(([0] if len(rows) > 1 else []) + [1e-3 * s['fraction'] * r['full_inflation_pa'] for s in rows],
-                        ([0] if len(rows) > 1 else []) + [s['tip_norm_mm'] for s in rows], style,
-                        label=f"{r['element']}, {r['mesh']} ({r['n_nodes']} nodes)")
+                        ([0] if len(rows) > 1 else []) + [s['tip_norm_mm'] for s in rows], style, color=colour,
+                        label=series)
     for ax, case in zip(axes[0], cases):
         ax.set(title=f'{case}: {"every chamber" if case == "axial" else "chamber 0"}', xlabel='gauge pressure [kPa]',
                ylabel='tip displacement [mm]')
