@@ -538,10 +538,11 @@ def quadratic_mesh(mesh: TetMesh, circles=()) -> TetMesh:
     """The quadratic (10-node) version of a linear mesh: a node at the middle of every edge; where an edge
     runs along one of the vertical cylinders ``circles`` (a sequence of (center (2,), radius), m: both its
     nodes on it, next to each other around it), its middle node is moved onto the cylinder, so that the
-    curved chamber and outer walls are followed to second order (their areas and the chambers' volumes to
-    within ~1e-4 rather than the polygon's few per cent). Each chamber face is split into four triangles
-    through its edges' middle nodes (the pressure surfaces: `softfd_sim.pneumatics`); ``fixed`` and
-    ``cap_top`` gain the middle nodes of their faces. ValueError if a moved node inverts an element.
+    solid's curved chamber and outer walls are followed to second order. Each chamber face is split into
+    four flat triangles through its edges' middle nodes (the pressure surfaces: `softfd_sim.pneumatics`),
+    so a chamber is the prism of a polygon of twice the sides (98.9 % of the cylinder's volume on the
+    default trunk mesh, the linear mesh's 95.5 %). ``fixed`` and ``cap_top`` gain the middle nodes of the
+    edges between two of theirs. ValueError if a moved node inverts an element.
     """
     if mesh.order != 1:
         raise ValueError('quadratic_mesh needs a linear mesh')
@@ -571,11 +572,14 @@ def quadratic_mesh(mesh: TetMesh, circles=()) -> TetMesh:
         return np.concatenate([np.column_stack(t) for t in ((faces[:, 0], m01, m20), (m01, faces[:, 1], m12),
                                                            (m20, m12, faces[:, 2]), (m01, m12, m20))])
 
-    z = all_nodes[:, 2]
+    in_cap = np.zeros(len(nodes), bool)
+    in_cap[mesh.cap_top] = True
     info = dict(mesh.info, order=2, n_nodes=len(all_nodes))
     return TetMesh(nodes=all_nodes, tets=quadratic, material=mesh.material,
-                   chamber_faces=[split(f) for f in mesh.chamber_faces], fixed=np.isclose(z, 0.0),
-                   cap_top=np.flatnonzero(np.isclose(z, z[mesh.cap_top].mean())), geometry=mesh.geometry, info=info)
+                   chamber_faces=[split(f) for f in mesh.chamber_faces],
+                   fixed=np.concatenate([mesh.fixed, mesh.fixed[edges].all(axis=1)]),
+                   cap_top=np.concatenate([mesh.cap_top, len(nodes) + np.flatnonzero(in_cap[edges].all(axis=1))]),
+                   geometry=mesh.geometry, info=info)
 
 
 def _used_nodes(nodes, tets):
