@@ -39,7 +39,6 @@ import time
 import numpy as np
 
 from softfd_sim.implicit_euler import ImplicitEuler
-from softfd_sim.materials import N_STATE
 from softfd_sim.mesh import RESOLUTIONS, MeshResolution, build_trunk_mesh
 from softfd_sim.pneumatics import full_inflation_pressure
 from softfd_sim.sim_bench import write_results
@@ -80,13 +79,7 @@ def smooth_faces(sim: TrunkSimulator) -> None:
     """Turn the simulator's linear tetrahedra into FS-FEM-T4 cells (its elasticity and solver rebuilt), and
     settle it again under gravity."""
     el = sim.elasticity
-    cells, grads, weights, cell_region = face_cells(el.tets, el.grads[:len(el.tets)], el.volume, el.region)
-    n = len(cells)
-    el.cells, el.grads, el.weights = cells, grads, weights
-    el.params = np.stack([m.params() for m in el.materials])[cell_region]
-    el.fibre = np.zeros((n, 3))
-    el.R, el.state, el._warm = np.tile(np.eye(3), (n, 1, 1)), np.empty((n, N_STATE)), False
-    el._quats, el.J = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)), np.ones(n)
+    el.use_cells(*face_cells(el.tets, el.grads[:len(el.tets)], el.volume, el.region))
     el.forces(el.rest)
     m = sim.material
     sim.solver = ImplicitEuler(sim.node_mass, el, sim.mesh.fixed, sim.dt, m.rayleigh_mass, m.rayleigh_stiffness,

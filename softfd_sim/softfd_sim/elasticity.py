@@ -70,24 +70,34 @@ class Elasticity:
         norms = np.linalg.norm(fibre, axis=-1)
         if fibre.shape != (n_el, 3) or not np.all((norms == 0) | (np.abs(norms - 1) < 1e-9)):
             raise ValueError(f'fibre must be (E, 3) = ({n_el}, 3) unit vectors or zero rows')
-        # the integration cells: nodes (D, k), shape-function gradients (D, k, 3), weights (D,), element (D,)
-        self.cells, self.grads, self.weights, self.owner = integration_cells(self.rest, self.tets)
-        self.volume = np.bincount(self.owner, self.weights, minlength=n_el)      # (E,) rest volumes
-        self.params = np.stack([m.params() for m in self.materials])[self.region[self.owner]]
-        self.fibre = np.ascontiguousarray(fibre[self.owner])
-        # each cell's rotation and tangent state at the last `forces` call, and the quaternions (warm start)
-        n_cells = len(self.cells)
-        self.R = np.tile(np.eye(3), (n_cells, 1, 1))
-        self.state = np.empty((n_cells, N_STATE))
-        self._warm = False              # state holds a previous response (its eigenvectors start the next)
-        self._quats = np.tile([1.0, 0.0, 0.0, 0.0], (n_cells, 1))
+        cells, grads, weights, owner = integration_cells(self.rest, self.tets)
+        self.volume = np.bincount(owner, weights, minlength=n_el)      # (E,) rest volumes
+        self.use_cells(cells, grads, weights, self.region[owner], fibre[owner])
         self._node_quats = np.tile([1.0, 0.0, 0.0, 0.0], (len(self.rest), 1))
-        self.J = np.ones(n_cells)       # det F of each cell at the last `forces`
         self.inverted = 0
         self.last_energy = 0.0
         self.evaluations = 0            # `forces` calls: tells a cached force whether the state is still its own
         self.rings = rings
         self.forces(self.rest)
+
+    def use_cells(self, cells: np.ndarray, grads: np.ndarray, weights: np.ndarray, cell_region: np.ndarray,
+                  cell_fibre: np.ndarray | None = None) -> None:
+        """Evaluate the elasticity at these integration cells (`softfd_sim.elements`; another rule, e.g. a
+        smoothed strain, for a study: bench/element_study.py): nodes (D, k), shape-function gradients
+        (D, k, 3) 1/m, weights (D,) m^3, each cell's index into ``materials`` (D,) and fibre directions
+        (D, 3) (default: none). The rotations and tangent states start again; the next `forces` call
+        fills them."""
+        self.cells, self.grads = np.ascontiguousarray(cells, np.int64), np.ascontiguousarray(grads, float)
+        self.weights = np.asarray(weights, float)
+        self.params = np.stack([m.params() for m in self.materials])[np.asarray(cell_region, np.int64)]
+        n_cells = len(self.cells)
+        self.fibre = np.zeros((n_cells, 3)) if cell_fibre is None else np.ascontiguousarray(cell_fibre, float)
+        # each cell's rotation and tangent state at the last `forces` call, and the quaternions (warm start)
+        self.R = np.tile(np.eye(3), (n_cells, 1, 1))
+        self.state = np.empty((n_cells, N_STATE))
+        self._warm = False              # state holds a previous response (its eigenvectors start the next)
+        self._quats = np.tile([1.0, 0.0, 0.0, 0.0], (n_cells, 1))
+        self.J = np.ones(n_cells)       # det F of each cell at the last `forces`
 
     def deformation_gradient(self, x: np.ndarray) -> np.ndarray:
         """F = sum_a x_a grad N_a^T at each cell, (D, 3, 3)."""

@@ -42,15 +42,13 @@ def integration_cells(rest: np.ndarray, tets: np.ndarray) -> tuple[np.ndarray, n
     if tets.ndim != 2 or tets.shape[1] not in (4, 10):
         raise ValueError(f'tets must be (E, 4) linear or (E, 10) quadratic tetrahedra, got shape {tets.shape}')
     if tets.shape[1] == 4:
-        points = [np.array([0.25, 0.25, 0.25, 0.25])]
-        shape_gradients = [_DL]                                  # dN_a/dxi of the linear element
-        rule = [1.0]
+        shape_gradients, rule = [_DL], [1.0]                     # dN_a/dxi of the linear element: constant
     else:
-        points, rule = _GAUSS_POINTS, [0.25] * 4
         shape_gradients = [np.concatenate([(4 * L[:, None] - 1) * _DL,
                                            4 * (L[TET10_EDGES[:, 1], None] * _DL[TET10_EDGES[:, 0]]
                                                 + L[TET10_EDGES[:, 0], None] * _DL[TET10_EDGES[:, 1]])])
-                           for L in points]
+                           for L in _GAUSS_POINTS]
+        rule = [0.25] * 4
     grads, weights = [], []
     x = rest[tets]                                               # (E, k, 3)
     for dN, w in zip(shape_gradients, rule):

@@ -123,3 +123,18 @@ def test_the_quadratic_trunk_follows_its_curved_walls():
         build_trunk_mesh(resolution='default', order=3)
     with pytest.raises(ValueError, match='needs a linear mesh'):
         quadratic_mesh(quadratic)
+
+
+def test_use_cells_evaluates_at_the_cells_given(bars):
+    """Another rule through `Elasticity.use_cells`: every linear cell twice at half its weight gives the same
+    forces and energy, with the cell arrays (and a fresh tangent state) of the new rule."""
+    linear = bars[0]
+    material = Yeoh.neo_hookean(6e4, 0.45)
+    model = Elasticity(linear.nodes, linear.tets, material)
+    x = linear.nodes + 0.1 * linear.nodes[:, [2, 0, 1]] ** 2
+    f, energy = model.forces(x), model.last_energy
+    cells, grads, weights, owner = integration_cells(linear.nodes, linear.tets)
+    model.use_cells(np.tile(cells, (2, 1)), np.tile(grads, (2, 1, 1)), np.tile(weights / 2, 2), np.zeros(2 * len(owner)))
+    assert model.state.shape[0] == model.R.shape[0] == 2 * linear.n_tets
+    np.testing.assert_allclose(model.forces(x), f, rtol=1e-12, atol=1e-12 * np.abs(f).max())
+    assert model.last_energy == pytest.approx(energy, rel=1e-12)
