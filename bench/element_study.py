@@ -24,8 +24,8 @@ the same `build_trunk_mesh` mesh:
 And the cost of one force evaluation and one stiffness product for each (one thread, the compiled loops),
 the per-step cost the element would bring to `sim_bench`.
 
-t4 and t10 are the package's (`TrunkSimulator` on `build_trunk_mesh(resolution, order)`); fs swaps its
-face cells into the package's `Elasticity` (its loops take any integration cells). Results:
+t4 and t10 are the package's (`TrunkSimulator` on `build_trunk_mesh(resolution, order)`); fs gives its
+face cells to the package's `Elasticity.use_cells` (its loops take any integration cells). Results:
 softfd_sim/README.md ("Mesh convergence") and BENCHMARKS.md (session 18).
 """
 
