@@ -92,14 +92,21 @@ class Rings:
     def forces(self, x: np.ndarray, out: np.ndarray) -> float:
         """Add the springs' forces at positions x (N, 3) into ``out`` (N, 3), N; keep their tangent
         blocks for `product`. Returns their energy, J."""
-        d, length = self._lengths(x)
+        tension, self.blocks, energy = self.edge_forces(self._D @ x)
+        out -= self._DT @ tension
+        return energy
+
+    def edge_forces(self, edge: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+        """The law on edge vectors x_j - x_i (K, 3), m: the tensions k_e (l - L_e)^+ d (K, 3), N (the force on
+        node i; node j gets its negative), the tangent blocks (K, 3, 3), N/m, and the energy, J."""
+        length = np.linalg.norm(edge, axis=1)
+        d = edge / length[:, None]
         stretch = np.maximum(length - self.rest_length, 0.0)
-        out -= self._DT @ ((self.k * stretch)[:, None] * d)
         k = self.k * (length > self.rest_length)                  # taut springs only
         ratio = 1.0 - self.rest_length / length
-        self.blocks = (k * (1.0 - ratio))[:, None, None] * d[:, :, None] * d[:, None, :]   # k [(L/l) d d^T
-        self.blocks[:, [0, 1, 2], [0, 1, 2]] += (k * ratio)[:, None]                       #    + (1 - L/l) I]
-        return float(0.5 * np.sum(self.k * stretch ** 2))
+        blocks = (k * (1.0 - ratio))[:, None, None] * d[:, :, None] * d[:, None, :]   # k [(L/l) d d^T
+        blocks[:, [0, 1, 2], [0, 1, 2]] += (k * ratio)[:, None]                       #    + (1 - L/l) I]
+        return (self.k * stretch)[:, None] * d, blocks, float(0.5 * np.sum(self.k * stretch ** 2))
 
     def product(self, dx: np.ndarray, out: np.ndarray, blocks: np.ndarray | None = None) -> None:
         """Add K dx (N, 3), N, for node displacements dx (N, 3), into ``out``, with the tangent blocks of the

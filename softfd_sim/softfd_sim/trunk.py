@@ -45,6 +45,7 @@ from softfd_sim.implicit_euler import ImplicitEuler, static_equilibrium
 from softfd_sim.mesh import MATERIAL_CAP, TetMesh, build_trunk_mesh, hoop_edges, nearest_axis
 from softfd_sim.pneumatics import (R_AIR, ChamberSurfaces, PneumaticParams, ambient_mass, gauge_pressure,
                                    mass_flow)
+from softfd_sim.reduced_model import ReducedImplicitEuler, ReducedModel
 from softfd_sim.rigid import kabsch
 from softfd_sim.rings import Rings
 
@@ -198,6 +199,24 @@ class TrunkSimulator:
         self.air_mass = ambient_mass(self._rest_volume, self.pneumatics)
         self.faults = FaultSchedule()
         self._set_restraints()
+
+    @property
+    def rest_shape(self) -> np.ndarray:
+        """(N, 3) node positions at rest under gravity (the equilibrium `reset` starts from), m."""
+        return self._settled
+
+    def use_reduced_model(self, model: ReducedModel, newton_tol: float = 1e-2) -> None:
+        """Step the hyper-reduced model (`softfd_sim.reduced_model`: a `ReducedModel`, fitted on this mesh
+        and plant) instead of the full FEM from now on; back to rest (`reset`). ValueError if the model is
+        for another mesh or another rest shape."""
+        model.check_mesh(self.mesh.n_nodes, len(self.elasticity.cells))
+        if np.abs(model.x_ref - self._settled).max() > 1e-6 * max(1e-3, np.abs(self._settled).max()):
+            raise ValueError('the reduced model was fitted on another rest shape (another plant, material or '
+                             'gravity): fit it for this simulator')
+        m = self.material
+        self.solver = ReducedImplicitEuler(model, self.elasticity, self.node_mass, self.dt, m.rayleigh_mass,
+                                           m.rayleigh_stiffness, newton_tol=newton_tol)
+        self.reset()
 
     @property
     def q_rest(self) -> np.ndarray:

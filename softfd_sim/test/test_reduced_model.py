@@ -1,0 +1,134 @@
+"""The hyper-reduced trunk (`softfd_sim.reduced_model`): exact where it must be, ECSW within its
+tolerance, files checked.
+
+- Every cell kept with weight 1, the sampled force and tangent are the Galerkin projections V^T f and
+  V^T K V of the full `Elasticity` (rings included) to round-off.
+- A full trajectory lying in the modes' span is a solution of the reduced equations (they are the full
+  ones projected): the reduced model run from rest with modes fitted on that trajectory must retrace it,
+  to the solvers' tolerances.
+- The ECSW cells reproduce the reduced force on the training snapshots within the fit's tolerance.
+"""
+
+import numpy as np
+import pytest
+
+from softfd_sim import npz_io, reduced_model
+from softfd_sim.input_program import InputProgram
+from softfd_sim.reduced_model import ReducedModel, SampledElasticity
+from softfd_sim.trunk import TrunkSimulator, prototype_plant
+
+MATERIAL, PNEUMATICS = prototype_plant()
+PROGRAM = InputProgram.from_mapping({'type': 'sines', 'offset': 0.2, 'terms': [
+    {'amplitude': 0.6, 'period': 1.0, 'phase': [0.0, 2.0944, 4.1888]}, {'amplitude': 0.3, 'period': 2.0}]})
+STEPS = 40
+
+
+def run(sim, steps=STEPS):
+    sim.reset()
+    X, Y = [], []
+    for _ in range(steps):
+        sim.step(PROGRAM(sim.time))
+        X.append(sim.x.copy())
+        Y.append(sim.end_effector()[:3])
+    return np.array(X), np.array(Y)
+
+
+@pytest.fixture(scope='module')
+def full():
+    """A converged full run: (simulator, positions (S, N, 3), tip (S, 3))."""
+    sim = TrunkSimulator('default', material=MATERIAL, pneumatics=PNEUMATICS, solver_tol=1e-10)
+    sim.solver.newton_tol, sim.solver.max_newton = 1e-9, 30
+    X, Y = run(sim)
+    return sim, X, Y
+
+
+def every_cell(sim, V):
+    n = len(sim.elasticity.cells)
+    return ReducedModel(x_ref=sim.rest_shape.copy(), V=V, cells=np.arange(n), xi=np.ones(n), sigma=np.ones(1),
+                        info={'cells_total': n})
+
+
+def test_every_cell_gives_the_galerkin_projection_of_force_and_tangent(full):
+    sim, X, _ = full
+    V, _ = reduced_model.displacement_modes(X, sim.rest_shape, sim.node_mass, sim.mesh.fixed, r=12)
+    solver = reduced_model.ReducedImplicitEuler(every_cell(sim, V), sim.elasticity, sim.node_mass, sim.dt)
+    q = solver.project(X[-1])
+    x = solver.positions(q)
+    assert 0 < np.count_nonzero(sim.elasticity.rings.edge_forces(sim.elasticity.rings._D @ x)[0][:, 0])
+    f_r, K_r, energy = solver.sampled.evaluate(q)
+    Vf = V.reshape(-1, 12)
+    f = Vf.T @ sim.elasticity.forces(x).ravel()
+    K = Vf.T @ np.stack([sim.elasticity.stiffness_product(V[:, :, j]).ravel() for j in range(12)], axis=1)
+    np.testing.assert_allclose(f_r, f, rtol=0, atol=1e-10 * np.abs(f).max())
+    np.testing.assert_allclose(K_r, 0.5 * (K + K.T), rtol=0, atol=1e-10 * np.abs(K).max())
+    assert energy == pytest.approx(sim.elasticity.last_energy, rel=1e-12)
+
+
+def test_a_trajectory_in_the_span_of_the_modes_is_retraced(full):
+    sim, X, Y = full
+    V, sigma = reduced_model.displacement_modes(X, sim.rest_shape, sim.node_mass, sim.mesh.fixed,
+                                                r=STEPS - 1)
+    red = TrunkSimulator('default', material=MATERIAL, pneumatics=PNEUMATICS)
+    red.use_reduced_model(every_cell(red, V), newton_tol=1e-9)
+    _, Y_red = run(red)
+    motion = np.linalg.norm(Y - Y[0], axis=1).max()
+    assert motion > 1e-3                                         # the input moves the tip by millimetres
+    np.testing.assert_allclose(Y_red, Y, rtol=0, atol=1e-4 * motion)
+
+
+def test_the_ecsw_cells_reproduce_the_reduced_force_within_the_tolerance(full):
+    sim, X, _ = full
+    model = reduced_model.fit(sim, X, r=10, tol=0.02)
+    assert 0 < len(model.cells) < len(sim.elasticity.cells) / 4
+    sampled = SampledElasticity(sim.elasticity, model.x_ref, model.V, model.cells, model.xi, with_rings=False)
+    n = len(sim.elasticity.cells)
+    exact = SampledElasticity(sim.elasticity, model.x_ref, model.V, np.arange(n), np.ones(n), with_rings=False)
+    VM = (model.V * sim.node_mass[:, None, None]).reshape(-1, model.r).T
+    errors, norms = [], []
+    for x in X:
+        q = VM @ (x - model.x_ref).ravel()
+        f = exact.evaluate(q, tangent=False)[0]
+        errors.append((sampled.evaluate(q, tangent=False)[0] - f) / np.linalg.norm(f))
+        norms.append(1.0)
+    assert np.linalg.norm(errors) <= 0.02 * np.linalg.norm(norms) * (1 + 1e-9)
+
+
+def test_files_round_trip_and_a_model_for_another_mesh_or_rest_shape_is_refused(full, tmp_path):
+    sim, X, _ = full
+    model = reduced_model.fit(sim, X[::4], r=5, tol=0.05, info={'plant': 'prototype'})
+    path = tmp_path / 'trunk.reduced.npz'
+    reduced_model.save(path, model, {'mesh': 'default'})
+    back = reduced_model.load(path)
+    for name in reduced_model.ARRAYS:
+        np.testing.assert_array_equal(getattr(back, name), getattr(model, name))
+    assert back.info['plant'] == 'prototype' and back.info['mesh'] == 'default' and back.info['r'] == 5
+    data = path.read_bytes()
+    path.write_bytes(data[:len(data) // 2])
+    with pytest.raises(npz_io.FileFormatError, match='not a readable .npz'):
+        reduced_model.load(path)
+    other = TrunkSimulator('medium', material=MATERIAL, pneumatics=PNEUMATICS)
+    with pytest.raises(ValueError, match='the reduced model is for a mesh of 1023 nodes'):
+        other.use_reduced_model(model)
+    legacy = TrunkSimulator('default')
+    with pytest.raises(ValueError, match='fitted on another rest shape'):
+        legacy.use_reduced_model(model)
+
+
+def test_bad_models_and_restraints_raise(full):
+    sim, X, _ = full
+    V, _ = reduced_model.displacement_modes(X, sim.rest_shape, sim.node_mass, sim.mesh.fixed, r=3)
+    with pytest.raises(ValueError, match='positive weights'):
+        ReducedModel(x_ref=sim.rest_shape, V=V, cells=np.array([0, 1]), xi=np.array([1.0, -1.0]),
+                     sigma=np.ones(1))
+    with pytest.raises(ValueError, match='give either a mode count r or an energy fraction'):
+        reduced_model.displacement_modes(X, sim.rest_shape, sim.node_mass, sim.mesh.fixed)
+    with pytest.raises(ValueError, match="the snapshots' rank"):
+        reduced_model.displacement_modes(X[:3], sim.rest_shape, sim.node_mass, sim.mesh.fixed, r=5)
+    solver = reduced_model.ReducedImplicitEuler(every_cell(sim, V), sim.elasticity, sim.node_mass, sim.dt)
+    with pytest.raises(ValueError, match='non-negative'):
+        solver.set_restraint(-np.ones(3 * sim.mesh.n_nodes))
+    k = np.zeros(3 * sim.mesh.n_nodes)
+    k[300:330] = 5.0
+    solver.set_restraint(k)
+    Vf = V.reshape(-1, 3)
+    np.testing.assert_allclose(solver.K_s, Vf.T @ np.diag(k) @ Vf, rtol=1e-12, atol=0)
