@@ -37,6 +37,12 @@ def sparse_nnls(G: np.ndarray, b: np.ndarray, tol: float, max_terms: int | None 
     G : (m, n) columns (the cells' contributions), b : (m,) target, tol : relative residual in (0, 1).
     max_terms : at most this many non-zeros (default: n). Returns x (n,). RuntimeError if the tolerance is
     not met within ``max_terms`` non-zeros (the columns cannot reproduce b that closely).
+
+    The iterations work on the normal equations of the active columns: G^T G's columns are computed once,
+    as each column enters, so an iteration costs O(k n + k^3) for k active columns instead of a least-squares
+    solve of O(m k^2) (m = snapshots x modes is the large dimension: fitting 400 cells of 3510 went from
+    minutes to seconds). Their condition is that of the active columns squared, harmless at the tolerances
+    ECSW asks (a residual of 1e-3 |b| is a 1e-6 |b|^2 difference).
     """
     G, b = np.asarray(G, float), np.asarray(b, float)
     if G.ndim != 2 or b.shape != (G.shape[0],) or not (np.all(np.isfinite(G)) and np.all(np.isfinite(b))):
@@ -48,25 +54,40 @@ def sparse_nnls(G: np.ndarray, b: np.ndarray, tol: float, max_terms: int | None 
     scale = np.linalg.norm(G, axis=0)
     scale[scale == 0] = 1.0
     A = G / scale                                   # unit columns: the greedy choice compares directions
+    Atb, bb = A.T @ b, float(b @ b)
+    gram = {}                                       # column j of A^T A, for every column that was active
     x = np.zeros(n)
     active = np.zeros(n, bool)
     skip = np.zeros(n, bool)                        # columns the solve dropped as soon as they came in
-    target = tol * np.linalg.norm(b)
-    r = b.copy()
-    while np.linalg.norm(r) > target:
+
+    def residual_norm(idx):
+        xa = x[idx]
+        Gaa = np.array([gram[j][idx] for j in idx]) if len(idx) else np.zeros((0, 0))
+        return np.sqrt(max(bb - 2 * xa @ Atb[idx] + xa @ Gaa @ xa, 0.0))
+
+    target = tol * np.sqrt(bb)
+    norm = np.sqrt(bb)
+    while norm > target:
         if active.sum() >= max_terms:
-            raise RuntimeError(f'ECSW: residual {np.linalg.norm(r) / np.linalg.norm(b):.3g} of |b| with '
-                               f'{max_terms} cells, above the tolerance {tol}')
-        w = A.T @ r
+            raise RuntimeError(f'ECSW: residual {norm / np.sqrt(bb):.3g} of |b| with {max_terms} cells, above '
+                               f'the tolerance {tol}')
+        idx = np.flatnonzero(active)
+        w = Atb - sum((x[j] * gram[j] for j in idx), np.zeros(n))     # A^T (b - A x)
         w[active | skip] = -np.inf
         j = int(np.argmax(w))
         if not w[j] > 0:
-            raise RuntimeError(f'ECSW: no cell lowers the residual ({np.linalg.norm(r) / np.linalg.norm(b):.3g} '
-                               f'of |b|), above the tolerance {tol}')
+            raise RuntimeError(f'ECSW: no cell lowers the residual ({norm / np.sqrt(bb):.3g} of |b|), above '
+                               f'the tolerance {tol}')
+        if j not in gram:
+            gram[j] = A.T @ A[:, j]
         active[j] = True
         while True:                                  # the unconstrained solve on the active set, stepped back
             idx = np.flatnonzero(active)             # until every active weight is positive
-            z = scipy.linalg.lstsq(A[:, idx], b, lapack_driver='gelsy', check_finite=False)[0]
+            Gaa = np.array([gram[k][idx] for k in idx])
+            try:
+                z = scipy.linalg.solve(Gaa, Atb[idx], assume_a='pos', check_finite=False)
+            except (np.linalg.LinAlgError, ValueError):
+                z = np.linalg.lstsq(Gaa, Atb[idx], rcond=None)[0]
             if np.all(z > 0):
                 x[idx] = z
                 break
@@ -76,5 +97,5 @@ def sparse_nnls(G: np.ndarray, b: np.ndarray, tol: float, max_terms: int | None 
             active[idx[x[idx] <= 1e-12 * max(1.0, x[idx].max())]] = False
             x[~active] = 0.0
         skip[j] = not active[j]                      # numerically dependent on the active cells
-        r = b - A[:, active] @ x[active]
+        norm = residual_norm(np.flatnonzero(active))
     return x / scale

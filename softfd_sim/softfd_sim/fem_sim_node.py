@@ -7,7 +7,8 @@ step unless noted: ``/clock`` (sim time: this node is the clock), ``mocap/marker
 (on change, latched) and ``/diagnostics`` (1 Hz, wall clock). Services
 ``sim/inject_fault`` and ``sim/clear_fault``. QoS: docs/topics.md.
 
-Parameters (config/fem_sim.yaml): mesh, plant, dt, real_time, real_time_factor,
+Parameters (config/fem_sim.yaml): mesh, element_order, reduced_model (a file: the hyper-reduced plant,
+softfd_sim/README.md), plant, dt, real_time, real_time_factor,
 duration, command_timeout, mocap_noise_std, mocap_dropout_rate, mocap_latency,
 seed, basis_file, frame_id, mocap_frame_id, threads (of the element loops: 1 by
 default, 0 every core; softfd_sim.threads says why); fault_schedule (a YAML file with a
@@ -61,7 +62,8 @@ class FemSimNode(Node):
         super().__init__('fem_sim')
         defaults = DriverConfig()
         params = {
-            'mesh': defaults.mesh, 'plant': defaults.plant, 'dt': defaults.dt, 'command_timeout': defaults.command_timeout,
+            'mesh': defaults.mesh, 'element_order': defaults.element_order, 'reduced_model': defaults.reduced_model,
+            'plant': defaults.plant, 'dt': defaults.dt, 'command_timeout': defaults.command_timeout,
             'mocap_noise_std': defaults.mocap_noise_std, 'mocap_dropout_rate': defaults.mocap_dropout_rate,
             'mocap_latency': defaults.mocap_latency, 'seed': defaults.seed, 'basis_file': defaults.basis_file,
             'command_latency': defaults.command_latency, 'lockstep': False, 'lockstep_timeout': 1.0,

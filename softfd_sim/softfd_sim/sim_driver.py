@@ -19,9 +19,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from softfd_sim import basis_file
+from softfd_sim import basis_file, reduced_model
 from softfd_sim.faults import Fault, FaultType
-from softfd_sim.mesh import RESOLUTIONS
+from softfd_sim.mesh import RESOLUTIONS, build_trunk_mesh
 from softfd_sim.mocap_model import MocapModel
 from softfd_sim.rigid import matrix_to_quaternion
 from softfd_sim.trunk import TrunkSimulator, plant
@@ -34,6 +34,8 @@ class DriverConfig:
     """fem_sim's parameters (SI units); `validate` names any that is wrong."""
 
     mesh: str = 'default'
+    element_order: int = 1            # 1: linear tetrahedra, 2: quadratic (softfd_sim.elements)
+    reduced_model: str = ''           # a reduced_model file: step the hyper-reduced plant (softfd_sim.reduced_model)
     plant: str = 'prototype'          # softfd_sim.trunk.PLANTS: 'prototype' or 'legacy'
     dt: float = 0.01
     command_timeout: float = 0.25
@@ -47,6 +49,8 @@ class DriverConfig:
     def validate(self) -> None:
         if self.mesh not in RESOLUTIONS:
             raise ValueError(f'parameter mesh: {self.mesh!r} is not one of {", ".join(sorted(RESOLUTIONS))}')
+        if self.element_order not in (1, 2):
+            raise ValueError(f'parameter element_order: 1 (linear) or 2 (quadratic tetrahedra), got {self.element_order!r}')
         try:
             plant(self.plant)
         except ValueError as exc:
@@ -86,7 +90,13 @@ class SimDriver:
         self.config = config
         self.mocap = MocapModel(config.mocap_noise_std, config.mocap_dropout_rate, config.mocap_latency,
                                 config.seed)
-        self.sim = TrunkSimulator(config.mesh, *plant(config.plant), dt=config.dt)
+        self.sim = TrunkSimulator(build_trunk_mesh(resolution=config.mesh, order=config.element_order),
+                                  *plant(config.plant), dt=config.dt)
+        if config.reduced_model:
+            try:
+                self.sim.use_reduced_model(reduced_model.load(config.reduced_model))
+            except (OSError, ValueError) as exc:
+                raise ValueError(f'parameter reduced_model: {exc}') from None
         self.projector = None
         if config.basis_file:
             arrays, _, basis_id = basis_file.load(config.basis_file)

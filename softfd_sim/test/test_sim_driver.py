@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from softfd_sim import basis_file
+from softfd_sim import basis_file, reduced_model
 from softfd_sim.faults import Fault, FaultType
 from softfd_sim.mocap_model import MocapModel
 from softfd_sim.sim_driver import DriverConfig, SimDriver
@@ -91,9 +91,33 @@ def test_bad_configuration_names_the_parameter():
     for config, name in ((DriverConfig(mesh='huge'), 'mesh'), (DriverConfig(plant='real'), 'parameter plant'),
                          (DriverConfig(dt=0.5), 'dt'),
                          (DriverConfig(command_timeout=0), 'command_timeout'),
-                         (DriverConfig(mocap_noise_std=-1), 'noise_std')):
+                         (DriverConfig(mocap_noise_std=-1), 'noise_std'),
+                         (DriverConfig(element_order=3), 'parameter element_order'),
+                         (DriverConfig(reduced_model='/nonexistent.npz'), 'parameter reduced_model: .*no such file')):
         with pytest.raises(ValueError, match=name):
             SimDriver(config)
+
+
+def test_the_reduced_model_parameter_steps_the_hyper_reduced_plant(tmp_path):
+    """A reduced_model file fitted on the plant's own motion drives the trunk (its solver the reduced one);
+    one of another plant is refused, naming the parameter."""
+    full = SimDriver(DriverConfig())
+    full.command([0.8, 0.0, 0.3])
+    snapshots = []
+    for _ in range(15):
+        full.step()
+        snapshots.append(full.sim.x.copy())
+    path = tmp_path / 'trunk.reduced.npz'
+    reduced_model.save(path, reduced_model.fit(full.sim, np.array(snapshots), r=6, tol=1e-3))
+    driver = SimDriver(DriverConfig(reduced_model=str(path)))
+    assert isinstance(driver.sim.solver, reduced_model.ReducedImplicitEuler)
+    driver.command([0.8, 0.0, 0.3])
+    for _ in range(15):
+        result = driver.step()
+    rise = full.sim.end_effector()[:3] - full.sim.rest_shape[full.sim.mesh.cap_top].mean(axis=0)
+    assert np.linalg.norm(result.y[:3] - full.sim.end_effector()[:3]) < 0.02 * np.linalg.norm(rise)
+    with pytest.raises(ValueError, match='parameter reduced_model: the reduced model was fitted on another rest'):
+        SimDriver(DriverConfig(plant='legacy', reduced_model=str(path)))
 
 
 def test_a_stamped_command_acts_a_fixed_latency_after_its_stamp_whenever_it_arrived():

@@ -1,0 +1,144 @@
+"""The hyper-reduced trunk (`softfd_sim.reduced_model`) against the full FEM: accuracy on an input the fit
+did not see, and speed side by side (issue #14 items 5-6).
+
+    python3 bench/reduced_plant.py --modes 20 30 45 --json bench/results/reduced_plant.json \
+        --plot bench/results/reduced_plant.png [--order 2] [--save-model trunk.reduced.npz]
+
+Training snapshots: the full model (prototype plant) under two programs unlike the demo's: two sums of sines
+(6 s and 10 s periods, other phases) and a sequence of steps (each chamber, pairs, all, vacuum), every second
+step kept. Held out: the demo's own input (`softfd_monitor.demo.Plan`), from rest, for ``--check`` s: the
+tip's error against the full model, max and rms, beside the tip's range. Speed: the full and each reduced
+model on the demo's input from rest, in this process, alternately (``--rounds``), steps/s and the ratio.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from softfd_monitor.demo import Plan
+from softfd_sim import reduced_model
+from softfd_sim.input_program import InputProgram
+from softfd_sim.mesh import build_trunk_mesh
+from softfd_sim.progress import sim_time_bar
+from softfd_sim.sim_bench import write_results
+from softfd_sim.threads import single_threaded_blas
+from softfd_sim.trunk import TrunkSimulator, prototype_plant
+
+TRAINING = (
+    {'type': 'sines', 'offset': 0.1, 'terms': [{'amplitude': 0.5, 'period': 6.0, 'phase': [0.0, 2.0944, 4.1888]},
+                                               {'amplitude': 0.4, 'period': 10.0, 'phase': [0.0, 1.0, 2.0]}]},
+    {'type': 'steps', 'steps': [{'at': 0.0, 'u': [1, 0, 0]}, {'at': 2.0, 'u': [-1, 1, 0]},
+                                {'at': 4.0, 'u': [0, -1, 1]}, {'at': 6.0, 'u': [1, 1, 1]},
+                                {'at': 8.0, 'u': [-1, -1, -1]}, {'at': 10.0, 'u': [1, -1, 1]}]},
+)
+
+
+def run(sim, program, duration, keep_every=0, desc=None):
+    """From rest: (kept positions (S, N, 3), tip (T, 3), wall s)."""
+    sim.reset()
+    n = int(round(duration / sim.dt))
+    X, Y = [], np.empty((n, 3))
+    bar = sim_time_bar(n, desc, sim.dt, disable=desc is None)
+    start = time.perf_counter()
+    for k in range(n):
+        sim.step(program(sim.time))
+        Y[k] = sim.end_effector()[:3]
+        if keep_every and k % keep_every == keep_every - 1:
+            X.append(sim.x.copy())
+        bar.update(1)
+    wall = time.perf_counter() - start
+    bar.close()
+    return np.array(X), Y, wall
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser.add_argument('--mesh', default='default')
+    parser.add_argument('--order', type=int, default=1, choices=(1, 2))
+    parser.add_argument('--train', type=float, default=12.0, help='s of each training program')
+    parser.add_argument('--check', type=float, default=16.0, help='s of the held-out demo input')
+    parser.add_argument('--modes', type=int, nargs='+', default=[20, 30, 45])
+    parser.add_argument('--tol', type=float, default=1e-2, help='ECSW tolerance')
+    parser.add_argument('--rounds', type=int, default=2)
+    parser.add_argument('--speed-seconds', type=float, default=8.0, help='s of the demo input per speed run')
+    parser.add_argument('--json')
+    parser.add_argument('--plot')
+    parser.add_argument('--save-model', help='write the reduced model of the last --modes here')
+    args = parser.parse_args(argv)
+    single_threaded_blas()
+    material, pneumatics = prototype_plant()
+    mesh = build_trunk_mesh(resolution=args.mesh, order=args.order)
+    full = TrunkSimulator(mesh, material, pneumatics)
+    demo = InputProgram.from_mapping(Plan().program())
+    snapshots = np.concatenate([run(full, InputProgram.from_mapping(p), args.train, keep_every=2,
+                                    desc=f'training {p["type"]}')[0] for p in TRAINING])
+    _, Y_full, wall_full = run(full, demo, args.check, desc='full model, demo input')
+    span = np.ptp(Y_full, axis=0)
+    print(f'{len(snapshots)} snapshots; the tip ranges {span[0] * 1e3:.1f} x {span[1] * 1e3:.1f} x '
+          f'{span[2] * 1e3:.1f} mm under the demo input', flush=True)
+    results, curves, models = [], {}, {}
+    for r in args.modes:
+        start = time.perf_counter()
+        model = reduced_model.fit(full, snapshots, r=r, tol=args.tol,
+                                  info={'plant': 'prototype', 'mesh': args.mesh, 'order': args.order})
+        fit_time = time.perf_counter() - start
+        red = TrunkSimulator(mesh, material, pneumatics)
+        red.use_reduced_model(model)
+        _, Y_red, _ = run(red, demo, args.check)
+        err = np.linalg.norm(Y_red - Y_full, axis=1)
+        curves[r], models[r] = Y_red, (model, red)
+        results.append({'r': r, 'cells': len(model.cells), 'cells_total': len(full.elasticity.cells),
+                        'fit_s': round(fit_time, 1), 'tip_error_max_mm': float(err.max() * 1e3),
+                        'tip_error_rms_mm': float(np.sqrt(np.mean(err ** 2)) * 1e3),
+                        'newton_per_step': red.solver.stats.total_newton / red.solver.stats.steps})
+        print(f'r = {r}: {len(model.cells)} of {len(full.elasticity.cells)} cells (fit {fit_time:.0f} s); tip error '
+              f'max {err.max() * 1e3:.2f} mm, rms {results[-1]["tip_error_rms_mm"]:.2f} mm', flush=True)
+    # speed, side by side: the full model and each reduced one in turn, on the same input from rest
+    steps = int(round(args.speed_seconds / full.dt))
+    speed = {'full': []} | {r: [] for r in args.modes}
+    for _ in range(args.rounds):
+        speed['full'].append(steps / run(full, demo, steps * full.dt)[2])
+        for r in args.modes:
+            speed[r].append(steps / run(models[r][1], demo, steps * full.dt)[2])
+    for row in results:
+        row['steps_per_s'] = [round(s, 1) for s in speed[row['r']]]
+        row['speedup'] = [round(s / f, 2) for s, f in zip(speed[row['r']], speed['full'])]
+        print(f'r = {row["r"]}: {row["steps_per_s"]} steps/s, {row["speedup"]} x the full model '
+              f'({[round(s, 1) for s in speed["full"]]} steps/s)', flush=True)
+    if args.save_model:
+        model = models[args.modes[-1]][0]
+        reduced_model.save(args.save_model, model, {'tip_error_max_mm': results[-1]['tip_error_max_mm'],
+                                                     'held_out': 'the demo input', 'check_s': args.check})
+    if args.json:
+        write_results(args.json, 'reduced_plant', results, mesh=args.mesh, order=args.order, tol=args.tol,
+                      snapshots=len(snapshots), train_s=args.train, check_s=args.check,
+                      speed_s=args.speed_seconds, full_steps_per_s=speed['full'],
+                      full_check_wall_s=wall_full, tip_range_mm=(span * 1e3).tolist())
+    if args.plot:
+        import matplotlib
+        matplotlib.use('Agg')
+        import matplotlib.pyplot as plt
+        t = np.arange(1, len(Y_full) + 1) * full.dt
+        fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+        for i, (ax, name) in enumerate(zip(axes, 'xyz')):
+            ax.plot(t, Y_full[:, i] * 1e3, 'k', lw=2, label='full FEM')
+            for r in args.modes:
+                ax.plot(t, curves[r][:, i] * 1e3, lw=1, label=f'reduced, r = {r}')
+            ax.set_ylabel(f'tip {name}, mm')
+        axes[0].legend(loc='upper right', fontsize=8)
+        axes[0].set_title(f'Held-out input (the demo\'s): the full FEM ({args.mesh} mesh, order {args.order}) '
+                          'and its hyper-reduced models', fontsize=10)
+        axes[-1].set_xlabel('t, s')
+        fig.tight_layout()
+        Path(args.plot).parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(args.plot, dpi=110)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
