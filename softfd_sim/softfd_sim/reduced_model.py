@@ -124,6 +124,11 @@ def displacement_modes(snapshots: np.ndarray, x_ref: np.ndarray, mass: np.ndarra
     return (U[:, :r] / root[:, None]).reshape(len(x_ref), 3, r), sigma
 
 
+def mass_projector(V: np.ndarray, mass: np.ndarray) -> np.ndarray:
+    """V^T M (r, 3N) for modes V (N, 3, r) and lumped masses (N,), kg: q = V^T M (x - x_ref) for V^T M V = I."""
+    return (V.reshape(-1, V.shape[2]) * np.repeat(np.asarray(mass, float), 3)[:, None]).T
+
+
 class SampledElasticity:
     """The reduced internal force, energy and tangent of an `Elasticity` at x = x_ref + V q, over the cells
     ``cells`` with weights ``xi`` (the ECSW sample; every cell with xi = 1: the exact Galerkin projection),
@@ -144,6 +149,12 @@ class SampledElasticity:
         if self.rings is not None:                   # edge vectors x_j - x_i = edge_ref + edge_V q
             self._edge_ref = self.rings._D @ x_ref
             self._edge_V = np.ascontiguousarray(np.stack([self.rings._D @ V[:, i] for i in range(3)], axis=1))
+
+    def cell_forces(self, q: np.ndarray) -> np.ndarray:
+        """g_c = xi_c V_c^T f_c at q, (r, C), N: each sampled cell's reduced force (the rings apart)."""
+        F = self.F_ref + (self.B @ q).reshape(len(self.cells), 3, 3)
+        _, P, _ = evaluate_elements(self.params, np.ascontiguousarray(F), self.fibre)
+        return -(P.reshape(-1, 1, 9) @ self.B)[:, 0].T * self.weight
 
     def evaluate(self, q: np.ndarray, tangent: bool = True) -> tuple[np.ndarray, np.ndarray | None, float]:
         """(f_r (r,) N, K_r (r, r) N/m or None, energy J) at q (r,)."""
@@ -177,13 +188,10 @@ def fit(sim, snapshots: np.ndarray, r: int | None = None, energy: float | None =
     V, sigma = displacement_modes(snapshots, x_ref, sim.node_mass, sim.mesh.fixed, r, energy)
     pick = np.unique(np.linspace(0, len(snapshots) - 1, min(max_snapshots, len(snapshots))).round().astype(int))
     every = SampledElasticity(el, x_ref, V, np.arange(len(el.cells)), np.ones(len(el.cells)), with_rings=False)
-    VM = (V * sim.node_mass[:, None, None]).reshape(-1, V.shape[2]).T
+    VM = mass_projector(V, sim.node_mass)
     rows = []
     for s in pick:
-        q = VM @ (snapshots[s] - x_ref).reshape(-1)
-        F = every.F_ref + (every.B @ q).reshape(-1, 3, 3)
-        _, P, _ = evaluate_elements(every.params, np.ascontiguousarray(F), every.fibre)
-        g = -(P.reshape(-1, 1, 9) @ every.B)[:, 0].T * every.weight                  # (r, D): g_c(x_s)
+        g = every.cell_forces(VM @ (snapshots[s] - x_ref).reshape(-1))             # (r, D) at x_s projected
         norm = np.linalg.norm(g.sum(axis=1))
         if norm > 0:
             rows.append(g / norm)
@@ -219,7 +227,7 @@ class ReducedImplicitEuler:
         self.x_ref = model.x_ref
         self.sampled = SampledElasticity(elasticity, model.x_ref, model.V, model.cells, model.xi)
         self._V = model.V.reshape(-1, model.r)                                        # (3N, r)
-        self._VM = (self._V * np.repeat(np.asarray(mass, float), 3)[:, None]).T       # V^T M, (r, 3N)
+        self._VM = mass_projector(model.V, mass)
         self.k_restraint = np.zeros(len(self._V))
         self.K_s = np.zeros((model.r, model.r))
         self.stats = SolverStats()

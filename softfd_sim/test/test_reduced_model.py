@@ -83,7 +83,7 @@ def test_the_ecsw_cells_reproduce_the_reduced_force_within_the_tolerance(full):
     sampled = SampledElasticity(sim.elasticity, model.x_ref, model.V, model.cells, model.xi, with_rings=False)
     n = len(sim.elasticity.cells)
     exact = SampledElasticity(sim.elasticity, model.x_ref, model.V, np.arange(n), np.ones(n), with_rings=False)
-    VM = (model.V * sim.node_mass[:, None, None]).reshape(-1, model.r).T
+    VM = reduced_model.mass_projector(model.V, sim.node_mass)
     errors, norms = [], []
     for x in X:
         q = VM @ (x - model.x_ref).ravel()
