@@ -5,8 +5,7 @@ did not see, and speed side by side (issue #14 items 5-6).
         --plot bench/results/reduced_plant.png [--order 2] [--save-model trunk.reduced.npz]
 
 Training snapshots: the full model (prototype plant) under two programs unlike the demo's: two sums of sines
-(6 s and 10 s periods, other phases) and a sequence of steps (each chamber, pairs, all, vacuum), every second
-step kept. Held out: the demo's own input (`softfd_monitor.demo.Plan`), from rest, for ``--check`` s: the
+(6 s and 10 s periods, other phases) and a sequence of steps (``--steps``: `STEPS`), every second step kept. Held out: the demo's own input (`softfd_monitor.demo.Plan`), from rest, for ``--check`` s: the
 tip's error against the full model, max and rms, beside the tip's range. Speed: the full and each reduced
 model on the demo's input from rest, in this process, alternately (``--rounds``), steps/s and the ratio.
 """
@@ -29,13 +28,19 @@ from softfd_sim.sim_bench import write_results
 from softfd_sim.threads import single_threaded_blas
 from softfd_sim.trunk import TrunkSimulator, prototype_plant
 
-TRAINING = (
-    {'type': 'sines', 'offset': 0.1, 'terms': [{'amplitude': 0.5, 'period': 6.0, 'phase': [0.0, 2.0944, 4.1888]},
-                                               {'amplitude': 0.4, 'period': 10.0, 'phase': [0.0, 1.0, 2.0]}]},
-    {'type': 'steps', 'steps': [{'at': 0.0, 'u': [1, 0, 0]}, {'at': 2.0, 'u': [-1, 1, 0]},
-                                {'at': 4.0, 'u': [0, -1, 1]}, {'at': 6.0, 'u': [1, 1, 1]},
-                                {'at': 8.0, 'u': [-1, -1, -1]}, {'at': 10.0, 'u': [1, -1, 1]}]},
-)
+SINES = {'type': 'sines', 'offset': 0.1, 'terms': [
+    {'amplitude': 0.5, 'period': 6.0, 'phase': [0.0, 2.0944, 4.1888]},
+    {'amplitude': 0.4, 'period': 10.0, 'phase': [0.0, 1.0, 2.0]}]}
+STEPS = {   # 2 s each; 'mixed': chambers against each other from the start; 'vacuum-last': one chamber at a time,
+            # then all, vacuum only at 8 s (the full quadratic plant is slowest under vacuum, where its walls buckle)
+    'mixed': [[1, 0, 0], [-1, 1, 0], [0, -1, 1], [1, 1, 1], [-1, -1, -1], [1, -1, 1]],
+    'vacuum-last': [[1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1], [-1, -1, -1], [1, -1, 1]],
+}
+
+
+def training(steps: str) -> tuple:
+    """The two training programs: the sums of sines and the named sequence of steps."""
+    return SINES, {'type': 'steps', 'steps': [{'at': 2.0 * k, 'u': u} for k, u in enumerate(STEPS[steps])]}
 
 
 def run(sim, program, duration, keep_every=0, desc=None):
@@ -63,6 +68,7 @@ def main(argv=None) -> int:
     parser.add_argument('--train', type=float, default=12.0, help='s of each training program')
     parser.add_argument('--check', type=float, default=16.0, help='s of the held-out demo input')
     parser.add_argument('--modes', type=int, nargs='+', default=[20, 30, 45])
+    parser.add_argument('--steps', choices=sorted(STEPS), default='mixed', help='the training steps (STEPS)')
     parser.add_argument('--tol', type=float, default=1e-2, help='ECSW tolerance')
     parser.add_argument('--rounds', type=int, default=2)
     parser.add_argument('--speed-seconds', type=float, default=8.0, help='s of the demo input per speed run')
@@ -76,7 +82,7 @@ def main(argv=None) -> int:
     full = TrunkSimulator(mesh, material, pneumatics)
     demo = InputProgram.from_mapping(Plan().program())
     snapshots = np.concatenate([run(full, InputProgram.from_mapping(p), args.train, keep_every=2,
-                                    desc=f'training {p["type"]}')[0] for p in TRAINING])
+                                    desc=f'training {p["type"]}')[0] for p in training(args.steps)])
     _, Y_full, wall_full = run(full, demo, args.check, desc='full model, demo input')
     span = np.ptp(Y_full, axis=0)
     print(f'{len(snapshots)} snapshots; the tip ranges {span[0] * 1e3:.1f} x {span[1] * 1e3:.1f} x '
@@ -116,7 +122,7 @@ def main(argv=None) -> int:
                                                      'held_out': 'the demo input', 'check_s': args.check})
     if args.json:
         write_results(args.json, 'reduced_plant', results, mesh=args.mesh, order=args.order, tol=args.tol,
-                      snapshots=len(snapshots), train_s=args.train, check_s=args.check,
+                      snapshots=len(snapshots), steps=args.steps, train_s=args.train, check_s=args.check,
                       speed_s=args.speed_seconds, full_steps_per_s=speed['full'],
                       full_check_wall_s=wall_full, tip_range_mm=(span * 1e3).tolist())
     if args.plot:

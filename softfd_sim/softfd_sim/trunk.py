@@ -4,7 +4,8 @@ M(q) v' = P(q) - F(q, v) + H(q)^T u, with
 - M: lumped mass matrix of the tetrahedral mesh (rho V_e / 4 per node);
 - F: elastic forces (`softfd_sim.elasticity`; the law `MaterialParams.law`:
   corotational linear, the default, or hyperelastic Yeoh, `softfd_sim.materials`;
-  the chambers' hoop rings, `softfd_sim.rings`) and Rayleigh damping (`softfd_sim.implicit_euler`);
+  the chambers' hoop rings, `softfd_sim.rings`) and Rayleigh damping (`softfd_sim.implicit_euler`;
+  or, after `use_reduced_model`, the hyper-reduced model of the same, `softfd_sim.reduced_model`);
 - P: gravity (-z, REP 103) and the restraint of a stuck segment
   (`softfd_sim.faults`);
 - H(q)^T u: the chamber pressures on the deforming chamber walls, the
