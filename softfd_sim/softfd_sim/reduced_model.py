@@ -147,8 +147,8 @@ class SampledElasticity:
         self._Bw = (self.B * self.weight[:, None, None]).reshape(-1, self.r)         # (9 C, r), weighted
         self.rings = elasticity.rings if with_rings else None
         if self.rings is not None:                   # edge vectors x_j - x_i = edge_ref + edge_V q
-            self._edge_ref = self.rings._D @ x_ref
-            self._edge_V = np.ascontiguousarray(np.stack([self.rings._D @ V[:, i] for i in range(3)], axis=1))
+            self._edge_ref = self.rings.edge_vectors(x_ref)
+            self._edge_V = np.ascontiguousarray(self.rings.edge_vectors(V))               # (K, 3, r)
 
     def cell_forces(self, q: np.ndarray) -> np.ndarray:
         """g_c = xi_c V_c^T f_c at q, (r, C), N: each sampled cell's reduced force (the rings apart)."""

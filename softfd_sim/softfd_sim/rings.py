@@ -89,6 +89,11 @@ class Rings:
         """The springs' energy at positions x (N, 3), J."""
         return float(0.5 * np.sum(self.k * np.maximum(self._lengths(x)[1] - self.rest_length, 0.0) ** 2))
 
+    def edge_vectors(self, x: np.ndarray) -> np.ndarray:
+        """x_j - x_i for every spring, (K, ...), of a node array x (N, ...) (positions, or modes (N, 3, r))."""
+        x = np.asarray(x, float)
+        return (self._D @ x.reshape(self.n, -1)).reshape((len(self.edges),) + x.shape[1:])
+
     def forces(self, x: np.ndarray, out: np.ndarray) -> float:
         """Add the springs' forces at positions x (N, 3) into ``out`` (N, 3), N; keep their tangent
         blocks for `product`. Returns their energy, J."""

@@ -54,7 +54,7 @@ def test_every_cell_gives_the_galerkin_projection_of_force_and_tangent(full):
     solver = reduced_model.ReducedImplicitEuler(every_cell(sim, V), sim.elasticity, sim.node_mass, sim.dt)
     q = solver.project(X[-1])
     x = solver.positions(q)
-    assert 0 < np.count_nonzero(sim.elasticity.rings.edge_forces(sim.elasticity.rings._D @ x)[0][:, 0])
+    assert 0 < np.count_nonzero(sim.elasticity.rings.edge_forces(sim.elasticity.rings.edge_vectors(x))[0][:, 0])
     f_r, K_r, energy = solver.sampled.evaluate(q)
     Vf = V.reshape(-1, 12)
     f = Vf.T @ sim.elasticity.forces(x).ravel()
