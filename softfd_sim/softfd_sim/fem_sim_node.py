@@ -279,7 +279,9 @@ class FemSimNode(Node):
         values = {
             'sim_time_s': f'{sim.time:.3f}', 'real_time_factor': f'{sim.time / max(wall, 1e-9):.2f}',
             'step_time_ms': f'{1e3 * np.mean(steps):.3f}' if steps else 'nan',
+            'plant_model': self.driver.plant_model,
             'cg_iterations_per_step': f'{sim.solver.stats.total_iterations / max(sim.solver.stats.steps, 1):.2f}',
+            'newton_iterations_per_step': f'{sim.solver.stats.total_newton / max(sim.solver.stats.steps, 1):.2f}',
             'active_faults': str(len(sim.faults.active)),
             'commands': str(self.driver.counters.commands),
             'rejected_commands': str(self.driver.counters.rejected_commands),

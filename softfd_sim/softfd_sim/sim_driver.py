@@ -187,6 +187,16 @@ class SimDriver:
             faults_changed=changed, step_seconds=seconds)
 
     @property
+    def plant_model(self) -> str:
+        """What steps the trunk, for diagnostics: the full FEM (its element order and cells) or the reduced model."""
+        sim = self.sim
+        cells = len(sim.elasticity.cells)
+        if isinstance(sim.solver, reduced_model.ReducedImplicitEuler):
+            m = sim.solver.model
+            return f'reduced: r = {m.r}, {len(m.cells)} of {cells} cells ({self.config.reduced_model})'
+        return f'full FEM: {"quadratic" if self.config.element_order == 2 else "linear"} tetrahedra, {cells} cells'
+
+    @property
     def active_faults(self) -> list[Fault]:
         return list(self.sim.faults.active)
 
