@@ -130,7 +130,8 @@ class FemSimNode(Node):
         self.create_timer(1.0, self.publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.publish_fault_truth(to_stamp(sim.time))        # latched: the (healthy) start, before any step
         self.get_logger().info(
-            f'{sim.mesh.n_nodes} nodes, {sim.mesh.n_tets} tets, dt {sim.dt} s, {self.threads} thread(s), '
+            f'{sim.mesh.n_nodes} nodes, {sim.mesh.n_tets} tets ({self.driver.plant_model}), dt {sim.dt} s, '
+            f'{self.threads} thread(s), '
             f'{"real time x" + str(self.rtf) if self.real_time else "as fast as possible"}'
             + (f', reduced state on basis {self.driver.projector.basis_id[:12]}' if self.driver.projector else ''))
 

@@ -193,7 +193,7 @@ class SimDriver:
         cells = len(sim.elasticity.cells)
         if isinstance(sim.solver, reduced_model.ReducedImplicitEuler):
             m = sim.solver.model
-            return f'reduced: r = {m.r}, {len(m.cells)} of {cells} cells ({self.config.reduced_model})'
+            return f'reduced: r = {m.r}, {len(m.cells)} of {cells} cells, from {self.config.reduced_model}'
         return f'full FEM: {"quadratic" if self.config.element_order == 2 else "linear"} tetrahedra, {cells} cells'
 
     @property

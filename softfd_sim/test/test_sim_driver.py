@@ -111,7 +111,7 @@ def test_the_reduced_model_parameter_steps_the_hyper_reduced_plant(tmp_path):
     reduced_model.save(path, reduced_model.fit(full.sim, np.array(snapshots), r=6, tol=1e-3))
     driver = SimDriver(DriverConfig(reduced_model=str(path)))
     assert isinstance(driver.sim.solver, reduced_model.ReducedImplicitEuler)
-    assert driver.plant_model == f'reduced: r = 6, {len(driver.sim.solver.model.cells)} of 3510 cells ({path})'
+    assert driver.plant_model == f'reduced: r = 6, {len(driver.sim.solver.model.cells)} of 3510 cells, from {path}'
     assert full.plant_model == 'full FEM: linear tetrahedra, 3510 cells'
     driver.command([0.8, 0.0, 0.3])
     for _ in range(15):
