@@ -60,11 +60,6 @@ def sparse_nnls(G: np.ndarray, b: np.ndarray, tol: float, max_terms: int | None 
     active = np.zeros(n, bool)
     skip = np.zeros(n, bool)                        # columns the solve dropped as soon as they came in
 
-    def residual_norm(idx):
-        xa = x[idx]
-        Gaa = np.array([gram[j][idx] for j in idx]) if len(idx) else np.zeros((0, 0))
-        return np.sqrt(max(bb - 2 * xa @ Atb[idx] + xa @ Gaa @ xa, 0.0))
-
     target = tol * np.sqrt(bb)
     norm = np.sqrt(bb)
     while norm > target:
@@ -97,5 +92,6 @@ def sparse_nnls(G: np.ndarray, b: np.ndarray, tol: float, max_terms: int | None 
             active[idx[x[idx] <= 1e-12 * max(1.0, x[idx].max())]] = False
             x[~active] = 0.0
         skip[j] = not active[j]                      # numerically dependent on the active cells
-        norm = residual_norm(np.flatnonzero(active))
+        xa = x[idx]                                  # |b - A x| from the active block the solve used
+        norm = np.sqrt(max(bb - 2 * xa @ Atb[idx] + xa @ Gaa @ xa, 0.0))
     return x / scale
