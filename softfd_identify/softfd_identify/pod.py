@@ -32,27 +32,7 @@ import numpy as np
 import scipy.linalg
 
 from softfd_sim import basis_file
-
-
-def modes(S: np.ndarray, r: int | None = None, energy: float | None = None):
-    """Leading left singular vectors of S (n, s).
-
-    Returns (V_r (n, r), sigma (min(n, s),), captured energy fraction).
-    Exactly one of ``r`` and ``energy`` (in (0, 1]) selects the count.
-    """
-    if (r is None) == (energy is None):
-        raise ValueError('give either a mode count r or an energy fraction')
-    if not np.all(np.isfinite(S)):
-        raise ValueError('snapshot matrix has non-finite entries')
-    U, sigma, _ = scipy.linalg.svd(S, full_matrices=False, lapack_driver='gesdd', check_finite=False)
-    cumulative = np.cumsum(sigma ** 2) / max(np.sum(sigma ** 2), np.finfo(float).tiny)
-    if r is None:
-        if not 0 < energy <= 1:
-            raise ValueError(f'energy fraction must be in (0, 1], got {energy}')
-        r = int(np.searchsorted(cumulative, energy - 1e-15) + 1)
-    if not 1 <= r <= len(sigma):
-        raise ValueError(f'mode count must be in [1, {len(sigma)}], got {r}')
-    return U[:, :r], sigma, float(cumulative[r - 1])
+from softfd_sim.pod_modes import modes
 
 
 def selection_matrix(n: int, ee_nodes: np.ndarray) -> np.ndarray:

@@ -39,6 +39,7 @@ from softfd_sim.ecsw import sparse_nnls
 from softfd_sim.elasticity import Elasticity
 from softfd_sim.implicit_euler import SolverStats
 from softfd_sim.materials import evaluate_elements, tangents
+from softfd_sim.pod_modes import modes
 
 KIND, VERSION = 'reduced_model', 1
 ARRAYS = ('x_ref', 'V', 'cells', 'xi', 'sigma')
@@ -108,20 +109,10 @@ def displacement_modes(snapshots: np.ndarray, x_ref: np.ndarray, mass: np.ndarra
     X = np.asarray(snapshots, float) - x_ref
     if X.ndim != 3 or X.shape[1:] != x_ref.shape or not np.all(np.isfinite(X)):
         raise ValueError(f'snapshots must be finite (S, N, 3) = (S, {len(x_ref)}, 3), got {X.shape}')
-    if (r is None) == (energy is None):
-        raise ValueError('give either a mode count r or an energy fraction')
     X[:, fixed] = 0.0
     root = np.sqrt(np.repeat(mass, 3))
-    U, sigma, _ = np.linalg.svd(X.reshape(len(X), -1).T * root[:, None], full_matrices=False)
-    captured = np.cumsum(sigma ** 2) / max(np.sum(sigma ** 2), np.finfo(float).tiny)
-    if r is None:
-        if not 0 < energy <= 1:
-            raise ValueError(f'energy fraction must be in (0, 1], got {energy}')
-        r = int(np.searchsorted(captured, energy - 1e-15) + 1)
-    rank = int(np.sum(sigma > 1e-10 * sigma[0])) if len(sigma) and sigma[0] > 0 else 0
-    if not 1 <= r <= rank:
-        raise ValueError(f'mode count must be in [1, {rank}] (the snapshots\' rank), got {r}')
-    return (U[:, :r] / root[:, None]).reshape(len(x_ref), 3, r), sigma
+    U, sigma, _ = modes(X.reshape(len(X), -1).T * root[:, None], r, energy)
+    return (U / root[:, None]).reshape(len(x_ref), 3, U.shape[1]), sigma
 
 
 def mass_projector(V: np.ndarray, mass: np.ndarray) -> np.ndarray:
