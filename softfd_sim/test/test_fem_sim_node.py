@@ -5,6 +5,7 @@ import sys
 
 import numpy as np
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from softfd_msgs.msg import ActuatorCommand, ActuatorState, EndEffectorState, Fault, FaultTruth, Markers
@@ -83,6 +84,21 @@ def test_invalid_commands_are_rejected_and_a_silent_command_stream_stops_the_pum
     assert ros_node.spin_until(lambda: states[-1].rejected_frames >= 1, 10)
     assert ros_node.spin_until(lambda: states[-1].watchdog_tripped, 10)
     assert list(states[-1].u_applied) == [0.0, 0.0, 0.0] and states[-1].watchdog_trips >= 1
+
+    # /diagnostics (1 Hz, wall clock) counts the same events and names the plant model
+    diagnostics = []
+    node.create_subscription(DiagnosticArray, '/diagnostics', last(diagnostics), STREAM)
+
+    def reported():
+        return diagnostics and {kv.key: kv.value for kv in diagnostics[-1].status[0].values}
+
+    assert ros_node.spin_until(lambda: reported() and int(reported()['watchdog_trips']) >= 1, 10)
+    status, values = diagnostics[-1].status[0], reported()
+    assert (status.name, status.level, status.message) == ('fem_sim: simulation', DiagnosticStatus.OK, 'running')
+    assert values['plant_model'] == 'full FEM: linear tetrahedra, 3510 cells'
+    assert int(values['commands']) >= 20 and int(values['rejected_commands']) == 1
+    assert float(values['sim_time_s']) > 0 and float(values['cg_iterations_per_step']) > 0
+    assert float(values['newton_iterations_per_step']) >= 0 and values['active_faults'] == '0'
 
 
 @pytest.mark.parametrize('arg, message', [('dt:=1.0', 'parameter dt'), ('mesh:=giant', 'parameter mesh'),
