@@ -41,6 +41,9 @@ class Plan:
     """What the demo runs. Times in s of sim time; noise in m per marker coordinate."""
 
     mesh: str = 'default'
+    element_order: int = 1                # 1: linear tetrahedra, 2: quadratic (softfd_sim.elements)
+    reduced_model: str = ''               # a reduced_model file (bench/reduced_plant.py): the plant steps in its
+                                          # modes; '': the full FEM
     plant: str = 'prototype'              # softfd_sim.trunk.PLANTS
     period: float = 8.0                   # input period
     offset: float = 0.2                   # of every chamber's command
@@ -120,8 +123,10 @@ class Plan:
                'mocap': {'noise_std': self.mocap_noise, 'dropout_rate': self.mocap_dropout,
                          'latency': self.mocap_latency},
                'mocap_state': {'velocity_window': self.velocity_window},
-               'mesh': self.mesh, 'plant': self.plant, 'model': model,
+               'mesh': self.mesh, 'element_order': self.element_order, 'plant': self.plant, 'model': model,
                'faults': [{'type': t, 'segment': s, 'at': self.onset} for t, s in faults]}
+        if self.reduced_model:
+            doc['reduced_model'] = self.reduced_model
         if record:
             doc['record'] = list(record)
         if model is not None:
@@ -203,14 +208,16 @@ class Demo:
         from softfd_sim import snapshots
         from softfd_sim.input_program import InputProgram
         from softfd_sim.threads import single_threaded_blas
-        from softfd_sim.trunk import TrunkSimulator, plant
         from softfd_sim.progress import sim_time_bar
+        from softfd_sim.sim_driver import DriverConfig, simulator
         path = self.folder / 'training_snapshots.npz'
         if path.exists():
             print(f'{path} exists: reused')
             return path
         single_threaded_blas()
-        sim = TrunkSimulator(self.plan.mesh, *plant(self.plan.plant), dt=0.01)
+        p = self.plan
+        sim = simulator(DriverConfig(mesh=p.mesh, element_order=p.element_order, reduced_model=p.reduced_model,
+                                     plant=p.plant))
         program = InputProgram.from_mapping(self.plan.program())
         with sim_time_bar(round(self.plan.train_duration / sim.dt), 'sim_snapshots', sim.dt) as progress:
             arrays = snapshots.record(sim, program, self.plan.train_duration, 2, progress)
@@ -379,7 +386,8 @@ class Demo:
         runs = [(name, self.runs / name / 'residuals.png') for name in (r['scenario'] for r in summary['rows'])]
         text = [
             '# softfd demo report', '',
-            f'Plant `{p.plant}`, mesh `{p.mesh}`, input period {p.period:g} s, training run {p.train_duration:g} s x {p.passes} passes, '
+            f'Plant `{p.plant}`, mesh `{p.mesh}` ({"quadratic" if p.element_order == 2 else "linear"} tetrahedra'
+            f'{f", stepped by the reduced model `{Path(p.reduced_model).name}`" if p.reduced_model else ""}), input period {p.period:g} s, training run {p.train_duration:g} s x {p.passes} passes, '
             f'runs of {p.run_duration:g} s with the fault at {p.onset:g} s, warm-up {p.warmup:g} s, mocap noise '
             f'{p.mocap_noise * 1e3:g} mm per marker coordinate ({p.mocap_dropout:.0%} of markers hidden, latency '
             f'{p.mocap_latency * 1e3:g} ms). Thresholds: {summary["thresholds_note"]}; the '
@@ -454,10 +462,16 @@ def main(argv=None) -> int:
     ap.add_argument('--quick', action='store_true', help='a shortened plan (CI)')
     ap.add_argument('--plant', choices=('prototype', 'legacy'), default='prototype',
                     help="the simulated plant; 'legacy': the 7 mm plant with the paper's sines and 0.02 mm mocap")
+    ap.add_argument('--element-order', type=int, choices=(1, 2), default=1,
+                    help='1: linear tetrahedra (default), 2: quadratic (the converged trunk; with --reduced-model)')
+    ap.add_argument('--reduced-model', help='a reduced_model file (bench/reduced_plant.py --save-model): the '
+                                            'plant steps in its modes (its mesh and element order must match)')
     args = ap.parse_args(argv)
     plan = Plan.quick() if args.quick else Plan()
     if args.paper:
         plan = replace(plan, mesh='paper')
+    plan = replace(plan, element_order=args.element_order,
+                   reduced_model=str(Path(args.reduced_model).resolve()) if args.reduced_model else '')
     if args.plant == 'legacy':
         plan = plan.on_legacy()
     from softfd_monitor.ros_scenario import interruptible

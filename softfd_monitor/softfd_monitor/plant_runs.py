@@ -37,7 +37,9 @@ class PlantRun:
     and outputs (SI)."""
 
     def __init__(self, plan: Plan, seed: int):
-        self.driver = SimDriver(DriverConfig(mesh=plan.mesh, plant=plan.plant, mocap_noise_std=plan.mocap_noise,
+        self.driver = SimDriver(DriverConfig(mesh=plan.mesh, element_order=plan.element_order,
+                                             reduced_model=plan.reduced_model, plant=plan.plant,
+                                             mocap_noise_std=plan.mocap_noise,
                                              mocap_dropout_rate=plan.mocap_dropout, mocap_latency=plan.mocap_latency,
                                              seed=seed))
         self.estimator = EndEffectorEstimator(EstimatorConfig(template=DEFAULT_MARKERS,

@@ -17,6 +17,8 @@ and optionally
     monitor: {warmup: 10.0, window_length: 1.5, observer_gain: 2.0}   # fd_monitor parameters
     mocap_state: {velocity_window: 0.2}                                 # mocap_state parameters
     mesh: default                # fem_sim mesh
+    element_order: 1             # fem_sim element order: 1 linear, 2 quadratic tetrahedra
+    reduced_model: trunk.npz     # fem_sim steps this hyper-reduced model (softfd_sim.reduced_model)
     plant: prototype             # fem_sim plant (softfd_sim.trunk.PLANTS: prototype | legacy)
     record: [actuator_cmd, end_effector]   # topics recorded to <output folder>/bag
     links:                       # lossy, late hops (softfd_sim.network_link), one link_relay each
@@ -50,7 +52,8 @@ from softfd_sim.network_link import LinkConfig
 from softfd_sim.trunk import plant
 
 REQUIRED = ('seed', 'duration', 'input', 'mocap', 'model', 'faults')
-OPTIONAL = ('thresholds', 'bank', 'monitor', 'mocap_state', 'mesh', 'plant', 'record', 'links')
+OPTIONAL = ('thresholds', 'bank', 'monitor', 'mocap_state', 'mesh', 'element_order', 'reduced_model', 'plant',
+            'record', 'links')
 #: topics a link may carry, with their type, and the nodes that subscribe them
 LINKABLE = {'mocap/markers': ('softfd_msgs/msg/Markers', ('mocap_state',)),
             'end_effector': ('softfd_msgs/msg/EndEffectorState', ('fd_monitor', 'record'))}
@@ -150,6 +153,8 @@ class Scenario:
     source: str = ''
     bank: Path | None = None
     links: list = field(default_factory=list)     # [Link]
+    element_order: int = 1
+    reduced_model: Path | None = None
 
     @classmethod
     def from_mapping(cls, doc, base: Path = Path('.'), source: str = '') -> 'Scenario':
@@ -192,6 +197,9 @@ class Scenario:
         mesh = doc.get('mesh', 'default')
         if mesh not in RESOLUTIONS:
             raise ValueError(f'mesh must be one of {", ".join(sorted(RESOLUTIONS))}, got {mesh!r}')
+        element_order = doc.get('element_order', 1)
+        if element_order not in (1, 2) or isinstance(element_order, bool):
+            raise ValueError(f'element_order must be 1 (linear) or 2 (quadratic tetrahedra), got {element_order!r}')
         plant_name = doc.get('plant', 'prototype')
         plant(plant_name)                          # ValueError naming the plants there are
         record = doc.get('record') or []
@@ -210,9 +218,14 @@ class Scenario:
         resolve = lambda p: Path(p) if Path(p).is_absolute() else base / p   # noqa: E731
         if bank is not None and not resolve(bank).is_dir():
             raise ValueError(f'bank: {resolve(bank)} is not a folder (train_bank writes one)')
+        reduced = doc.get('reduced_model')
+        if reduced is not None and not (isinstance(reduced, str) and reduced and resolve(reduced).is_file()):
+            raise ValueError(f'reduced_model: {reduced!r} is not a file (bench/reduced_plant.py --save-model '
+                             'writes one)')
         return cls(seed, duration, program, mocap, resolve(model) if model else None, faults,
                    resolve(thresholds) if isinstance(thresholds, str) else thresholds, monitor, mocap_state, mesh,
-                   plant_name, record, source, resolve(bank) if bank else None, links)
+                   plant_name, record, source, resolve(bank) if bank else None, links, element_order,
+                   resolve(reduced) if reduced else None)
 
     @classmethod
     def from_yaml(cls, path) -> 'Scenario':

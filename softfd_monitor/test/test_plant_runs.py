@@ -5,11 +5,15 @@ import multiprocessing
 import os
 from concurrent.futures import ProcessPoolExecutor
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from softfd_monitor.demo import Plan
-from softfd_monitor.plant_runs import branches, joined
+from softfd_monitor.plant_runs import PlantRun, branches, joined
+from softfd_monitor.scenario import Scenario
+from softfd_sim import reduced_model
 from softfd_sim.faults import SEGMENT_ALL, Fault, FaultType
 
 PLAN = Plan().on_legacy()
@@ -69,3 +73,31 @@ def test_two_children_at_once_give_what_one_at_a_time_gives(runs):
 def test_workers_must_be_a_positive_integer(tmp_path):
     with pytest.raises(ValueError, match='workers must be an integer >= 1'):
         branches(PLAN, 3, FAULTS, 0.1, tmp_path, workers=0)
+
+
+def test_a_plan_with_a_reduced_model_steps_its_plant_and_its_scenarios_simulator_in_it(tmp_path):
+    """Plan.reduced_model reaches every simulator the demo starts: the in-process runs (PlantRun) and fem_sim
+    in its scenarios (the parameter on its command line, the path checked where the scenario is read)."""
+    from softfd_monitor.ros_scenario import commands
+    plan = Plan()
+    full = PlantRun(plan, seed=0)
+    snapshots = []
+    for _ in range(12):
+        full.step()
+        snapshots.append(full.driver.sim.x.copy())
+    path = tmp_path / 'trunk.reduced.npz'
+    reduced_model.save(path, reduced_model.fit(full.driver.sim, np.array(snapshots), r=5, tol=1e-3))
+    plan = replace(plan, reduced_model=str(path))
+    run = PlantRun(plan, seed=0)
+    assert run.driver.plant_model.startswith('reduced: r = 5, ') and run.driver.plant_model.endswith(str(path))
+    for _ in range(12):
+        run.step()
+    # the program's first 0.12 s are in the fit's span: the reduced plant retraces the full one closely
+    rise = np.ptp(np.array(full.series['y_true'])[:, :3], axis=0).max()
+    assert np.abs(np.array(run.series['y_true'])[:, :3] - np.array(full.series['y_true'])[:, :3]).max() < 0.05 * rise
+    doc = plan.scenario(seed=1, duration=5.0, model=None)
+    assert (doc['element_order'], doc['reduced_model']) == (1, str(path))
+    sc = Scenario.from_mapping(doc, tmp_path)
+    argv = commands(sc, tmp_path)['fem_sim']
+    assert argv[argv.index(f'reduced_model:={path}') - 1] == '-p' and 'element_order:=1' in argv
+    assert 'reduced_model' not in Plan().scenario(seed=1, duration=5.0, model=None)

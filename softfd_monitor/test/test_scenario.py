@@ -44,7 +44,12 @@ def test_the_scenario_plant_reaches_fem_sim(tmp_path):
     from softfd_monitor.ros_scenario import commands
     sc = Scenario.from_mapping({**GOOD, 'plant': 'prototype'}, tmp_path)
     argv = commands(sc, tmp_path)['fem_sim']
-    assert argv[argv.index('plant:=prototype') - 1] == '-p'
+    assert argv[argv.index('plant:=prototype') - 1] == '-p' and 'element_order:=1' in argv
+    assert not any(a.startswith('reduced_model') for a in argv)
+    (tmp_path / 'trunk.npz').write_bytes(b'')          # its content is fem_sim's to check (test_sim_driver)
+    sc = Scenario.from_mapping({**GOOD, 'element_order': 2, 'reduced_model': 'trunk.npz'}, tmp_path)
+    argv = commands(sc, tmp_path)['fem_sim']
+    assert 'element_order:=2' in argv and argv[argv.index(f'reduced_model:={tmp_path / "trunk.npz"}') - 1] == '-p'
 
 
 @pytest.mark.parametrize('change, message', [
@@ -63,6 +68,10 @@ def test_the_scenario_plant_reaches_fem_sim(tmp_path):
     ({'monitor': {'window': 2.0}}, r'monitor: unknown key\(s\) window'),
     ({'mesh': 'huge'}, 'mesh must be one of'),
     ({'plant': 'real'}, 'plant must be one of legacy, prototype'),
+    ({'element_order': 3}, r'element_order must be 1 \(linear\) or 2 \(quadratic tetrahedra\), got 3'),
+    ({'element_order': True}, 'element_order must be 1'),
+    ({'reduced_model': 'absent.npz'}, r"reduced_model: 'absent.npz' is not a file"),
+    ({'reduced_model': ''}, "reduced_model: '' is not a file"),
     ({'record': 'end_effector'}, 'record must be a list of topic names'),
     ({'model': None, 'thresholds': 'th.yaml'}, 'thresholds, bank and monitor need a model'),
     ({'links': {'topic': 'end_effector'}}, 'links must be a list'),

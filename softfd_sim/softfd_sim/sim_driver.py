@@ -84,19 +84,26 @@ class Counters:
     watchdog_trips: int = 0
 
 
+def simulator(config: DriverConfig) -> TrunkSimulator:
+    """The trunk the configuration names: its mesh, element order and plant, stepped by the full FEM or, with
+    ``reduced_model``, by that hyper-reduced model. ValueError names the parameter that is wrong."""
+    config.validate()
+    sim = TrunkSimulator(build_trunk_mesh(resolution=config.mesh, order=config.element_order),
+                         *plant(config.plant), dt=config.dt)
+    if config.reduced_model:
+        try:
+            sim.use_reduced_model(reduced_model.load(config.reduced_model))
+        except (OSError, ValueError) as exc:
+            raise ValueError(f'parameter reduced_model: {exc}') from None
+    return sim
+
+
 class SimDriver:
     def __init__(self, config: DriverConfig):
-        config.validate()
+        self.sim = simulator(config)
         self.config = config
         self.mocap = MocapModel(config.mocap_noise_std, config.mocap_dropout_rate, config.mocap_latency,
                                 config.seed)
-        self.sim = TrunkSimulator(build_trunk_mesh(resolution=config.mesh, order=config.element_order),
-                                  *plant(config.plant), dt=config.dt)
-        if config.reduced_model:
-            try:
-                self.sim.use_reduced_model(reduced_model.load(config.reduced_model))
-            except (OSError, ValueError) as exc:
-                raise ValueError(f'parameter reduced_model: {exc}') from None
         self.projector = None
         if config.basis_file:
             arrays, _, basis_id = basis_file.load(config.basis_file)
