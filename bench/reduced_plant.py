@@ -4,17 +4,31 @@ did not see, and speed side by side (issue #14 items 5-6).
     python3 bench/reduced_plant.py --modes 20 30 45 --json bench/results/reduced_plant.json \
         --plot bench/results/reduced_plant.png [--order 2] [--save-model trunk.reduced.npz]
 
-Training snapshots: the full model (prototype plant) under two programs unlike the demo's: two sums of sines
-(6 s and 10 s periods, other phases) and a sequence of steps (``--steps``: `STEPS`), every second step kept. Held out: the demo's own input (`softfd_monitor.demo.Plan`), from rest, for ``--check`` s: the
-tip's error against the full model, max and rms, beside the tip's range. Speed: the full and each reduced
-model on the demo's input from rest, in this process, alternately (``--rounds``), steps/s and the ratio.
+Training snapshots: the full model (prototype plant) under programs unlike the demo's (``--programs``,
+`PROGRAMS`: sums of sines at other periods and phases, sequences of steps), every second step kept. Held
+out: the demo's own input (`softfd_monitor.demo.Plan`), from rest, for ``--check`` s: the tip's error
+against the full model, max and rms, beside the tip's range. Speed: the full and each reduced model on the
+demo's input from rest, in this process, alternately (``--rounds``), steps/s and the ratio.
+
+The full quadratic plant takes 2-9 s per step (its walls buckle under vacuum): ``--cache DIR`` keeps each
+full-model run (a training program or the held-out check) in DIR, named for the plant, mesh, order, program
+and duration, and reads it back instead of running it again; ``--full-only PROGRAM ...|check`` fills the cache
+with those runs and stops, so that separate processes can run them side by side, e.g.
+
+    python3 bench/reduced_plant.py --order 2 --cache /var/tmp/rp --full-only sines &
+    python3 bench/reduced_plant.py --order 2 --cache /var/tmp/rp --full-only sines-reverse &
+    python3 bench/reduced_plant.py --order 2 --cache /var/tmp/rp --full-only check
+    python3 bench/reduced_plant.py --order 2 --cache /var/tmp/rp --programs sines sines-reverse \
+        --speed-seconds 0.5 --json ...
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -31,16 +45,19 @@ from softfd_sim.trunk import TrunkSimulator, prototype_plant
 SINES = {'type': 'sines', 'offset': 0.1, 'terms': [
     {'amplitude': 0.5, 'period': 6.0, 'phase': [0.0, 2.0944, 4.1888]},
     {'amplitude': 0.4, 'period': 10.0, 'phase': [0.0, 1.0, 2.0]}]}
+# the tip circling the other way from the demo's, at other periods, over an extension common to the chambers
+SINES_REVERSE = {'type': 'sines', 'offset': 0.25, 'terms': [
+    {'amplitude': 0.45, 'period': 5.0, 'phase': [0.0, 4.1888, 2.0944]},
+    {'amplitude': 0.35, 'period': 9.0}]}
 STEPS = {   # 2 s each; 'mixed': chambers against each other from the start; 'vacuum-last': one chamber at a time,
-            # then all, vacuum only at 8 s (the full quadratic plant is slowest under vacuum, where its walls buckle)
+            # then all, vacuum only at 8 s (the full quadratic plant is slowest under vacuum, where its walls
+            # buckle: held vacuum costs it 15-20 min per simulated second, the sines about 1 min)
     'mixed': [[1, 0, 0], [-1, 1, 0], [0, -1, 1], [1, 1, 1], [-1, -1, -1], [1, -1, 1]],
     'vacuum-last': [[1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1], [-1, -1, -1], [1, -1, 1]],
 }
-
-
-def training(steps: str) -> tuple:
-    """The two training programs: the sums of sines and the named sequence of steps."""
-    return SINES, {'type': 'steps', 'steps': [{'at': 2.0 * k, 'u': u} for k, u in enumerate(STEPS[steps])]}
+PROGRAMS = {'sines': SINES, 'sines-reverse': SINES_REVERSE} | {
+    f'steps-{name}': {'type': 'steps', 'steps': [{'at': 2.0 * k, 'u': u} for k, u in enumerate(steps)]}
+    for name, steps in STEPS.items()}
 
 
 def run(sim, program, duration, keep_every=0, desc=None):
@@ -61,6 +78,25 @@ def run(sim, program, duration, keep_every=0, desc=None):
     return np.array(X), Y, wall
 
 
+def cached_run(cache, sim, name, program: dict, duration, keep_every=0):
+    """`run` of the full model from rest, or its result read from the directory ``cache`` (None: no cache).
+    The file's name holds the program's CRC-32, so a changed program or plant is never read as another."""
+    if cache is None:
+        return run(sim, InputProgram.from_mapping(program), duration, keep_every, desc=name)[:2]
+    key = json.dumps([program, duration, keep_every, sim.dt, repr(sim.material), repr(sim.pneumatics),
+                      sim.mesh.nodes.shape], sort_keys=True)
+    path = Path(cache) / f'{name.replace(" ", "_")}-{duration:g}s-{zlib.crc32(key.encode()):08x}.npz'
+    if path.exists():
+        with np.load(path) as f:
+            print(f'{name}: read from {path}', flush=True)
+            return f['X'], f['Y']
+    X, Y, _ = run(sim, InputProgram.from_mapping(program), duration, keep_every, desc=name)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez(path.with_suffix('.part.npz'), X=X, Y=Y)
+    path.with_suffix('.part.npz').replace(path)
+    return X, Y
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--mesh', default='default')
@@ -68,22 +104,35 @@ def main(argv=None) -> int:
     parser.add_argument('--train', type=float, default=12.0, help='s of each training program')
     parser.add_argument('--check', type=float, default=16.0, help='s of the held-out demo input')
     parser.add_argument('--modes', type=int, nargs='+', default=[20, 30, 45])
-    parser.add_argument('--steps', choices=sorted(STEPS), default='mixed', help='the training steps (STEPS)')
+    parser.add_argument('--programs', nargs='+', choices=sorted(PROGRAMS), default=['sines', 'steps-mixed'],
+                        help='the training programs (PROGRAMS)')
     parser.add_argument('--tol', type=float, default=1e-2, help='ECSW tolerance')
     parser.add_argument('--rounds', type=int, default=2)
     parser.add_argument('--speed-seconds', type=float, default=8.0, help='s of the demo input per speed run')
     parser.add_argument('--json')
     parser.add_argument('--plot')
     parser.add_argument('--save-model', help='write the reduced model of the last --modes here')
+    parser.add_argument('--cache', help='a directory keeping the full model\'s runs (see above)')
+    parser.add_argument('--full-only', nargs='+', choices=sorted(PROGRAMS) + ['check'],
+                        help='fill --cache with these runs of the full model and stop')
     args = parser.parse_args(argv)
+    if args.full_only and not args.cache:
+        parser.error('--full-only needs --cache (where its runs go)')
     single_threaded_blas()
     material, pneumatics = prototype_plant()
     mesh = build_trunk_mesh(resolution=args.mesh, order=args.order)
     full = TrunkSimulator(mesh, material, pneumatics)
-    demo = InputProgram.from_mapping(Plan().program())
-    snapshots = np.concatenate([run(full, InputProgram.from_mapping(p), args.train, keep_every=2,
-                                    desc=f'training {p["type"]}')[0] for p in training(args.steps)])
-    _, Y_full, wall_full = run(full, demo, args.check, desc='full model, demo input')
+    demo_program = Plan().program()
+    demo = InputProgram.from_mapping(demo_program)
+    tag = f'{args.mesh} order {args.order}'
+    wanted = set(args.full_only or args.programs + ['check'])
+    snapshots = [cached_run(args.cache, full, f'{tag} training {name}', PROGRAMS[name], args.train, keep_every=2)[0]
+                 for name in args.programs if name in wanted]
+    if 'check' in wanted:
+        Y_full = cached_run(args.cache, full, f'{tag} demo input', demo_program, args.check)[1]
+    if args.full_only:
+        return 0
+    snapshots = np.concatenate(snapshots)
     span = np.ptp(Y_full, axis=0)
     print(f'{len(snapshots)} snapshots; the tip ranges {span[0] * 1e3:.1f} x {span[1] * 1e3:.1f} x '
           f'{span[2] * 1e3:.1f} mm under the demo input', flush=True)
@@ -122,9 +171,9 @@ def main(argv=None) -> int:
                                                      'held_out': 'the demo input', 'check_s': args.check})
     if args.json:
         write_results(args.json, 'reduced_plant', results, mesh=args.mesh, order=args.order, tol=args.tol,
-                      snapshots=len(snapshots), steps=args.steps, train_s=args.train, check_s=args.check,
+                      snapshots=len(snapshots), programs=args.programs, train_s=args.train, check_s=args.check,
                       speed_s=args.speed_seconds, full_steps_per_s=speed['full'],
-                      full_check_wall_s=wall_full, tip_range_mm=(span * 1e3).tolist())
+                      tip_range_mm=(span * 1e3).tolist())
     if args.plot:
         import matplotlib
         matplotlib.use('Agg')
