@@ -125,10 +125,10 @@ def main(argv=None) -> int:
     demo_program = Plan().program()
     demo = InputProgram.from_mapping(demo_program)
     tag = f'{args.mesh} order {args.order}'
-    wanted = set(args.full_only or args.programs + ['check'])
+    runs = args.full_only or args.programs + ['check']
     snapshots = [cached_run(args.cache, full, f'{tag} training {name}', PROGRAMS[name], args.train, keep_every=2)[0]
-                 for name in args.programs if name in wanted]
-    if 'check' in wanted:
+                 for name in runs if name != 'check']
+    if 'check' in runs:
         Y_full = cached_run(args.cache, full, f'{tag} demo input', demo_program, args.check)[1]
     if args.full_only:
         return 0
