@@ -95,6 +95,12 @@ class Plan:
             return tuple(frozen(x) for x in v) if isinstance(v, list) else v
         return cls(**{f.name: frozen(values[f.name]) for f in fields(cls) if f.name in values})
 
+    def plant_model(self) -> str:
+        """The simulated trunk in words: its mesh, its elements and what steps it."""
+        elements = 'quadratic' if self.element_order == 2 else 'linear'
+        stepped = f', stepped by the reduced model {Path(self.reduced_model).name}' if self.reduced_model else ''
+        return f'mesh {self.mesh}, {elements} tetrahedra{stepped}'
+
     def bank_runs(self) -> list[tuple[int, tuple]]:
         """The bank's fault recordings as (mocap seed, its onsets): onset k on seed bank_seeds[k % len]."""
         n = len(self.bank_seeds)
@@ -386,8 +392,7 @@ class Demo:
         runs = [(name, self.runs / name / 'residuals.png') for name in (r['scenario'] for r in summary['rows'])]
         text = [
             '# softfd demo report', '',
-            f'Plant `{p.plant}`, mesh `{p.mesh}` ({"quadratic" if p.element_order == 2 else "linear"} tetrahedra'
-            f'{f", stepped by the reduced model `{Path(p.reduced_model).name}`" if p.reduced_model else ""}), input period {p.period:g} s, training run {p.train_duration:g} s x {p.passes} passes, '
+            f'Plant `{p.plant}` ({p.plant_model()}), input period {p.period:g} s, training run {p.train_duration:g} s x {p.passes} passes, '
             f'runs of {p.run_duration:g} s with the fault at {p.onset:g} s, warm-up {p.warmup:g} s, mocap noise '
             f'{p.mocap_noise * 1e3:g} mm per marker coordinate ({p.mocap_dropout:.0%} of markers hidden, latency '
             f'{p.mocap_latency * 1e3:g} ms). Thresholds: {summary["thresholds_note"]}; the '
@@ -416,7 +421,7 @@ class Demo:
     def execute(self) -> dict:
         total = 9
         t = self.step(1, total, f'simulating the training run ({self.plan.train_duration:g} s, plant {self.plan.plant}, '
-                                f'mesh {self.plan.mesh})')
+                                f'{self.plan.plant_model()})')
         snaps = self.simulate_training()
         self.timing['simulate'] = time.monotonic() - t
         t = self.step(2, total, 'POD basis')

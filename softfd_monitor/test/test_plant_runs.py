@@ -101,3 +101,5 @@ def test_a_plan_with_a_reduced_model_steps_its_plant_and_its_scenarios_simulator
     argv = commands(sc, tmp_path)['fem_sim']
     assert argv[argv.index(f'reduced_model:={path}') - 1] == '-p' and 'element_order:=1' in argv
     assert 'reduced_model' not in Plan().scenario(seed=1, duration=5.0, model=None)
+    assert plan.plant_model() == 'mesh default, linear tetrahedra, stepped by the reduced model trunk.reduced.npz'
+    assert replace(Plan(), element_order=2).plant_model() == 'mesh default, quadratic tetrahedra'
