@@ -25,6 +25,7 @@ from softfd_monitor.end_effector import EndEffectorEstimator, EstimatorConfig
 from softfd_sim.faults import Fault
 from softfd_sim.input_program import InputProgram
 from softfd_sim.sim_driver import MARKER_LABELS, DriverConfig, SimDriver
+from softfd_sim.threads import single_threaded_blas
 from softfd_sim.trunk import DEFAULT_MARKERS
 
 FIELDS = ('t', 'u', 'y_true', 'p', 't_y', 'y')
@@ -85,9 +86,11 @@ def branches(plan: Plan, seed: int, faults: list[Fault], after: float, folder: P
     """The healthy run (up to the last onset + ``after``) and, per fault (its ``onset`` in sim s), the
     faulty run's series from its onset on, ``after`` s long; ``folder`` holds the children's results.
     At most ``workers`` children run at once (the parent waits for one to end before forking the next, so
-    it mostly sleeps: 2 on this 2-core machine)."""
+    it mostly sleeps: 2 on this 2-core machine). BLAS is limited to one thread in this process and its
+    children (`softfd_sim.threads`): they only run simulators, side by side."""
     if not (isinstance(workers, int) and workers >= 1):
         raise ValueError(f'workers must be an integer >= 1, got {workers!r}')
+    single_threaded_blas()
     faults = sorted(enumerate(faults), key=lambda item: item[1].onset)
     run = PlantRun(plan, seed)
     end = faults[-1][1].onset + after

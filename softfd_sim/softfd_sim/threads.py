@@ -10,9 +10,13 @@ SuperLU's triangular solves call BLAS on small supernodes; multi-threaded
 OpenBLAS gains nothing there, and its worker threads keep spinning after each
 call, taking a core from the numba loops that follow. Measured on the 9k-node
 mesh (2 cores): 14.6 steps/s with one BLAS thread, 11.5 with two; no
-difference on the 1k-node mesh (BENCHMARKS.md). Called by the simulator's
-executables (fem_sim, sim_snapshots, sim_bench), not by the library: a
-process that embeds the simulator keeps its own thread settings.
+difference on the 1k-node mesh (BENCHMARKS.md). The hyper-reduced plant's
+dense products (V q with V of 19338 x 30 on the quadratic mesh) ran 27x slower
+with two spinning BLAS threads on the two shared cores than with one (11.7
+against 0.43 ms: BENCHMARKS.md, session 20). Called by the simulator's
+executables (fem_sim, sim_snapshots, sim_bench) and by `plant_runs.branches`,
+whose process only runs simulators, not by the library: a process that embeds
+the simulator keeps its own thread settings.
 """
 
 from __future__ import annotations
@@ -23,9 +27,12 @@ _limits = None
 
 
 def single_threaded_blas() -> None:
-    """Limit BLAS to one thread for the rest of this process."""
+    """Limit BLAS to one thread for the rest of this process: numpy's and scipy's (each wheel bundles its
+    own OpenBLAS), loaded here first, since a limit reaches only the libraries loaded when it is set."""
     global _limits
     if _limits is None:
+        import numpy  # noqa: F401
+        import scipy.linalg  # noqa: F401
         _limits = threadpool_limits(limits=1, user_api='blas')
 
 
