@@ -5,10 +5,12 @@ did not see, and speed side by side (issue #14 items 5-6).
         --plot bench/results/reduced_plant.png [--order 2] [--save-model trunk.reduced.npz]
 
 Training snapshots: the full model (prototype plant) under programs unlike the demo's (``--programs``,
-`PROGRAMS`: sums of sines at other periods and phases, sequences of steps), every second step kept. Held
-out: the demo's own input (`softfd_monitor.demo.Plan`), from rest, for ``--check`` s: the tip's error
-against the full model, max and rms, beside the tip's range. Speed: the full and each reduced model on the
-demo's input from rest, in this process, alternately (``--rounds``), steps/s and the ratio.
+`PROGRAMS`: sums of sines at other periods and phases, sequences of steps, held inflations), every second
+step kept. Held out: the demo's own input (`softfd_monitor.demo.Plan`), from rest, for ``--check`` s: the
+tip's error against the full model, max and rms, beside the tip's range. The trunk's extremes: each of
+`INFLATIONS` held from rest for its `DURATIONS`, the tip's displacement, full and reduced (issue #14 item
+4's lift and sideways motion). Speed: the full and each reduced model on the demo's input from rest, in
+this process, alternately (``--rounds``), steps/s and the ratio.
 
 The full quadratic plant takes 2-9 s per step (its walls buckle under vacuum): ``--cache DIR`` keeps each
 full-model run (a training program or the held-out check) in DIR, named for the plant, mesh, order, program
@@ -55,9 +57,14 @@ STEPS = {   # 2 s each; 'mixed': chambers against each other from the start; 'va
     'mixed': [[1, 0, 0], [-1, 1, 0], [0, -1, 1], [1, 1, 1], [-1, -1, -1], [1, -1, 1]],
     'vacuum-last': [[1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1], [-1, -1, -1], [1, -1, 1]],
 }
+# held inflation from rest (never a vacuum: the full quadratic plant computes them at the sines' pace): the
+# trunk's extremes, which the sines never reach (full inflation of every chamber, one chamber alone)
+INFLATIONS = {'all': [1.0, 1.0, 1.0], '0': [1.0, 0.0, 0.0], '1': [0.0, 1.0, 0.0], '2': [0.0, 0.0, 1.0]}
 PROGRAMS = {'sines': SINES, 'sines-reverse': SINES_REVERSE} | {
     f'steps-{name}': {'type': 'steps', 'steps': [{'at': 2.0 * k, 'u': u} for k, u in enumerate(steps)]}
-    for name, steps in STEPS.items()}
+    for name, steps in STEPS.items()} | {
+    f'inflate-{name}': {'type': 'constant', 'offset': u} for name, u in INFLATIONS.items()}
+DURATIONS = {f'inflate-{name}': 3.0 for name in INFLATIONS}     # s (the trunk settles within 2 s); others: --train
 
 
 def run(sim, program, duration, keep_every=0, desc=None):
@@ -101,7 +108,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--mesh', default='default')
     parser.add_argument('--order', type=int, default=1, choices=(1, 2))
-    parser.add_argument('--train', type=float, default=12.0, help='s of each training program')
+    parser.add_argument('--train', type=float, default=12.0, help='s of each training program (but DURATIONS)')
     parser.add_argument('--check', type=float, default=16.0, help='s of the held-out demo input')
     parser.add_argument('--modes', type=int, nargs='+', default=[20, 30, 45])
     parser.add_argument('--programs', nargs='+', choices=sorted(PROGRAMS), default=['sines', 'steps-mixed'],
@@ -126,13 +133,17 @@ def main(argv=None) -> int:
     demo = InputProgram.from_mapping(demo_program)
     tag = f'{args.mesh} order {args.order}'
     runs = args.full_only or args.programs + ['check']
-    snapshots = [cached_run(args.cache, full, f'{tag} training {name}', PROGRAMS[name], args.train, keep_every=2)[0]
-                 for name in runs if name != 'check']
+    snapshots = [cached_run(args.cache, full, f'{tag} training {name}', PROGRAMS[name],
+                            DURATIONS.get(name, args.train), keep_every=2)[0] for name in runs if name != 'check']
     if 'check' in runs:
         Y_full = cached_run(args.cache, full, f'{tag} demo input', demo_program, args.check)[1]
     if args.full_only:
         return 0
     snapshots = np.concatenate(snapshots)
+    # the trunk's extremes (issue #14 item 4): each held inflation's tip displacement from rest after DURATIONS s
+    rest_tip = full.rest_shape[full.mesh.cap_top].mean(axis=0)
+    extremes = {name: cached_run(args.cache, full, f'{tag} training {name}', PROGRAMS[name], seconds,
+                                 keep_every=2)[1][-1] - rest_tip for name, seconds in DURATIONS.items()}
     span = np.ptp(Y_full, axis=0)
     print(f'{len(snapshots)} snapshots; the tip ranges {span[0] * 1e3:.1f} x {span[1] * 1e3:.1f} x '
           f'{span[2] * 1e3:.1f} mm under the demo input', flush=True)
@@ -147,12 +158,19 @@ def main(argv=None) -> int:
         _, Y_red, _ = run(red, demo, args.check)
         err = np.linalg.norm(Y_red - Y_full, axis=1)
         curves[r], models[r] = Y_red, (model, red)
+        reached = {name: run(red, InputProgram.from_mapping(PROGRAMS[name]), seconds)[1][-1] - rest_tip
+                   for name, seconds in DURATIONS.items()}
         results.append({'r': r, 'cells': len(model.cells), 'cells_total': len(full.elasticity.cells),
                         'fit_s': round(fit_time, 1), 'tip_error_max_mm': float(err.max() * 1e3),
                         'tip_error_rms_mm': float(np.sqrt(np.mean(err ** 2)) * 1e3),
-                        'newton_per_step': red.solver.stats.total_newton / red.solver.stats.steps})
+                        'newton_per_step': red.solver.stats.total_newton / red.solver.stats.steps,
+                        'extremes_mm': {name: {'full': (extremes[name] * 1e3).round(2).tolist(),
+                                               'reduced': (d * 1e3).round(2).tolist()} for name, d in reached.items()}})
         print(f'r = {r}: {len(model.cells)} of {len(full.elasticity.cells)} cells (fit {fit_time:.0f} s); tip error '
-              f'max {err.max() * 1e3:.2f} mm, rms {results[-1]["tip_error_rms_mm"]:.2f} mm', flush=True)
+              f'max {err.max() * 1e3:.2f} mm, rms {results[-1]["tip_error_rms_mm"]:.2f} mm; held inflation, tip '
+              f'moved (mm), full / reduced: ' + ', '.join(
+                  f'{name} {np.round(extremes[name] * 1e3, 1).tolist()} / {np.round(d * 1e3, 1).tolist()}'
+                  for name, d in reached.items()), flush=True)
     # speed, side by side: the full model and each reduced one in turn, on the same input from rest
     steps = int(round(args.speed_seconds / full.dt))
     speed = {'full': []} | {r: [] for r in args.modes}
@@ -168,7 +186,9 @@ def main(argv=None) -> int:
     if args.save_model:
         model = models[args.modes[-1]][0]
         reduced_model.save(args.save_model, model, {'tip_error_max_mm': results[-1]['tip_error_max_mm'],
-                                                     'held_out': 'the demo input', 'check_s': args.check})
+                                                     'held_out': 'the demo input', 'check_s': args.check,
+                                                     'training': args.programs, 'train_s': args.train,
+                                                     'source': 'bench/reduced_plant.py'})
     if args.json:
         write_results(args.json, 'reduced_plant', results, mesh=args.mesh, order=args.order, tol=args.tol,
                       snapshots=len(snapshots), programs=args.programs, train_s=args.train, check_s=args.check,
