@@ -33,6 +33,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from softfd_sim import PROTOTYPE_REDUCED_MODEL
+
 PAPER_DELAY = {'tube_blocked': 1.09, 'segment_stuck': 2.89, 'supply_overvoltage': 3.72}   # s, Figs. 12-14
 
 
@@ -41,9 +43,9 @@ class Plan:
     """What the demo runs. Times in s of sim time; noise in m per marker coordinate."""
 
     mesh: str = 'default'
-    element_order: int = 1                # 1: linear tetrahedra, 2: quadratic (softfd_sim.elements)
-    reduced_model: str = ''               # a reduced_model file (bench/reduced_plant.py): the plant steps in its
-                                          # modes; '': the full FEM
+    element_order: int = 2                # 1: linear tetrahedra, 2: quadratic (softfd_sim.elements)
+    reduced_model: str = str(PROTOTYPE_REDUCED_MODEL)   # a reduced_model file (bench/reduced_plant.py) the plant
+                                          # steps in ('': the full FEM); this one: the converged trunk, 30 modes
     plant: str = 'prototype'              # softfd_sim.trunk.PLANTS
     period: float = 8.0                   # input period
     offset: float = 0.2                   # of every chamber's command
@@ -82,11 +84,11 @@ class Plan:
                    bank_onsets=(14.5,), bank_after=4.0)
 
     def on_legacy(self) -> 'Plan':
-        """This plan on the 7 mm plant of sessions 1-7, as its demo ran (issue #14: old plant beside new): the
-        paper's three sines (the chambers' total volume constant) and a well-calibrated mocap (0.02 mm, no
-        dropouts, no latency)."""
-        return replace(self, plant='legacy', offset=0.0, amplitude=0.6, common_amplitude=0.0, mocap_noise=2.0e-5,
-                       mocap_dropout=0.0, mocap_latency=0.0)
+        """This plan on the 7 mm plant of sessions 1-7 (the full FEM, linear tetrahedra), as its demo ran
+        (issue #14: old plant beside new): the paper's three sines (the chambers' total volume constant) and a
+        well-calibrated mocap (0.02 mm, no dropouts, no latency)."""
+        return replace(self, plant='legacy', element_order=1, reduced_model='', offset=0.0, amplitude=0.6,
+                       common_amplitude=0.0, mocap_noise=2.0e-5, mocap_dropout=0.0, mocap_latency=0.0)
 
     @classmethod
     def from_dict(cls, values: dict) -> 'Plan':
@@ -463,20 +465,24 @@ class Demo:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog='demo', description=__doc__.splitlines()[0])
     ap.add_argument('--output', default='demo_output', help='folder for everything it writes')
-    ap.add_argument('--paper', action='store_true', help='the paper-size mesh (9273 nodes; about 15x slower)')
+    ap.add_argument('--paper', action='store_true', help='the full FEM on the paper-size mesh (9273 nodes, linear '
+                                                         'tetrahedra; about 15x slower)')
     ap.add_argument('--quick', action='store_true', help='a shortened plan (CI)')
     ap.add_argument('--plant', choices=('prototype', 'legacy'), default='prototype',
                     help="the simulated plant; 'legacy': the 7 mm plant with the paper's sines and 0.02 mm mocap")
-    ap.add_argument('--element-order', type=int, choices=(1, 2), default=1,
-                    help='1: linear tetrahedra (default), 2: quadratic (the converged trunk; with --reduced-model)')
-    ap.add_argument('--reduced-model', help='a reduced_model file (bench/reduced_plant.py --save-model): the '
-                                            'plant steps in its modes (its mesh and element order must match)')
+    ap.add_argument('--full-fem', action='store_true',
+                    help='the full FEM on linear tetrahedra (the plant of sessions 8-19, 19-33 %% stiffer than the '
+                         'converged trunk) instead of the converged trunk\'s reduced model')
+    ap.add_argument('--reduced-model', help='another reduced_model file (bench/reduced_plant.py --save-model) for the '
+                                            'plant to step in (its mesh and --element-order must match)')
+    ap.add_argument('--element-order', type=int, choices=(1, 2), default=2,
+                    help='of --reduced-model\'s mesh: 1 linear, 2 quadratic tetrahedra (default)')
     args = ap.parse_args(argv)
     plan = Plan.quick() if args.quick else Plan()
-    if args.paper:
-        plan = replace(plan, mesh='paper')
-    plan = replace(plan, element_order=args.element_order,
-                   reduced_model=str(Path(args.reduced_model).resolve()) if args.reduced_model else '')
+    if args.paper or args.full_fem:
+        plan = replace(plan, element_order=1, reduced_model='', **({'mesh': 'paper'} if args.paper else {}))
+    elif args.reduced_model:
+        plan = replace(plan, element_order=args.element_order, reduced_model=str(Path(args.reduced_model).resolve()))
     if args.plant == 'legacy':
         plan = plan.on_legacy()
     from softfd_monitor.ros_scenario import interruptible

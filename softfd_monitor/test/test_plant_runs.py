@@ -79,7 +79,8 @@ def test_a_plan_with_a_reduced_model_steps_its_plant_and_its_scenarios_simulator
     """Plan.reduced_model reaches every simulator the demo starts: the in-process runs (PlantRun) and fem_sim
     in its scenarios (the parameter on its command line, the path checked where the scenario is read)."""
     from softfd_monitor.ros_scenario import commands
-    plan = Plan()
+    from softfd_sim import PROTOTYPE_REDUCED_MODEL
+    plan = replace(Plan(), element_order=1, reduced_model='')       # the full FEM, linear tetrahedra
     full = PlantRun(plan, seed=0)
     snapshots = []
     for _ in range(12):
@@ -100,6 +101,10 @@ def test_a_plan_with_a_reduced_model_steps_its_plant_and_its_scenarios_simulator
     sc = Scenario.from_mapping(doc, tmp_path)
     argv = commands(sc, tmp_path)['fem_sim']
     assert argv[argv.index(f'reduced_model:={path}') - 1] == '-p' and 'element_order:=1' in argv
-    assert 'reduced_model' not in Plan().scenario(seed=1, duration=5.0, model=None)
+    assert 'reduced_model' not in replace(plan, reduced_model='').scenario(seed=1, duration=5.0, model=None)
     assert plan.plant_model() == 'mesh default, linear tetrahedra, stepped by the reduced model trunk.reduced.npz'
-    assert replace(Plan(), element_order=2).plant_model() == 'mesh default, quadratic tetrahedra'
+    assert replace(Plan(), reduced_model='').plant_model() == 'mesh default, quadratic tetrahedra'
+    # the demo's own plant: the packaged converged trunk, on the legacy plant the full linear FEM
+    doc = Plan().scenario(seed=1, duration=5.0, model=None)
+    assert (doc['element_order'], doc['reduced_model']) == (2, str(PROTOTYPE_REDUCED_MODEL))
+    assert Plan().on_legacy().plant_model() == 'mesh default, linear tetrahedra'

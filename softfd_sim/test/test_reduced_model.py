@@ -132,3 +132,29 @@ def test_bad_models_and_restraints_raise(full):
     solver.set_restraint(k)
     Vf = V.reshape(-1, 3)
     np.testing.assert_allclose(solver.K_s, Vf.T @ np.diag(k) @ Vf, rtol=1e-12, atol=0)
+
+
+def test_the_packaged_reduced_trunk_holds_issue_14s_targets_and_refuses_another_mesh():
+    """softfd_sim.PROTOTYPE_REDUCED_MODEL, the demo's plant (the converged quadratic trunk in 30 modes): the
+    full command held 10 s from rest lifts the tip 50-70 mm (the full quadratic plant's equilibrium: 68.2 mm,
+    BENCHMARKS.md session 18); one chamber moves it >= 30 mm sideways, away from that chamber, the three
+    120 deg apart within 5 deg. On the linear mesh the file is refused, naming the parameter."""
+    from softfd_sim import PROTOTYPE_REDUCED_MODEL
+    from softfd_sim.sim_driver import DriverConfig, simulator
+    sim = simulator(DriverConfig(element_order=2, reduced_model=str(PROTOTYPE_REDUCED_MODEL)))
+    rest = sim.rest_shape[sim.mesh.cap_top].mean(axis=0)
+    moved = []
+    for u in np.vstack([np.ones(3), np.eye(3)]):
+        sim.reset()
+        for _ in range(1000):
+            sim.step(u)
+        assert sim.elasticity.inverted == 0
+        moved.append(sim.end_effector()[:3] - rest)
+    lift, sideways = moved[0][2], np.array(moved[1:])
+    assert 0.050 <= lift <= 0.070, f'{lift * 1e3:.1f} mm'
+    assert np.all(np.hypot(sideways[:, 0], sideways[:, 1]) >= 0.030), sideways
+    azimuth = np.degrees(np.arctan2(sideways[:, 1], sideways[:, 0]))
+    for i in range(3):
+        assert abs((azimuth[i] - (120 * i + 180) + 180) % 360 - 180) < 5.0, azimuth
+    with pytest.raises(ValueError, match='parameter reduced_model: '):
+        simulator(DriverConfig(reduced_model=str(PROTOTYPE_REDUCED_MODEL)))
