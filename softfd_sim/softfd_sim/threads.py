@@ -11,9 +11,9 @@ OpenBLAS gains nothing there, and its worker threads keep spinning after each
 call, taking a core from the numba loops that follow. Measured on the 9k-node
 mesh (2 cores): 14.6 steps/s with one BLAS thread, 11.5 with two; no
 difference on the 1k-node mesh (BENCHMARKS.md). The hyper-reduced plant's
-dense products (V q with V of 19338 x 30 on the quadratic mesh) ran 27x slower
-with two spinning BLAS threads on the two shared cores than with one (11.7
-against 0.43 ms: BENCHMARKS.md, session 20). Called by the simulator's
+dense products (V q with V of 19338 x 30 on the quadratic mesh) took 11.7 ms
+with two OpenBLAS threads in a simulator process on the two busy cores, 0.15 ms
+with one (BENCHMARKS.md, session 20). Called by the simulator's
 executables (fem_sim, sim_snapshots, sim_bench) and by `plant_runs.branches`,
 whose process only runs simulators, not by the library: a process that embeds
 the simulator keeps its own thread settings.
