@@ -132,18 +132,21 @@ def main(argv=None) -> int:
     demo_program = Plan().program()
     demo = InputProgram.from_mapping(demo_program)
     tag = f'{args.mesh} order {args.order}'
+    def full_run(name):                         # (kept positions, tip) of a training program
+        return cached_run(args.cache, full, f'{tag} training {name}', PROGRAMS[name], DURATIONS.get(name, args.train),
+                          keep_every=2)
+
     runs = args.full_only or args.programs + ['check']
-    snapshots = [cached_run(args.cache, full, f'{tag} training {name}', PROGRAMS[name],
-                            DURATIONS.get(name, args.train), keep_every=2)[0] for name in runs if name != 'check']
+    trained = {name: full_run(name) for name in runs if name != 'check'}
     if 'check' in runs:
         Y_full = cached_run(args.cache, full, f'{tag} demo input', demo_program, args.check)[1]
     if args.full_only:
         return 0
-    snapshots = np.concatenate(snapshots)
+    snapshots = np.concatenate([X for X, _ in trained.values()])
     # the trunk's extremes (issue #14 item 4): each held inflation's tip displacement from rest after DURATIONS s
     rest_tip = full.rest_shape[full.mesh.cap_top].mean(axis=0)
-    extremes = {name: cached_run(args.cache, full, f'{tag} training {name}', PROGRAMS[name], seconds,
-                                 keep_every=2)[1][-1] - rest_tip for name, seconds in DURATIONS.items()}
+    extremes = {name: (trained[name] if name in trained else full_run(name))[1][-1] - rest_tip
+                for name in DURATIONS}
     span = np.ptp(Y_full, axis=0)
     print(f'{len(snapshots)} snapshots; the tip ranges {span[0] * 1e3:.1f} x {span[1] * 1e3:.1f} x '
           f'{span[2] * 1e3:.1f} mm under the demo input', flush=True)
