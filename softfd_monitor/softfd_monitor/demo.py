@@ -97,6 +97,14 @@ class Plan:
             return tuple(frozen(x) for x in v) if isinstance(v, list) else v
         return cls(**{f.name: frozen(values[f.name]) for f in fields(cls) if f.name in values})
 
+    def driver_config(self, seed: int = 0):
+        """The simulator this plan runs (`softfd_sim.sim_driver.DriverConfig`): its mesh, elements, reduced model,
+        plant and mocap; ``seed`` draws the mocap's noise and dropouts."""
+        from softfd_sim.sim_driver import DriverConfig
+        return DriverConfig(mesh=self.mesh, element_order=self.element_order, reduced_model=self.reduced_model,
+                            plant=self.plant, mocap_noise_std=self.mocap_noise, mocap_dropout_rate=self.mocap_dropout,
+                            mocap_latency=self.mocap_latency, seed=seed)
+
     def plant_model(self) -> str:
         """The simulated trunk in words: its mesh, its elements and what steps it."""
         elements = 'quadratic' if self.element_order == 2 else 'linear'
@@ -217,15 +225,13 @@ class Demo:
         from softfd_sim.input_program import InputProgram
         from softfd_sim.threads import single_threaded_blas
         from softfd_sim.progress import sim_time_bar
-        from softfd_sim.sim_driver import DriverConfig, simulator
+        from softfd_sim.sim_driver import simulator
         path = self.folder / 'training_snapshots.npz'
         if path.exists():
             print(f'{path} exists: reused')
             return path
         single_threaded_blas()
-        p = self.plan
-        sim = simulator(DriverConfig(mesh=p.mesh, element_order=p.element_order, reduced_model=p.reduced_model,
-                                     plant=p.plant))
+        sim = simulator(self.plan.driver_config())
         program = InputProgram.from_mapping(self.plan.program())
         with sim_time_bar(round(self.plan.train_duration / sim.dt), 'sim_snapshots', sim.dt) as progress:
             arrays = snapshots.record(sim, program, self.plan.train_duration, 2, progress)

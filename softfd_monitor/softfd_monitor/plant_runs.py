@@ -24,7 +24,7 @@ from softfd_monitor.demo import Plan
 from softfd_monitor.end_effector import EndEffectorEstimator, EstimatorConfig
 from softfd_sim.faults import Fault
 from softfd_sim.input_program import InputProgram
-from softfd_sim.sim_driver import MARKER_LABELS, DriverConfig, SimDriver
+from softfd_sim.sim_driver import MARKER_LABELS, SimDriver
 from softfd_sim.threads import single_threaded_blas
 from softfd_sim.trunk import DEFAULT_MARKERS
 
@@ -38,11 +38,7 @@ class PlantRun:
     and outputs (SI)."""
 
     def __init__(self, plan: Plan, seed: int):
-        self.driver = SimDriver(DriverConfig(mesh=plan.mesh, element_order=plan.element_order,
-                                             reduced_model=plan.reduced_model, plant=plan.plant,
-                                             mocap_noise_std=plan.mocap_noise,
-                                             mocap_dropout_rate=plan.mocap_dropout, mocap_latency=plan.mocap_latency,
-                                             seed=seed))
+        self.driver = SimDriver(plan.driver_config(seed))
         self.estimator = EndEffectorEstimator(EstimatorConfig(template=DEFAULT_MARKERS,
                                                               velocity_window=plan.velocity_window))
         self.program = InputProgram.from_mapping(plan.program())
