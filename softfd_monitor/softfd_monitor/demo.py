@@ -468,7 +468,8 @@ class Demo:
         return summary
 
 
-def main(argv=None) -> int:
+def arguments(argv=None) -> tuple[Plan, Path]:
+    """The plan and the output folder the command line asks for."""
     ap = argparse.ArgumentParser(prog='demo', description=__doc__.splitlines()[0])
     ap.add_argument('--output', default='demo_output', help='folder for everything it writes')
     ap.add_argument('--paper', action='store_true', help='the full FEM on the paper-size mesh (9273 nodes, linear '
@@ -491,11 +492,16 @@ def main(argv=None) -> int:
         plan = replace(plan, element_order=args.element_order, reduced_model=str(Path(args.reduced_model).resolve()))
     if args.plant == 'legacy':
         plan = plan.on_legacy()
+    return plan, Path(args.output)
+
+
+def main(argv=None) -> int:
+    plan, output = arguments(argv)
     from softfd_monitor.ros_scenario import interruptible
     interruptible()
     start = time.monotonic()
     try:
-        summary = Demo(plan, Path(args.output)).execute()
+        summary = Demo(plan, output).execute()
     except (ValueError, FileNotFoundError, RuntimeError) as exc:
         print(f'demo: {exc}', file=sys.stderr)
         return 2

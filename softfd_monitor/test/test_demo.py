@@ -3,6 +3,7 @@ nodes (a fault detected after its onset, no false alarm, the report and its figu
 
 import json
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -134,3 +135,19 @@ def test_quick_demo_end_to_end(quick_demo):
     assert set(result) >= {'faults', 'false_alarms', 'alarm_count', 'duration', 'wall_time'}
     logs = {p.name for p in (out / 'runs' / 'fault_segment_stuck').glob('*.log')}
     assert logs == {'fem_sim.log', 'mocap_state.log', 'fd_monitor.log', 'excitation.log'}
+
+
+def test_the_command_line_picks_the_plant(tmp_path):
+    from softfd_monitor.demo import arguments
+    from softfd_sim import PROTOTYPE_REDUCED_MODEL
+    plan, output = arguments(['--output', str(tmp_path)])
+    assert (plan.element_order, plan.reduced_model, plan.mesh, output) == (2, str(PROTOTYPE_REDUCED_MODEL), 'default',
+                                                                           tmp_path)
+    plan, _ = arguments(['--full-fem'])
+    assert (plan.element_order, plan.reduced_model, plan.mesh) == (1, '', 'default')
+    plan, _ = arguments(['--paper', '--quick'])
+    assert (plan.element_order, plan.reduced_model, plan.mesh, plan.period) == (1, '', 'paper', Plan.quick().period)
+    plan, _ = arguments(['--reduced-model', 'trunk.npz', '--element-order', '1'])
+    assert (plan.element_order, plan.reduced_model) == (1, str((Path.cwd() / 'trunk.npz').resolve()))
+    plan, _ = arguments(['--plant', 'legacy'])
+    assert (plan.plant, plan.element_order, plan.reduced_model) == ('legacy', 1, '')
