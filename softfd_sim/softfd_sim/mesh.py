@@ -433,11 +433,16 @@ def tube_mesh(inner_radius: float, outer_radius: float, length: float, end_wall:
 
 def surface_faces(mesh: TetMesh) -> np.ndarray:
     """The outer surface (F, 3): the faces of one tetrahedron only, without the chambers' walls, oriented with
-    their normal pointing out of the solid (for pictures; the chambers are `TetMesh.chamber_faces`)."""
+    their normal pointing out of the solid (for pictures; the chambers are `TetMesh.chamber_faces`). On a
+    quadratic mesh each face is split into four flat triangles through its edges' middle nodes, as the
+    chamber faces are (`quadratic_mesh`), so the picture follows the curved walls."""
     local = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])     # each tet's faces, outward for +volume
     faces = mesh.tets[:, local].reshape(-1, 3)
     _, index, counts = np.unique(np.sort(faces, axis=1), axis=0, return_index=True, return_counts=True)
     boundary = faces[np.sort(index[counts == 1])]
+    if mesh.order == 2:
+        edges = np.sort(mesh.tets[:, TET10_EDGES].reshape(-1, 2), axis=1)
+        boundary = _split_faces(boundary, dict(zip(map(tuple, edges), mesh.tets[:, 4:].reshape(-1))))
     if mesh.chamber_faces:
         walls = {tuple(f) for f in np.sort(np.concatenate(mesh.chamber_faces), axis=1)}
         boundary = boundary[[tuple(f) not in walls for f in np.sort(boundary, axis=1)]]
@@ -565,21 +570,23 @@ def quadratic_mesh(mesh: TetMesh, circles=()) -> TetMesh:
     except ValueError as err:
         raise ValueError(f'quadratic_mesh: {err} (a middle node moved onto a circle inverted an element)') from None
     middle_of = {tuple(e): len(nodes) + i for i, e in enumerate(edges)}
-
-    def split(faces):
-        m01, m12, m20 = (np.array([middle_of[tuple(sorted(e))] for e in faces[:, pair]], np.int64).reshape(-1)
-                         for pair in ([0, 1], [1, 2], [2, 0]))
-        return np.concatenate([np.column_stack(t) for t in ((faces[:, 0], m01, m20), (m01, faces[:, 1], m12),
-                                                           (m20, m12, faces[:, 2]), (m01, m12, m20))])
-
     in_cap = np.zeros(len(nodes), bool)
     in_cap[mesh.cap_top] = True
     info = dict(mesh.info, order=2, n_nodes=len(all_nodes))
     return TetMesh(nodes=all_nodes, tets=quadratic, material=mesh.material,
-                   chamber_faces=[split(f) for f in mesh.chamber_faces],
+                   chamber_faces=[_split_faces(f, middle_of) for f in mesh.chamber_faces],
                    fixed=np.concatenate([mesh.fixed, mesh.fixed[edges].all(axis=1)]),
                    cap_top=np.concatenate([mesh.cap_top, len(nodes) + np.flatnonzero(in_cap[edges].all(axis=1))]),
                    geometry=mesh.geometry, info=info)
+
+
+def _split_faces(faces, middle_of):
+    """Triangles (F, 3) split into four (4F, 3) through their edges' middle nodes, ``middle_of``: {(i, j) with
+    i < j: node}; each keeps its triangle's orientation."""
+    m01, m12, m20 = (np.array([middle_of[tuple(sorted(e))] for e in faces[:, pair]], np.int64).reshape(-1)
+                     for pair in ([0, 1], [1, 2], [2, 0]))
+    return np.concatenate([np.column_stack(t) for t in ((faces[:, 0], m01, m20), (m01, faces[:, 1], m12),
+                                                       (m20, m12, faces[:, 2]), (m01, m12, m20))])
 
 
 def _used_nodes(nodes, tets):

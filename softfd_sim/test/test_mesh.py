@@ -64,6 +64,31 @@ def test_surface_faces_close_the_solid_and_its_chambers(mesh):
     assert enclosed(outer) == pytest.approx(tet_volumes(mesh.nodes, mesh.tets).sum() + chambers, rel=1e-9)
 
 
+def test_quadratic_surface_faces_follow_the_middle_nodes_and_close_the_solid(mesh):
+    """On the quadratic mesh each outer face is split into four through its edges' middle nodes: four times
+    the linear mesh's faces, closed, outward, and enclosing exactly the solid tiled by the eight flat
+    tetrahedra of each element's corners and middle nodes (the faces' own tiling), plus the chambers."""
+    quadratic = build_trunk_mesh(resolution='default', order=2)
+    outer = surface_faces(quadratic)
+    assert len(outer) == 4 * len(surface_faces(mesh))
+    edges = np.sort(outer[:, [[0, 1], [1, 2], [2, 0]]].reshape(-1, 2), axis=1)
+    assert set(np.unique(edges, axis=0, return_counts=True)[1]) == {2}
+    t = quadratic.tets.T
+    c0, c1, c2, c3, m01, m12, m02, m03, m13, m23 = t        # TET10_EDGES order: 01 12 02 03 13 23
+    eight = np.concatenate([np.column_stack(tet) for tet in (
+        (c0, m01, m02, m03), (m01, c1, m12, m13), (m02, m12, c2, m23), (m03, m13, m23, c3),
+        (m01, m02, m03, m13), (m01, m12, m02, m13), (m02, m12, m23, m13), (m02, m23, m03, m13))])
+    tiled = tet_volumes(quadratic.nodes, eight)
+    assert tiled.min() > 0
+
+    def enclosed(faces):
+        p = quadratic.nodes[faces]
+        return np.einsum('fi,fi->', p[:, 0], np.cross(p[:, 1], p[:, 2])) / 6.0
+
+    chambers = -sum(enclosed(f) for f in quadratic.chamber_faces)
+    assert enclosed(outer) == pytest.approx(tiled.sum() + chambers, rel=1e-9)
+
+
 @pytest.mark.parametrize('i', range(3))
 def test_chamber_surfaces_are_closed_and_enclose_the_chamber(mesh, i):
     faces = mesh.chamber_faces[i]
