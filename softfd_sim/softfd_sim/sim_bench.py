@@ -14,7 +14,11 @@ For each resolution, in a fresh process (so peak memory is that case's):
   pumps settle at (every chamber, and chamber 0 alone, at
   `full_inflation_pressure`): the mesh convergence at the prototype's strains;
 - with ``--beside-busy-core`` the same stretch timed twice more from rest, idle
-  and beside a spinning process: the fair share of a machine with one core taken.
+  and beside a spinning process: the fair share of a machine with one core taken;
+- ``--element-order 2`` runs quadratic tetrahedra, ``--reduced-model FILE`` the
+  hyper-reduced plant (`softfd_sim.reduced_model`; no cost breakdown: its parts
+  are not the full FEM's, and no statics), ``--program JSON`` another input
+  (an `InputProgram` mapping, e.g. the demo's: bench/plant_speed.py).
 Writes the benchmark JSON of ../shared/ARCHITECTURE.md and a PNG of the tip
 responses.
 """
@@ -36,7 +40,8 @@ import numpy as np
 from softfd_sim.input_program import InputProgram
 from softfd_sim.mesh import RESOLUTIONS
 from softfd_sim.pneumatics import full_inflation_pressure
-from softfd_sim.trunk import PLANTS, TrunkSimulator, plant as named_plant
+from softfd_sim.sim_driver import DriverConfig, simulator
+from softfd_sim.trunk import PLANTS, TrunkSimulator
 from softfd_sim.threads import single_threaded_blas
 
 TRAINING = InputProgram.from_mapping({'type': 'sine', 'amplitude': 0.6, 'period': 8.0,
@@ -79,26 +84,35 @@ class _Timed:
             self.totals[self.key] += time.perf_counter() - start
 
 
-def _timed_steps(sim: TrunkSimulator, steps: int) -> tuple[float, float, float]:
-    """(steps/s, CG iterations per step, Newton iterations per step) over ``steps`` training-input steps."""
+def _timed_steps(sim: TrunkSimulator, steps: int, program=TRAINING) -> tuple[float, float, float]:
+    """(steps/s, CG iterations per step, Newton iterations per step) over ``steps`` steps of ``program``."""
     stats = sim.solver.stats
     iterations0, newton0 = stats.total_iterations, stats.total_newton
     start = time.perf_counter()
     for _ in range(steps):
-        sim.step(TRAINING(sim.time))
+        sim.step(program(sim.time))
     wall = time.perf_counter() - start
     return steps / wall, (stats.total_iterations - iterations0) / steps, (stats.total_newton - newton0) / steps
 
 
 def run_case(resolution: str, speed_steps: int, response_seconds: float, plant: str = 'legacy',
-             statics: bool = False, busy: bool = False) -> dict:
-    material, pneumatics = named_plant(plant)
-    sim = TrunkSimulator(resolution, material, pneumatics)
-    for _ in range(20):                           # JIT warm-up and a moving start
-        sim.step(TRAINING(sim.time))
-    steps_per_s, cg, newton = _timed_steps(sim, speed_steps)
+             statics: bool = False, busy: bool = False, element_order: int = 1, reduced_model: str = '',
+             program: InputProgram = TRAINING) -> dict:
+    config = DriverConfig(mesh=resolution, plant=plant, element_order=element_order, reduced_model=reduced_model)
+    if statics and reduced_model:
+        raise ValueError('statics are of the full FEM: not with a reduced model')
+
+    def warmed():                                 # from rest, JIT warm-up and a moving start
+        sim = simulator(config)
+        for _ in range(20):
+            sim.step(program(sim.time))
+        return sim
+
+    sim = warmed()
+    steps_per_s, cg, newton = _timed_steps(sim, speed_steps, program)
     result = {
-        'mesh': resolution, 'plant': plant, 'n_nodes': sim.mesh.n_nodes, 'n_tets': sim.mesh.n_tets,
+        'mesh': resolution, 'plant': plant, 'element_order': element_order, 'reduced_model': reduced_model,
+        'input': program.source, 'n_nodes': sim.mesh.n_nodes, 'n_tets': sim.mesh.n_tets,
         'state_dimension': 6 * sim.mesh.n_nodes, 'dt': sim.dt, 'steps': speed_steps,
         'steps_per_s': steps_per_s, 'real_time_factor': steps_per_s * sim.dt,
         'cg_iterations_per_step': cg, 'newton_iterations_per_step': newton,
@@ -106,35 +120,33 @@ def run_case(resolution: str, speed_steps: int, response_seconds: float, plant: 
     if busy:          # the same trajectory (the same work) timed twice more from rest: idle, and beside a core hog
         rates = []
         for hogging in (False, True):
-            twin = TrunkSimulator(resolution, material, pneumatics)
-            for _ in range(20):
-                twin.step(TRAINING(twin.time))
+            twin = warmed()
             hog = subprocess.Popen([sys.executable, '-c', 'while True: pass']) if hogging else None
             try:
                 time.sleep(0.5)
-                rates.append(_timed_steps(twin, speed_steps)[0])
+                rates.append(_timed_steps(twin, speed_steps, program)[0])
             finally:
                 if hog:
                     hog.kill()
                     hog.wait()
         result.update(idle_steps_per_s=rates[0], busy_steps_per_s=rates[1], busy_slowdown=rates[0] / rates[1])
-    # cost breakdown on a second stretch, with the parts timed
-    totals = dict.fromkeys(('element_forces', 'stiffness_products', 'preconditioner_solves',
-                            'node_rotations'), 0.0)
-    _Timed(totals, 'element_forces', sim.elasticity, 'forces')
-    _Timed(totals, 'stiffness_products', sim.elasticity, 'stiffness_product')
-    _Timed(totals, 'node_rotations', sim.elasticity, 'node_rotations')
-    _Timed(totals, 'preconditioner_solves', sim.solver, '_precondition')
-    profile_steps = max(20, speed_steps // 2)
-    start = time.perf_counter()
-    for _ in range(profile_steps):
-        sim.step(TRAINING(sim.time))
-    wall = time.perf_counter() - start
-    result['profile_share'] = {k: v / wall for k, v in totals.items()}
-    result['profile_share']['other'] = 1.0 - sum(totals.values()) / wall
+    if not reduced_model:                         # cost breakdown on a second stretch, with the parts timed
+        totals = dict.fromkeys(('element_forces', 'stiffness_products', 'preconditioner_solves',
+                                'node_rotations'), 0.0)
+        _Timed(totals, 'element_forces', sim.elasticity, 'forces')
+        _Timed(totals, 'stiffness_products', sim.elasticity, 'stiffness_product')
+        _Timed(totals, 'node_rotations', sim.elasticity, 'node_rotations')
+        _Timed(totals, 'preconditioner_solves', sim.solver, '_precondition')
+        profile_steps = max(20, speed_steps // 2)
+        start = time.perf_counter()
+        for _ in range(profile_steps):
+            sim.step(program(sim.time))
+        wall = time.perf_counter() - start
+        result['profile_share'] = {k: v / wall for k, v in totals.items()}
+        result['profile_share']['other'] = 1.0 - sum(totals.values()) / wall
     # step responses
     for name, u in STEP_INPUTS.items():
-        sim = TrunkSimulator(resolution, material, pneumatics)
+        sim = simulator(config)
         start_point = sim.end_effector()[:3]
         trace = []
         for _ in range(int(round(response_seconds / sim.dt))):
@@ -144,7 +156,7 @@ def run_case(resolution: str, speed_steps: int, response_seconds: float, plant: 
         result[f'{name}_trace_mm'] = (1e3 * (trace[:, 0] if name == 'lateral' else trace[:, 2])).tolist()
         result[f'tip_{name}_mm'] = result[f'{name}_trace_mm'][-1]
     if statics:                                   # where the pumps settle: every chamber, and chamber 0 alone
-        p_full = full_inflation_pressure(pneumatics)
+        p_full = full_inflation_pressure(sim.pneumatics)
         sim.reset()                               # back to the rest shape under gravity
         rest = sim.x[sim.mesh.cap_top].mean(axis=0)
         for name, chambers in (('axial', [1.0, 1.0, 1.0]), ('lateral', [1.0, 0.0, 0.0])):
@@ -173,6 +185,14 @@ def plot(results: list, path: str, dt: float) -> None:
     fig.savefig(path, dpi=120)
 
 
+def _program(text: str) -> InputProgram:
+    """--program: an `InputProgram` mapping as JSON; argparse reports the error."""
+    try:
+        return InputProgram.from_mapping(json.loads(text))
+    except (json.JSONDecodeError, ValueError) as exc:
+        raise argparse.ArgumentTypeError(f'not an input program: {exc}') from None
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog='sim_bench', description=__doc__.splitlines()[0])
     p.add_argument('--json', help='results file to write (required)')
@@ -183,17 +203,26 @@ def main(argv=None) -> int:
     p.add_argument('--response-seconds', type=float, default=2.0)
     p.add_argument('--plant', choices=sorted(PLANTS), default='legacy',
                    help="'legacy' (corotational, the 7 mm plant) or 'prototype' (prototype_plant, the nodes' default)")
-    p.add_argument('--statics', action='store_true',
-                   help='also the static equilibria at full inflation (the default with --plant prototype)')
+    p.add_argument('--statics', action=argparse.BooleanOptionalAction,
+                   help='also the static equilibria at full inflation (the default with --plant prototype '
+                        'and the full FEM)')
+    p.add_argument('--element-order', type=int, choices=(1, 2), default=1,
+                   help='1: linear tetrahedra, 2: quadratic (softfd_sim.elements)')
+    p.add_argument('--reduced-model', default='', metavar='FILE',
+                   help='step this hyper-reduced model (softfd_sim.reduced_model) instead of the full FEM')
+    p.add_argument('--program', type=_program, default=TRAINING, metavar='JSON',
+                   help="the input, an InputProgram mapping as JSON (default: the paper's three sines)")
     p.add_argument('--beside-busy-core', action='store_true',
                    help='time the speed stretch from rest idle and beside a spinning process (fair share of a busy machine)')
     p.add_argument('--case', help=argparse.SUPPRESS)     # internal: run one case, print its JSON
     args = p.parse_args(argv)
     single_threaded_blas()
-    statics = args.statics or args.plant == 'prototype'
+    statics = args.statics if args.statics is not None else args.plant == 'prototype' and not args.reduced_model
+    if statics and args.reduced_model:
+        p.error('--statics: the statics are of the full FEM, not with --reduced-model')
     if args.case:
         print(json.dumps(run_case(args.case, args.steps, args.response_seconds, args.plant, statics,
-                                  args.beside_busy_core)))
+                                  args.beside_busy_core, args.element_order, args.reduced_model, args.program)))
         return 0
     if not args.json:
         p.error('--json PATH is required')
@@ -204,7 +233,9 @@ def main(argv=None) -> int:
               file=sys.stderr, flush=True)
         out = subprocess.run([sys.executable, '-m', 'softfd_sim.sim_bench', '--case', mesh,
                               '--steps', str(steps), '--response-seconds', str(args.response_seconds),
-                              '--plant', args.plant] + ['--statics'] * statics
+                              '--plant', args.plant, '--element-order', str(args.element_order),
+                              '--reduced-model', args.reduced_model, '--program', json.dumps(args.program.source),
+                              '--statics' if statics else '--no-statics']
                              + ['--beside-busy-core'] * args.beside_busy_core,
                              capture_output=True, text=True, check=True)
         r = json.loads(out.stdout.strip().splitlines()[-1])
@@ -226,7 +257,7 @@ def main(argv=None) -> int:
     for r in results:
         vs = (f"  vs paper: lateral {100 * r['tip_lateral_vs_paper']:+.1f} %, "
               f"axial {100 * r['tip_axial_vs_paper']:+.1f} %") if reference else ''
-        shares = ', '.join(f'{k} {100 * v:.0f} %' for k, v in r['profile_share'].items())
+        shares = ', '.join(f'{k} {100 * v:.0f} %' for k, v in r.get('profile_share', {}).items()) or 'not broken down (reduced)'
         extra = ''.join(f"\n         static {name}: {np.linalg.norm(r[f'static_{name}_mm']):.1f} mm"
                         + (f" ({100 * r[f'static_{name}_vs_paper']:+.1f} % vs paper)" if reference else '')
                         for name in STEP_INPUTS if statics)
