@@ -88,14 +88,14 @@ def simulator(config: DriverConfig) -> TrunkSimulator:
     """The trunk the configuration names: its mesh, element order and plant, stepped by the full FEM or, with
     ``reduced_model``, by that hyper-reduced model. ValueError names the parameter that is wrong."""
     config.validate()
-    sim = TrunkSimulator(build_trunk_mesh(resolution=config.mesh, order=config.element_order),
-                         *plant(config.plant), dt=config.dt)
-    if config.reduced_model:
-        try:
-            sim.use_reduced_model(reduced_model.load(config.reduced_model))
-        except (OSError, ValueError) as exc:
-            raise ValueError(f'parameter reduced_model: {exc}') from None
-    return sim
+    mesh = build_trunk_mesh(resolution=config.mesh, order=config.element_order)
+    if not config.reduced_model:
+        return TrunkSimulator(mesh, *plant(config.plant), dt=config.dt)
+    try:
+        return TrunkSimulator(mesh, *plant(config.plant), dt=config.dt,
+                              reduced_model=reduced_model.load(config.reduced_model))
+    except (OSError, ValueError) as exc:
+        raise ValueError(f'parameter reduced_model: {exc}') from None
 
 
 class SimDriver:

@@ -5,7 +5,8 @@ M(q) v' = P(q) - F(q, v) + H(q)^T u, with
 - F: elastic forces (`softfd_sim.elasticity`; the law `MaterialParams.law`:
   corotational linear, the default, or hyperelastic Yeoh, `softfd_sim.materials`;
   the chambers' hoop rings, `softfd_sim.rings`) and Rayleigh damping (`softfd_sim.implicit_euler`;
-  or, after `use_reduced_model`, the hyper-reduced model of the same, `softfd_sim.reduced_model`);
+  or, given a ``reduced_model`` or after `use_reduced_model`, the hyper-reduced model of the same,
+  `softfd_sim.reduced_model`);
 - P: gravity (-z, REP 103) and the restraint of a stuck segment
   (`softfd_sim.faults`);
 - H(q)^T u: the chamber pressures on the deforming chamber walls, the
@@ -151,11 +152,16 @@ class TrunkSimulator:
     material, pneumatics : parameter sets.
     dt : time step, s.
     markers : (5, 3) marker positions in the cap frame, m.
+    reduced_model : a `ReducedModel` fitted on this mesh and plant: stepped instead of the full FEM from
+        the start, at its reference shape, which is checked to be in balance under gravity here (one force
+        evaluation, instead of solving for the rest shape and factorising the full solver's preconditioner:
+        20 s on the quadratic mesh); ValueError if it is not (a model of another plant, material or gravity).
     """
 
     def __init__(self, mesh: TetMesh | str = 'default', material: MaterialParams = MaterialParams(),
                  pneumatics: PneumaticParams = PneumaticParams(), dt: float = 0.01,
-                 markers: np.ndarray = DEFAULT_MARKERS, solver_tol: float = 1e-4):
+                 markers: np.ndarray = DEFAULT_MARKERS, solver_tol: float = 1e-4,
+                 reduced_model: ReducedModel | None = None):
         self.mesh = build_trunk_mesh(resolution=mesh) if isinstance(mesh, str) else mesh
         self.material, self.pneumatics, self.dt = material, pneumatics, float(dt)
         m = self.mesh
@@ -169,8 +175,9 @@ class TrunkSimulator:
         self.elasticity = Elasticity(m.nodes, m.tets, (material.silicone(), material.cap()), region=cap.astype(int),
                                      rings=rings)
         self.node_mass = lumped_masses(m.nodes, m.tets, density)
-        self.solver = ImplicitEuler(self.node_mass, self.elasticity, m.fixed, self.dt,
-                                    material.rayleigh_mass, material.rayleigh_stiffness, tol=solver_tol)
+        if reduced_model is None:
+            self.solver = ImplicitEuler(self.node_mass, self.elasticity, m.fixed, self.dt,
+                                        material.rayleigh_mass, material.rayleigh_stiffness, tol=solver_tol)
         self.gravity_force = np.zeros((m.n_nodes, 3))
         self.gravity_force[:, 2] = -material.gravity * self.node_mass
         self.markers_local = np.asarray(markers, float)
@@ -183,6 +190,9 @@ class TrunkSimulator:
         self.faults = FaultSchedule()
         self._anchor = None
         self._settled = None
+        if reduced_model is not None:
+            self._settled = self._balanced_reference(reduced_model)
+            self.solver = self._reduced_solver(reduced_model)
         self.reset()
 
     # --- state -------------------------------------------------------------------------------
@@ -214,10 +224,27 @@ class TrunkSimulator:
         if np.abs(model.x_ref - self._settled).max() > 1e-6 * max(1e-3, np.abs(self._settled).max()):
             raise ValueError('the reduced model was fitted on another rest shape (another plant, material or '
                              'gravity): fit it for this simulator')
-        m = self.material
-        self.solver = ReducedImplicitEuler(model, self.elasticity, self.node_mass, self.dt, m.rayleigh_mass,
-                                           m.rayleigh_stiffness, newton_tol=newton_tol)
+        self.solver = self._reduced_solver(model, newton_tol)
         self.reset()
+
+    def _reduced_solver(self, model: ReducedModel, newton_tol: float = 1e-2) -> ReducedImplicitEuler:
+        m = self.material
+        return ReducedImplicitEuler(model, self.elasticity, self.node_mass, self.dt, m.rayleigh_mass,
+                                    m.rayleigh_stiffness, newton_tol=newton_tol)
+
+    def _balanced_reference(self, model: ReducedModel) -> np.ndarray:
+        """The model's reference shape (N, 3), m, once checked to be this simulator's rest shape: the
+        elastic forces there balance gravity on the free nodes to 1e-6 of a node's weight (the fitted
+        reference: 1e-8; another plant's: 80x a node's weight)."""
+        model.check_mesh(self.mesh.n_nodes, len(self.elasticity.cells))
+        free = ~self.mesh.fixed
+        residual = np.abs(self.elasticity.forces(model.x_ref) + self.gravity_force)[free].max()
+        weight = np.abs(self.gravity_force).max()
+        if not residual <= 1e-6 * weight:
+            raise ValueError(f'the reduced model was fitted on another rest shape (another plant, material or '
+                             f'gravity): its reference shape is out of balance here by {residual:.3g} N, a node '
+                             f'weighs at most {weight:.3g} N; fit it for this simulator')
+        return model.x_ref.copy()
 
     @property
     def q_rest(self) -> np.ndarray:

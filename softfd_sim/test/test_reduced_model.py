@@ -114,6 +114,22 @@ def test_files_round_trip_and_a_model_for_another_mesh_or_rest_shape_is_refused(
         legacy.use_reduced_model(model)
 
 
+def test_a_simulator_built_on_a_reduced_model_starts_at_its_balanced_reference(full):
+    """Given the model at construction, the simulator starts at the model's reference shape (checked in
+    balance, not solved for) and steps as one switched to the model later; another plant's gravity and
+    stiffness leave that shape out of balance: refused, with the residual."""
+    sim, X, _ = full
+    model = reduced_model.fit(sim, X[::4], r=5, tol=0.05)
+    switched = TrunkSimulator('default', material=MATERIAL, pneumatics=PNEUMATICS)
+    switched.use_reduced_model(model)
+    built = TrunkSimulator('default', material=MATERIAL, pneumatics=PNEUMATICS, reduced_model=model)
+    assert isinstance(built.solver, reduced_model.ReducedImplicitEuler)
+    np.testing.assert_array_equal(built.rest_shape, model.x_ref)
+    np.testing.assert_allclose(run(built, 10)[1], run(switched, 10)[1], rtol=0, atol=1e-9)
+    with pytest.raises(ValueError, match=r'out of balance here by [0-9.e-]+ N, a node weighs at most'):
+        TrunkSimulator('default', reduced_model=model)          # the legacy plant
+
+
 def test_bad_models_and_restraints_raise(full):
     sim, X, _ = full
     V, _ = reduced_model.displacement_modes(X, sim.rest_shape, sim.node_mass, sim.mesh.fixed, r=3)
