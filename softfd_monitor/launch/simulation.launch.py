@@ -1,7 +1,10 @@
 """Simulation bring-up: fem_sim, mocap_state on the simulated markers, the excitation input, and (with
 model_file) fd_monitor, all on the simulator's clock. fem_sim runs in lockstep with the excitation
 (each command acts one step after its stamp, as in the scenario runner and the recorded bags: the trunk
-a model was trained on); ``lockstep:=false`` for a controller that does not answer every /clock.
+a model was trained on); ``lockstep:=false`` for a controller that does not answer every /clock. The trunk is the demo's by default (the
+converged trunk, quadratic tetrahedra stepped by the shipped hyper-reduced model, `softfd_sim.PROTOTYPE_REDUCED_MODEL`),
+so that a demo's model monitors the plant it was trained on; ``element_order:=1 reduced_model:=''`` runs the
+full linear FEM (fem_sim's own default, docs/demo.md).
 
     ros2 launch softfd_monitor simulation.launch.py [model_file:=model.npz thresholds_file:=thresholds.yaml]
 """
@@ -15,6 +18,8 @@ from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration, PythonExpression
 from launch_ros.actions import Node
 
+from softfd_sim import PROTOTYPE_REDUCED_MODEL
+
 
 def config(package, name):
     return os.path.join(get_package_share_directory(package), 'config', name)
@@ -25,6 +30,9 @@ def generate_launch_description():
     return LaunchDescription([
         DeclareLaunchArgument('mesh', default_value='default', description='default | medium | fine | paper'),
         DeclareLaunchArgument('plant', default_value='prototype', description='prototype | legacy'),
+        DeclareLaunchArgument('element_order', default_value='2', description='1: linear | 2: quadratic tetrahedra'),
+        DeclareLaunchArgument('reduced_model', default_value=str(PROTOTYPE_REDUCED_MODEL),
+                              description="a reduced_model .npz for this mesh and plant; '' for the full FEM"),
         DeclareLaunchArgument('real_time', default_value='true', description='pace sim time to the wall clock'),
         DeclareLaunchArgument('lockstep', default_value='true',
                               description='each excitation command acts one step after its stamp, whatever the load'),
@@ -36,6 +44,8 @@ def generate_launch_description():
         Node(package='softfd_sim', executable='fem_sim', name='fem_sim',
              parameters=[config('softfd_sim', 'fem_sim.yaml'),
                          {'mesh': LaunchConfiguration('mesh'), 'plant': LaunchConfiguration('plant'),
+                          'element_order': LaunchConfiguration('element_order'),
+                          'reduced_model': LaunchConfiguration('reduced_model'),
                           'real_time': LaunchConfiguration('real_time'),
                           'lockstep': LaunchConfiguration('lockstep'),
                           'mocap_noise_std': LaunchConfiguration('mocap_noise_std')}]),
