@@ -220,10 +220,7 @@ class TrunkSimulator:
         """Step the hyper-reduced model (`softfd_sim.reduced_model`: a `ReducedModel`, fitted on this mesh
         and plant) instead of the full FEM from now on; back to rest (`reset`). ValueError if the model is
         for another mesh or another rest shape."""
-        model.check_mesh(self.mesh.n_nodes, len(self.elasticity.cells))
-        if np.abs(model.x_ref - self._settled).max() > 1e-6 * max(1e-3, np.abs(self._settled).max()):
-            raise ValueError('the reduced model was fitted on another rest shape (another plant, material or '
-                             'gravity): fit it for this simulator')
+        self._settled = self._balanced_reference(model)
         self.solver = self._reduced_solver(model, newton_tol)
         self.reset()
 
