@@ -27,7 +27,13 @@ second) is two orders above dt = 10 ms.
 
 The gas pushes the chamber walls with the follower load p_g,i times the
 area-weighted normals of the current surface (as SoftRobots'
-SurfacePressureConstraint): `ChamberSurfaces.forces`.
+SurfacePressureConstraint): `ChamberSurfaces.forces`. That force is p_g,i dV_i/dx (the volume's gradient,
+`ChamberSurfaces.volume_gradients`), so a solver may take the pressure at the step's end instead of its
+start, p_i(V_i(x_1)), with the air's stiffness (m_i R T / V_i^2) dV_i/dx dV_i/dx^T in its Newton matrix and
+the gas's energy sum_i (p_atm V_i - m_i R T ln V_i) in its potential (`ChamberGas`; the reduced solver does,
+`softfd_sim.reduced_model`). Taken at the step's start the coupling is explicit: where a chamber's wall is
+soft against its air (the converged trunk's walls under vacuum, which buckle) the pressure then alternates
+from step to step (session 21: +-10 kPa, the tip's velocity +-0.07 m/s at 50 Hz).
 
 Units: Pa, m^3, kg, s, N.
 """
@@ -40,6 +46,18 @@ import numpy as np
 import scipy.sparse as sp
 
 R_AIR = 287.05   # specific gas constant of dry air, J/(kg K)
+
+
+@dataclass(frozen=True)
+class ChamberGas:
+    """The chambers' air over one step, for a solver that takes the pressure at the step's end: the gauge
+    pressure of chamber i at positions x is ``mRT[i] / V_i(x) - p_atm``, with V_i(x) linearised about the
+    step's start, ``volume[i] + gradients[i] . (x - x_0)`` (to first order in the step's displacement)."""
+
+    gradients: np.ndarray     # (C, N, 3) dV_i/dx at the step's start, m^2
+    volume: np.ndarray        # (C,) volumes at the step's start, m^3
+    mRT: np.ndarray           # (C,) air mass times R_air T, J
+    p_atm: float              # Pa
 
 
 @dataclass(frozen=True)
@@ -105,6 +123,12 @@ class ChamberSurfaces:
         """`volumes` and the face area vectors (F, 3), computed once for both uses in a step."""
         a, area = self._area_vectors(x)
         return -np.bincount(self.owner, np.einsum('ij,ij->i', a, area), minlength=self.n_chambers) / 3.0, area
+
+    def volume_gradients(self, area: np.ndarray) -> np.ndarray:
+        """dV_i/dx (C, N, 3), m^2, from the face area vectors (F, 3): a third of each adjacent face's area
+        vector, pointing out of the chamber (exact for a closed triangulated surface). The pressure force
+        of gauge pressures p is sum_i p_i dV_i/dx, `forces_from_areas`."""
+        return np.stack([self._scatter @ (-area * (self.owner == i)[:, None]) for i in range(self.n_chambers)])
 
     def forces_from_areas(self, area: np.ndarray, gauge: np.ndarray) -> np.ndarray:
         """`forces` from precomputed face area vectors (F, 3)."""

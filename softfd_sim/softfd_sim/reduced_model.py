@@ -13,7 +13,12 @@ the cell's force and clamped tangent (`softfd_sim.materials`), and B_c = dF_c/dq
 (total Lagrangian: F_c = F_c(x_ref) + B_c q). The rings (`softfd_sim.rings`: a few hundred springs) are
 summed in full. Everything that is not elastic (gravity, the chamber pressures on the walls, a stuck
 segment's restraint) is the full model's, evaluated on the reconstructed positions and projected, so
-pneumatics, faults and outputs are those of `TrunkSimulator` unchanged.
+pneumatics, faults and outputs are those of `TrunkSimulator` unchanged. The chamber pressures are taken at
+the step's end (``gas``, a `softfd_sim.pneumatics.ChamberGas`): p_i(q_1) = m_i R T / V_i(q_1) - p_atm with
+V_i(q) = V_i(q_n) + g_i^T (q - q_n), g_i = V^T dV_i/dx (r,), the air's stiffness sum_i (m_i R T / V_i^2)
+g_i g_i^T in the Newton matrix and the gas's energy in the potential. With the pressure of the step's start
+(the full solver's, explicit) the converged trunk's buckling walls under vacuum made it alternate from
+step to step (+-10 kPa; the tip's second difference 2.7 mm, now 0.08 mm: BENCHMARKS.md session 21).
 
 `ReducedImplicitEuler` is a drop-in for the full `ImplicitEuler` in a `TrunkSimulator` (same ``step``
 and ``set_restraint``; `TrunkSimulator.use_reduced_model`): backward Euler, r unknowns, Newton iterations
@@ -39,6 +44,7 @@ from softfd_sim.ecsw import sparse_nnls
 from softfd_sim.elasticity import Elasticity
 from softfd_sim.implicit_euler import SolverStats
 from softfd_sim.materials import evaluate_elements, tangents
+from softfd_sim.pneumatics import ChamberGas
 from softfd_sim.pod_modes import modes
 
 KIND, VERSION = 'reduced_model', 1
@@ -202,9 +208,13 @@ class ReducedImplicitEuler:
     Parameters
     ----------
     model : a `ReducedModel`; elasticity : the simulator's `Elasticity`; mass : (N,) kg.
+    implicit_pressure : True: `step` takes the chambers' air as ``gas`` (the pressure at the step's end) and
+        ``external`` without the pressure forces (`TrunkSimulator.step` asks this attribute).
     dt : s; rayleigh_mass alpha (1/s), rayleigh_stiffness beta (s): D_r = alpha I + beta K_r(q_n).
     newton_tol : |r| / (h (|f_el| + |f_ext|)) below which a step is accepted; max_newton : iterations.
     """
+
+    implicit_pressure = True
 
     def __init__(self, model: ReducedModel, elasticity: Elasticity, mass: np.ndarray, dt: float,
                  rayleigh_mass: float = 0.0, rayleigh_stiffness: float = 0.0, newton_tol: float = 1e-2,
@@ -244,8 +254,9 @@ class ReducedImplicitEuler:
         """x = x_ref + V q, (N, 3), m."""
         return self.x_ref + (self._V @ q).reshape(-1, 3)
 
-    def step(self, x: np.ndarray, v: np.ndarray, external) -> tuple[np.ndarray, np.ndarray]:
-        """Advance (x, v) (N, 3) by one step (``external`` as for `ImplicitEuler.step`: affine in x).
+    def step(self, x: np.ndarray, v: np.ndarray, external, gas: ChamberGas | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Advance (x, v) (N, 3) by one step (``external`` as for `ImplicitEuler.step`: affine in x; with
+        ``gas``, the chambers' air, without the pressure forces, which are then taken at the step's end).
         x and v are taken by their projections; returns the new positions and velocities (N, 3)."""
         h, stats, r = self.h, self.stats, self.model.r
         q0, w0 = self.project(x), self.project_vector(v)
@@ -255,14 +266,27 @@ class ReducedImplicitEuler:
             f0, K0, e0 = self.sampled.evaluate(q0)
         fe = self._V.T @ external(self.positions(q0)).reshape(-1)   # V^T f_ext(x_n); its restraint part is
         D = self.alpha * np.eye(r) + self.beta * K0                 # affine: - K_s V (q_1 - q_n)
-        scale = h * (np.linalg.norm(f0) + np.linalg.norm(fe)) or 1.0
+        if gas is None:
+            g, volume, mRT, p_atm = np.zeros((r, 0)), np.ones(0), np.zeros(0), 0.0
+        else:
+            g = self._V.T @ gas.gradients.reshape(len(gas.volume), -1).T      # (r, C): V^T dV_i/dx
+            volume, mRT, p_atm = gas.volume, gas.mRT, gas.p_atm
+
+        def volumes(w1):                                             # V_i at q_n + h w1, linearised
+            return volume + h * (w1 @ g)
+
+        def pressure_force(w1):                                      # sum_i p_i(q_1) g_i
+            return g @ (mRT / volumes(w1) - p_atm)
+
+        scale = h * (np.linalg.norm(f0) + np.linalg.norm(fe + pressure_force(np.zeros(r)))) or 1.0
 
         def residual(w1, f1):
-            return h * (f1 + fe - h * self.K_s @ w1) - h * D @ w1 - (w1 - w0)
+            return h * (f1 + fe + pressure_force(w1) - h * self.K_s @ w1) - h * D @ w1 - (w1 - w0)
 
         def potential(w1, e1):                                       # its gradient is -residual
+            V1 = volumes(w1)
             return (0.5 * (w1 - w0) @ (w1 - w0) + 0.5 * h * w1 @ D @ w1 + e1 - h * fe @ w1
-                    + 0.5 * h * h * w1 @ self.K_s @ w1)
+                    + 0.5 * h * h * w1 @ self.K_s @ w1 + np.sum(p_atm * V1 - mRT * np.log(V1)))
 
         # the first iterate keeps the velocity (then Newton from there, with the tangent where it is)
         w1, f1, K1, e1 = w0, f0, K0, e0
@@ -272,7 +296,8 @@ class ReducedImplicitEuler:
         stats.newton = 0
         while np.linalg.norm(res) > self.newton_tol * scale and stats.newton < self.max_newton:
             stats.newton += 1
-            delta = np.linalg.solve(np.eye(r) + h * D + h * h * (K1 + self.K_s), res)
+            K_air = (g * (mRT / volumes(w1) ** 2)) @ g.T             # the air's stiffness, sum_i k_i g_i g_i^T
+            delta = np.linalg.solve(np.eye(r) + h * D + h * h * (K1 + self.K_s + K_air), res)
             phi0, slope, step = potential(w1, e1), res @ delta, 1.0
             for _ in range(10):
                 wt = w1 + step * delta

@@ -45,8 +45,8 @@ from softfd_sim.materials import CorotationalLinear, Material, Yeoh, bulk_modulu
 from softfd_sim.faults import STUCK_STIFFNESS, Fault, FaultSchedule, FaultType
 from softfd_sim.implicit_euler import ImplicitEuler, static_equilibrium
 from softfd_sim.mesh import MATERIAL_CAP, TetMesh, build_trunk_mesh, hoop_edges, nearest_axis
-from softfd_sim.pneumatics import (R_AIR, ChamberSurfaces, PneumaticParams, ambient_mass, gauge_pressure,
-                                   mass_flow)
+from softfd_sim.pneumatics import (R_AIR, ChamberGas, ChamberSurfaces, PneumaticParams, ambient_mass,
+                                   gauge_pressure, mass_flow)
 from softfd_sim.reduced_model import ReducedImplicitEuler, ReducedModel
 from softfd_sim.rigid import kabsch
 from softfd_sim.rings import Rings
@@ -356,10 +356,13 @@ class TrunkSimulator:
         self.solver.set_restraint(k)
 
     # --- stepping ------------------------------------------------------------------------------
-    def _external(self, gauge: np.ndarray, area: np.ndarray):
-        """Non-elastic forces at the step's start configuration (the solver evaluates it there)."""
+    def _external(self, gauge: np.ndarray | None, area: np.ndarray):
+        """Non-elastic forces at the step's start configuration (the solver evaluates it there); the
+        chambers' gauge pressures on the walls unless ``gauge`` is None (a solver given the air instead)."""
+        pressure = 0.0 if gauge is None else self.chambers.forces_from_areas(area, gauge)
+
         def forces(x):
-            f = self.gravity_force + self.chambers.forces_from_areas(area, gauge)
+            f = self.gravity_force + pressure
             held = ~np.isnan(self._anchor[:, 0])
             if held.any():
                 f[held] -= self._k_restraint[held] * (x[held] - self._anchor[held])
@@ -376,7 +379,12 @@ class TrunkSimulator:
         volume, area = self.chambers.volumes_and_areas(self.x)
         gauge = gauge_pressure(self.air_mass, volume, self.pneumatics)
         flow = mass_flow(self.u, gauge, self.pneumatics, self.faults.supply_factor(), self.faults.blocked())
-        x, v = self.solver.step(self.x, self.v, self._external(gauge, area))
+        if getattr(self.solver, 'implicit_pressure', False):    # the pressure at the step's end (pneumatics)
+            gas = ChamberGas(self.chambers.volume_gradients(area), volume,
+                             self.air_mass * R_AIR * self.pneumatics.temperature, self.pneumatics.p_atm)
+            x, v = self.solver.step(self.x, self.v, self._external(None, area), gas)
+        else:
+            x, v = self.solver.step(self.x, self.v, self._external(gauge, area))
         if not (np.all(np.isfinite(x)) and np.all(np.isfinite(v))):
             raise SimulationError(f'non-finite state at t = {self.time:.3f} s')
         self.x, self.v = x, v

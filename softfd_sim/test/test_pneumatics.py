@@ -97,3 +97,24 @@ def test_chamber_volume_and_closed_surface_pressure_balance():
     # ... and pushes the walls outwards: the top face (z = 0.03, area 2e-4 m^2) gets +z force p * A
     top = corners[:, 2] == 0.03
     np.testing.assert_allclose(f[top, 2].sum(), 1e4 * 2e-4, rtol=1e-12)
+
+
+def test_volume_gradients_are_exact_and_give_the_pressure_force():
+    """dV_i/dx of a closed triangulated surface: the volume's change under a small displacement to second
+    order, zero for another chamber, and sum_i p_i dV_i/dx is the pressure load."""
+    corners, tris = box_surface((0, 0, 0), (0.01, 0.02, 0.03))
+    n = len(corners)
+    surfaces = ChamberSurfaces([tris, tris + n], 2 * n)
+    x = np.vstack([corners, corners + [0.05, 0.0, 0.0]])
+    direction = np.random.default_rng(3).standard_normal(x.shape)
+    volume, area = surfaces.volumes_and_areas(x)
+    G = surfaces.volume_gradients(area)
+    assert G.shape == (2, 2 * n, 3) and np.all(G[0, n:] == 0)
+    errors = []
+    for eps in (1e-5, 1e-6):                   # the first-order change's error falls as eps^2 (exact gradient)
+        change = surfaces.volumes(x + eps * direction) - volume
+        errors.append(np.abs(np.einsum('cnd,nd->c', G, eps * direction) - change).max() / np.abs(change).max())
+    assert errors[1] < 1e-4 and errors[1] == pytest.approx(0.1 * errors[0], rel=0.05)    # relative: as eps
+    p = np.array([3e4, -2e3])
+    np.testing.assert_allclose(np.einsum('c,cnd->nd', p, G), surfaces.forces_from_areas(area, p), rtol=1e-12,
+                               atol=1e-15)

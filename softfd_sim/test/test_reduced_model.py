@@ -70,6 +70,7 @@ def test_a_trajectory_in_the_span_of_the_modes_is_retraced(full):
                                                 r=STEPS - 1)
     red = TrunkSimulator('default', material=MATERIAL, pneumatics=PNEUMATICS)
     red.use_reduced_model(every_cell(red, V), newton_tol=1e-9)
+    red.solver.implicit_pressure = False        # the full solver's pressure, at the step's start: the same equations
     _, Y_red = run(red)
     motion = np.linalg.norm(Y - Y[0], axis=1).max()
     assert motion > 1e-3                                         # the input moves the tip by millimetres
@@ -174,3 +175,38 @@ def test_the_packaged_reduced_trunk_holds_issue_14s_targets_and_refuses_another_
         assert abs((azimuth[i] - (120 * i + 180) + 180) % 360 - 180) < 5.0, azimuth
     with pytest.raises(ValueError, match='parameter reduced_model: '):
         simulator(DriverConfig(reduced_model=str(PROTOTYPE_REDUCED_MODEL)))
+
+
+def test_the_converged_trunk_under_vacuum_steps_smoothly_with_the_pressure_at_the_steps_end():
+    """Two chambers pumped down while the third inflates: the converged trunk's walls buckle, soft against
+    the air. With the chambers' pressure taken at the step's end (the reduced solver's) the pressure and
+    the tip move smoothly and no chamber is pulled below the vacuum pump's limit by more than its volume's
+    growth can; with it taken at the step's start (explicit: `implicit_pressure` off) the pressure
+    alternates from step to step by tens of kPa. Where the pressure is smooth (inflation) the two agree."""
+    from softfd_sim import PROTOTYPE_REDUCED_MODEL
+    from softfd_sim.sim_driver import DriverConfig, simulator
+
+    def run(program, steps, implicit=True):
+        sim = simulator(DriverConfig(element_order=2, reduced_model=str(PROTOTYPE_REDUCED_MODEL)))
+        if not implicit:
+            sim.solver.implicit_pressure = False
+        tip, gauge = [], []
+        for _ in range(steps):
+            sim.step(program(sim.time))
+            tip.append(sim.end_effector()[:3])
+            gauge.append(sim.gauge_pressure())
+        return np.array(tip), np.array(gauge), sim.pneumatics
+
+    def vacuum(t):
+        return np.array([-1.0, -1.0, 1.0]) if t < 1.0 else np.array([-0.5, -0.3, 0.2])
+
+    tip, gauge, pneumatics = run(vacuum, 300)
+    assert np.abs(np.diff(gauge, 2, axis=0)).max() < 2e3                  # Pa per step^2
+    assert np.abs(np.diff(tip, 2, axis=0)).max() < 0.5e-3                 # m per step^2
+    assert gauge.min() > 1.2 * pneumatics.vacuum_pressure
+    _, explicit, _ = run(vacuum, 300, implicit=False)
+    assert np.abs(np.diff(explicit, 2, axis=0)).max() > 2e4
+    inflated, _, _ = run(lambda t: np.ones(3), 100)
+    inflated_explicit, _, _ = run(lambda t: np.ones(3), 100, implicit=False)
+    rise = inflated[-1, 2] - inflated[0, 2]      # the two differ by the pressure's change over a step
+    assert np.abs(inflated - inflated_explicit).max() < 0.03 * rise
