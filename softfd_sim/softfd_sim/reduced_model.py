@@ -208,10 +208,14 @@ class ReducedImplicitEuler:
     Parameters
     ----------
     model : a `ReducedModel`; elasticity : the simulator's `Elasticity`; mass : (N,) kg.
-    implicit_pressure : True: `step` takes the chambers' air as ``gas`` (the pressure at the step's end) and
-        ``external`` without the pressure forces (`TrunkSimulator.step` asks this attribute).
     dt : s; rayleigh_mass alpha (1/s), rayleigh_stiffness beta (s): D_r = alpha I + beta K_r(q_n).
     newton_tol : |r| / (h (|f_el| + |f_ext|)) below which a step is accepted; max_newton : iterations.
+
+    Attributes
+    ----------
+    implicit_pressure : True: `TrunkSimulator.step` gives `step` the chambers' air as ``gas`` (the pressure
+        taken at the step's end) and ``external`` without the pressure forces; False on an instance: the
+        pressure of the step's start, as the full solver (for comparisons).
     """
 
     implicit_pressure = True
