@@ -35,6 +35,7 @@ from softfd_identify.model import ConstantModel
 from softfd_identify.model_bank import SEGMENTED, ModelBank, mode_name
 from softfd_monitor.fault_detector import FAULT, STALE, STATE_NAMES, DetectorConfig, FaultDetector
 from softfd_monitor.fault_isolator import FaultIsolator, IsolatorConfig
+from softfd_monitor.stream_gaps import StreamGaps
 from softfd_sim.faults import SEGMENT_ALL, FaultType
 from softfd_sim.ros_qos import LATCHED, STREAM
 from softfd_sim.ros_spin import run
@@ -83,6 +84,7 @@ class FDMonitorNode(Node):
         self.create_service(Rearm, 'fd_monitor/rearm', self.on_rearm)
         self.create_timer(1.0, self.publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.invalid = 0
+        self.received = StreamGaps()    # every end_effector stamp received, usable or not: what transport lost
         self.get_logger().info(f'model {model.model_id[:12]} ({len(model.nodes)} nodes), T = {config.window_length:g} s, '
                                f'warm-up {config.warmup:g} s, thresholds {list(config.thresholds)}'
                                + (f' ({self.thresholds_note})' if self.thresholds_note else ''))
@@ -115,6 +117,8 @@ class FDMonitorNode(Node):
                 self.get_logger().warn(f'actuator_state pressures rejected: {problem}', throttle_duration_sec=5.0)
 
     def on_end_effector(self, msg: EndEffectorState) -> None:
+        stamp = to_seconds(msg.header.stamp)
+        self.received.add(stamp)
         if msg.header.frame_id not in ('', self.frame_id):
             self.invalid += 1
             self.get_logger().warn(f'end_effector in frame {msg.header.frame_id!r}, the model is in '
@@ -125,8 +129,7 @@ class FDMonitorNode(Node):
             return
         p, v = msg.position, msg.velocity
         rejected = self.detector.counters.rejected_samples
-        for status in self.detector.submit(to_seconds(msg.header.stamp), [p.x, p.y, p.z, v.x, v.y, v.z],
-                                           arrival=self.now()):
+        for status in self.detector.submit(stamp, [p.x, p.y, p.z, v.x, v.y, v.z], arrival=self.now()):
             self.publish_status(status)
         if self.detector.counters.rejected_samples > rejected:
             self.get_logger().warn('end_effector sample rejected (non-finite or out of order)',
@@ -192,7 +195,7 @@ class FDMonitorNode(Node):
             status.level, status.message = DiagnosticStatus.OK, STATE_NAMES[det.state]
         c = det.counters
         values = {'samples': c.samples, 'rejected_samples': c.rejected_samples, 'invalid_samples': self.invalid,
-                  **det.gaps.as_dict(), 'bridged_gaps': c.bridged, 'restarts': c.restarts,
+                  **self.received.as_dict(), 'bridged_gaps': c.bridged, 'restarts': c.restarts,
                   'rejected_commands': c.rejected_commands, 'rejected_pressures': c.rejected_pressures,
                   'late_commands': det.commands.late,
                   'alarms': len(det.alarms), 'model_id': self.model_id, 'thresholds': self.thresholds_note,

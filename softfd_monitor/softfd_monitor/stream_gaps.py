@@ -38,7 +38,10 @@ class StreamGaps:
         return self._period
 
     def add(self, t: float) -> float:
-        """The next stamp (s); returns its spacing if it ends a gap, else 0."""
+        """The next stamp (s); returns its spacing if it ends a gap, else 0. A stamp not after the last one
+        (a duplicate, an out-of-order message) is no part of the stream: ignored."""
+        if self._last is not None and not t > self._last:
+            return 0.0
         last, self._last = self._last, t
         if last is None:
             return 0.0

@@ -258,3 +258,33 @@ def test_a_stuck_segment_is_named_from_the_chamber_pressures_of_actuator_state(p
     assert d.isolated and d.segment_isolated and (d.fault.type, d.fault.segment) == (Fault.TYPE_SEGMENT_STUCK, 2)
     assert to_seconds(d.isolation_time) == pytest.approx(t_d + 3.0, abs=0.011) and d.ratio > 10
     assert d.segment_evidence == 'chamber_pressure' and 'segment_stuck on segment 2' in d.message
+
+
+def test_an_invalid_sample_is_counted_as_invalid_and_a_missing_one_as_lost(processes, ros_node, installed, tmp_path):
+    """`samples_lost` in /diagnostics is what the transport lost (stamps missing from everything received);
+    a sample received but unusable (an invalid pose: too few markers seen) is `invalid_samples`, not lost."""
+    proc = start(processes, installed, tmp_path)
+    ee, cmd, _ = connect(ros_node, processes, proc)
+    diags = []
+    ros_node.node.create_subscription(DiagnosticArray, '/diagnostics',
+                                      lambda m: diags.extend(s for s in m.status if s.name.startswith('fd_monitor')),
+                                      STREAM)
+    cmd.publish(ActuatorCommand(u=[0.1, 0.0, 0.0]))
+    base = ros_node.node.get_clock().now().nanoseconds
+    for k in range(200):
+        if k == 150:
+            continue                                              # lost in transport
+        msg = EndEffectorState(valid=k != 100, velocity_valid=k != 100)
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(base + k * 10_000_000, 1_000_000_000)
+        msg.header.frame_id = 'softfd_base'
+        msg.position.z = 0.1
+        ee.publish(msg)
+        ros_node.spin_for(0.01)
+
+    def counted():
+        values = {v.key: v.value for v in diags[-1].values} if diags else {}
+        return values.get('samples') == '198' and values
+
+    assert ros_node.spin_until(counted, 30), (processes.output(proc), diags[-1:] and diags[-1].values)
+    values = counted()
+    assert (values['invalid_samples'], values['samples_lost'], values['gaps']) == ('1', '1', '1')

@@ -35,3 +35,12 @@ def test_nothing_is_judged_before_the_period_is_known_and_a_restart_keeps_the_co
     g.restart()
     g.add(5.0)                                     # after a restart the first stamp starts afresh
     assert g.gaps == 1 and g.as_dict()['samples_lost'] == round((1.0 - 0.61) / 0.01) - 1
+
+
+def test_a_stamp_not_after_the_last_is_no_part_of_the_stream():
+    g = StreamGaps()
+    for k in range(20):
+        g.add(0.01 * k)
+    assert g.add(0.05) == 0.0 and g.add(0.19) == 0.0          # out of order, duplicate: ignored
+    assert g.add(0.20) == 0.0 and g.gaps == 0 and g.period == pytest.approx(0.01)
+    assert g.add(0.23) == pytest.approx(0.03) and g.samples_lost == 2
