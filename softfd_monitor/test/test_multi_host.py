@@ -81,19 +81,30 @@ def net_namespace(pid: int) -> int | None:
         return None
 
 
-def running(executables: dict[str, str]) -> dict[str, int]:
-    """{node: its process's network namespace inode} for the processes whose command line runs the executable."""
-    out = {}
+def running(executables: dict[str, str], root: int) -> dict[str, int]:
+    """{node: its process's network namespace inode} for the processes descended from ``root`` whose command
+    line runs the executable (only its descendants: the same executables may run elsewhere on the machine,
+    a demo beside the suite)."""
+    parent, argvs = {}, {}
     for entry in os.listdir('/proc'):
         if not entry.isdigit():
             continue
         try:
-            argv = Path(f'/proc/{entry}/cmdline').read_bytes().split(b'\0')
+            stat = Path(f'/proc/{entry}/stat').read_text()
+            argvs[int(entry)] = Path(f'/proc/{entry}/cmdline').read_bytes().split(b'\0')
         except OSError:
+            continue
+        parent[int(entry)] = int(stat[stat.rindex(')') + 2:].split()[1])      # the field after the state
+    out = {}
+    for pid, argv in argvs.items():
+        ancestor = pid
+        while ancestor not in (root, 0, 1) and ancestor in parent:
+            ancestor = parent[ancestor]
+        if ancestor != root:
             continue
         for node, exe in executables.items():
             if exe.encode() in argv[:2]:
-                inode = net_namespace(int(entry))
+                inode = net_namespace(pid)
                 if inode is not None:
                     out[node] = inode
     return out
@@ -132,7 +143,7 @@ def test_a_fault_scenario_across_three_hosts_with_a_lossy_link(quick_demo, insta
         proc = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         seen, deadline = {}, time.monotonic() + 300
         while proc.poll() is None and time.monotonic() < deadline and len(seen) < len(hosts):
-            seen.update(running(executables))
+            seen.update(running(executables, proc.pid))
             time.sleep(0.5)
         stdout, stderr = proc.communicate(timeout=900)
         inodes = {name: host.net_inode() for name, host in net.hosts.items()}
