@@ -97,6 +97,8 @@ class ImplicitEuler:
         max_newton : Newton iterations at most after the linearised one (0: the linearised step only).
     """
 
+    implicit_pressure = False     # the chambers' pressure is in ``external``, at the step's start (pneumatics)
+
     def __init__(self, mass, elasticity, fixed, dt: float, rayleigh_mass: float = 0.0,
                  rayleigh_stiffness: float = 0.0, tol: float = 1e-6, max_iter: int = 100,
                  refresh_iterations: float = 1.5, refresh_min_steps: int = 20, newton_tol: float = 3e-2,
