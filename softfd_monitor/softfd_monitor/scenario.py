@@ -47,9 +47,8 @@ import yaml
 from softfd_monitor.fault_detector import FAULT, MONITORING
 from softfd_sim.faults import SEGMENT_ALL, Fault, parse_faults
 from softfd_sim.input_program import InputProgram
-from softfd_sim.mesh import RESOLUTIONS
 from softfd_sim.network_link import LinkConfig
-from softfd_sim.trunk import plant
+from softfd_sim.sim_driver import DriverConfig
 
 REQUIRED = ('seed', 'duration', 'input', 'mocap', 'model', 'faults')
 OPTIONAL = ('thresholds', 'bank', 'monitor', 'mocap_state', 'mesh', 'element_order', 'reduced_model', 'plant',
@@ -194,14 +193,12 @@ class Scenario:
         mocap_state = _mapping(doc, 'mocap_state', MOCAP_STATE_KEYS)
         for k, v in mocap_state.items():
             _number(v, f'mocap_state.{k}', 0.0)
-        mesh = doc.get('mesh', 'default')
-        if mesh not in RESOLUTIONS:
-            raise ValueError(f'mesh must be one of {", ".join(sorted(RESOLUTIONS))}, got {mesh!r}')
-        element_order = doc.get('element_order', 1)
-        if element_order not in (1, 2) or isinstance(element_order, bool):
-            raise ValueError(f'element_order must be 1 (linear) or 2 (quadratic tetrahedra), got {element_order!r}')
+        mesh, element_order = doc.get('mesh', 'default'), doc.get('element_order', 1)
         plant_name = doc.get('plant', 'prototype')
-        plant(plant_name)                          # ValueError naming the plants there are
+        try:            # fem_sim's own rules for its parameters, applied here before any process starts
+            DriverConfig(mesh=mesh, element_order=element_order, plant=plant_name).validate()
+        except ValueError as exc:
+            raise ValueError(str(exc).removeprefix('parameter ')) from None
         record = doc.get('record') or []
         if not isinstance(record, list) or not all(isinstance(t, str) and t for t in record):
             raise ValueError(f'record must be a list of topic names, got {record!r}')

@@ -49,7 +49,7 @@ class DriverConfig:
     def validate(self) -> None:
         if self.mesh not in RESOLUTIONS:
             raise ValueError(f'parameter mesh: {self.mesh!r} is not one of {", ".join(sorted(RESOLUTIONS))}')
-        if self.element_order not in (1, 2):
+        if self.element_order not in (1, 2) or isinstance(self.element_order, bool):
             raise ValueError(f'parameter element_order: 1 (linear) or 2 (quadratic tetrahedra), got {self.element_order!r}')
         try:
             plant(self.plant)
