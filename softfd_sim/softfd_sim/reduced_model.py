@@ -236,7 +236,7 @@ class ReducedImplicitEuler:
         self.k_restraint = np.zeros(len(self._V))
         self.K_s = np.zeros((model.r, model.r))
         self.stats = SolverStats()
-        self._cache = None                           # (q, f_r, K_r, energy) at the last step's end
+        self._cache = None          # the last step's end: (x, v) returned, (q, w), (f_r, K_r, energy) there
 
     def set_restraint(self, k_restraint: np.ndarray) -> None:
         """The diagonal restraint stiffness K_s (3N,), N/m, projected: V^T K_s V."""
@@ -263,12 +263,14 @@ class ReducedImplicitEuler:
         ``gas``, the chambers' air, without the pressure forces, which are then taken at the step's end).
         x and v are taken by their projections; returns the new positions and velocities (N, 3)."""
         h, stats, r = self.h, self.stats, self.model.r
-        q0, w0 = self.project(x), self.project_vector(v)
-        if self._cache is not None and np.array_equal(self._cache[0], q0):
-            f0, K0, e0 = self._cache[1:]
-        else:
+        cache = self._cache
+        if cache is not None and np.array_equal(cache[0][0], x) and np.array_equal(cache[0][1], v):
+            (x0, _), (q0, w0), (f0, K0, e0) = cache     # the state this solver left: its coordinates exactly
+        else:                                            # (projected again they differ in the last bits)
+            q0, w0 = self.project(x), self.project_vector(v)
+            x0 = self.positions(q0)
             f0, K0, e0 = self.sampled.evaluate(q0)
-        fe = self._V.T @ external(self.positions(q0)).reshape(-1)   # V^T f_ext(x_n); its restraint part is
+        fe = self._V.T @ external(x0).reshape(-1)                   # V^T f_ext(x_n); its restraint part is
         D = self.alpha * np.eye(r) + self.beta * K0                 # affine: - K_s V (q_1 - q_n)
         if gas is None:
             g, volume, mRT, p_atm = np.zeros((r, 0)), np.ones(0), np.zeros(0), 0.0
@@ -319,5 +321,6 @@ class ReducedImplicitEuler:
         if norm > self.newton_tol * scale:
             stats.newton_not_converged += 1
         q1 = q0 + h * w1
-        self._cache = (q1, f1, K1, e1)
-        return self.positions(q1), (self._V @ w1).reshape(-1, 3)
+        x1, v1 = self.positions(q1), (self._V @ w1).reshape(-1, 3)
+        self._cache = ((x1, v1), (q1, w1), (f1, K1, e1))
+        return x1.copy(), v1.copy()

@@ -210,3 +210,30 @@ def test_the_converged_trunk_under_vacuum_steps_smoothly_with_the_pressure_at_th
     inflated_explicit, _, _ = run(lambda t: np.ones(3), 100, implicit=False)
     rise = inflated[-1, 2] - inflated[0, 2]      # the two differ by the pressure's change over a step
     assert np.abs(inflated - inflated_explicit).max() < 0.03 * rise
+
+
+def test_a_step_from_the_state_the_solver_left_reuses_its_force_and_matches_a_fresh_projection(full):
+    """The reduced force at a step's start is the last step's end force when the simulator hands the
+    solver back the state it returned (the usual case): one sampled evaluation fewer per step (the check
+    once compared re-projected coordinates, which differ from the kept ones in the last bits, and never
+    hit). The trajectory is that of a solver made to project every step afresh, to round-off."""
+    sim, X, _ = full
+    model = reduced_model.fit(sim, X[::4], r=5, tol=0.05)
+    counted = {}
+    for label in ('kept', 'fresh'):
+        red = TrunkSimulator('default', material=MATERIAL, pneumatics=PNEUMATICS, reduced_model=model)
+        evaluate, calls = red.solver.sampled.evaluate, []
+        red.solver.sampled.evaluate = lambda q, evaluate=evaluate, calls=calls: calls.append(1) or evaluate(q)
+        tips = []
+        for _ in range(20):
+            if label == 'fresh':
+                red.solver._cache = None
+            red.step(PROGRAM(red.time))
+            tips.append(red.end_effector()[:3])
+        counted[label] = (len(calls), np.array(tips), red.solver.stats.total_newton + red.solver.stats.backtracks)
+    (kept, tip_kept, extra_kept), (fresh, tip_fresh, extra_fresh) = counted['kept'], counted['fresh']
+    np.testing.assert_allclose(tip_kept, tip_fresh, rtol=0, atol=1e-12)
+    # per step: the first iterate (none from rest: the first step evaluates its start instead), one per
+    # Newton iteration and halving, and the start's when it is not kept
+    assert kept == 20 + extra_kept
+    assert fresh == 20 + 19 + extra_fresh
