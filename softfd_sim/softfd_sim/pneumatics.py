@@ -52,9 +52,11 @@ R_AIR = 287.05   # specific gas constant of dry air, J/(kg K)
 class ChamberGas:
     """The chambers' air over one step, for a solver that takes the pressure at the step's end: the gauge
     pressure of chamber i at positions x is ``mRT[i] / V_i(x) - p_atm``, with V_i(x) linearised about the
-    step's start, ``volume[i] + gradients[i] . (x - x_0)`` (to first order in the step's displacement)."""
+    step's start, ``volume[i] + dV_i/dx . (x - x_0)`` (to first order in the step's displacement), dV_i/dx
+    ``surfaces.volume_gradients(area)`` (or, in a solver's modes, ``surfaces.volume_gradients(area, W)``)."""
 
-    gradients: np.ndarray     # (C, N, 3) dV_i/dx at the step's start, m^2
+    surfaces: ChamberSurfaces
+    area: np.ndarray          # (F, 3) the surfaces' face area vectors at the step's start, m^2
     volume: np.ndarray        # (C,) volumes at the step's start, m^3
     mRT: np.ndarray           # (C,) air mass times R_air T, J
     p_atm: float              # Pa
@@ -98,6 +100,7 @@ class ChamberSurfaces:
         self.n_chambers = len(faces)
         self.owner = np.repeat(np.arange(len(faces)), [len(f) for f in faces])
         n_faces = len(self.faces)
+        self._starts = np.concatenate([[0], np.cumsum([len(f) for f in faces])[:-1]])   # each chamber's first face
         # (N, F): a third of each face's load goes to each of its nodes
         self._scatter = sp.csr_matrix((np.full(3 * n_faces, 1.0 / 3.0),
                                        (self.faces.T.ravel(), np.tile(np.arange(n_faces), 3))),
@@ -124,11 +127,20 @@ class ChamberSurfaces:
         a, area = self._area_vectors(x)
         return -np.bincount(self.owner, np.einsum('ij,ij->i', a, area), minlength=self.n_chambers) / 3.0, area
 
-    def volume_gradients(self, area: np.ndarray) -> np.ndarray:
+    def volume_gradients(self, area: np.ndarray, face_modes: np.ndarray | None = None) -> np.ndarray:
         """dV_i/dx (C, N, 3), m^2, from the face area vectors (F, 3): a third of each adjacent face's area
         vector, pointing out of the chamber (exact for a closed triangulated surface). The pressure force
-        of gauge pressures p is sum_i p_i dV_i/dx, `forces_from_areas`."""
+        of gauge pressures p is sum_i p_i dV_i/dx, `forces_from_areas`.
+
+        With ``face_modes`` W (F, 3, r) of modes V (`face_modes`): V^T dV_i/dx (C, r), summed over the
+        faces, -sum_{f in i} area_f . W_f, without the (C, N, 3) gradients (a reduced solver's every step)."""
+        if face_modes is not None:
+            return -np.add.reduceat(np.einsum('fa,far->fr', area, face_modes), self._starts)
         return np.stack([self._scatter @ (-area * (self.owner == i)[:, None]) for i in range(self.n_chambers)])
+
+    def face_modes(self, V: np.ndarray) -> np.ndarray:
+        """W (F, 3, r): the mean of node modes V (N, 3, r) over each face's three nodes (`volume_gradients`)."""
+        return (self._scatter.T @ V.reshape(len(V), -1)).reshape(len(self.faces), 3, -1)
 
     def forces_from_areas(self, area: np.ndarray, gauge: np.ndarray) -> np.ndarray:
         """`forces` from precomputed face area vectors (F, 3)."""

@@ -236,6 +236,7 @@ class ReducedImplicitEuler:
         self.k_restraint = np.zeros(len(self._V))
         self.K_s = np.zeros((model.r, model.r))
         self.stats = SolverStats()
+        self._face_modes = None     # (the chambers' surfaces, their face modes W): their volume gradients in q
         self._cache = None          # the last step's end: (x, v) returned, (q, w), (f_r, K_r, energy) there
 
     def set_restraint(self, k_restraint: np.ndarray) -> None:
@@ -275,7 +276,9 @@ class ReducedImplicitEuler:
         if gas is None:
             g, volume, mRT, p_atm = np.zeros((r, 0)), np.ones(0), np.zeros(0), 0.0
         else:
-            g = self._V.T @ gas.gradients.reshape(len(gas.volume), -1).T      # (r, C): V^T dV_i/dx
+            if self._face_modes is None or self._face_modes[0] is not gas.surfaces:
+                self._face_modes = (gas.surfaces, gas.surfaces.face_modes(self.model.V))
+            g = gas.surfaces.volume_gradients(gas.area, self._face_modes[1]).T   # (r, C): V^T dV_i/dx
             volume, mRT, p_atm = gas.volume, gas.mRT, gas.p_atm
 
         def volumes(w1):                                             # V_i at q_n + h w1, linearised

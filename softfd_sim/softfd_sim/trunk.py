@@ -380,7 +380,7 @@ class TrunkSimulator:
         gauge = gauge_pressure(self.air_mass, volume, self.pneumatics)
         flow = mass_flow(self.u, gauge, self.pneumatics, self.faults.supply_factor(), self.faults.blocked())
         if self.solver.implicit_pressure:                       # the pressure at the step's end (pneumatics)
-            gas = ChamberGas(self.chambers.volume_gradients(area), volume,
+            gas = ChamberGas(self.chambers, area, volume,
                              self.air_mass * R_AIR * self.pneumatics.temperature, self.pneumatics.p_atm)
             x, v = self.solver.step(self.x, self.v, self._external(None, area), gas)
         else:
