@@ -6,9 +6,10 @@ Runs `softfd_sim.sim_bench` (one fresh process per plant, ``--beside-busy-core``
 input (`softfd_monitor.demo.Plan.program`) for: the demo's plant (the converged trunk, quadratic tetrahedra,
 stepped by the shipped hyper-reduced model `softfd_sim.PROTOTYPE_REDUCED_MODEL`), the full linear FEM on the
 default mesh (fem_sim's default) and on the paper-size mesh, and with ``--paper-reduced-model FILE`` the
-paper-size mesh stepped by a hyper-reduced model of it (`bench/reduced_plant.py --mesh paper`). Each plant's stretch is timed three times from
-rest in one process: the main figure, then idle and beside a spinning process back to back, so the busy
-slowdown is a ratio measured side by side. Writes ``plant_speed.json`` and prints a table.
+paper-size mesh stepped by a hyper-reduced model of it (`bench/reduced_plant.py --mesh paper`). Each plant's
+stretch is timed three times from rest in one process: the main figure, then idle and beside a spinning
+process back to back, so the busy slowdown is a ratio measured side by side. Writes ``plant_speed.json`` and
+prints a table.
 """
 
 import argparse
