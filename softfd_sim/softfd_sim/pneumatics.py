@@ -53,7 +53,7 @@ class ChamberGas:
     """The chambers' air over one step, for a solver that takes the pressure at the step's end: the gauge
     pressure of chamber i at positions x is ``mRT[i] / V_i(x) - p_atm``, with V_i(x) linearised about the
     step's start, ``volume[i] + dV_i/dx . (x - x_0)`` (to first order in the step's displacement), dV_i/dx
-    ``surfaces.volume_gradients(area)`` (or, in a solver's modes, ``surfaces.volume_gradients(area, W)``)."""
+    ``surfaces.volume_gradients(area)`` (or, in a solver's modes, ``surfaces.modal_volume_gradients(area, W)``)."""
 
     surfaces: ChamberSurfaces
     area: np.ndarray          # (F, 3) the surfaces' face area vectors at the step's start, m^2
@@ -127,20 +127,22 @@ class ChamberSurfaces:
         a, area = self._area_vectors(x)
         return -np.bincount(self.owner, np.einsum('ij,ij->i', a, area), minlength=self.n_chambers) / 3.0, area
 
-    def volume_gradients(self, area: np.ndarray, face_modes: np.ndarray | None = None) -> np.ndarray:
+    def volume_gradients(self, area: np.ndarray) -> np.ndarray:
         """dV_i/dx (C, N, 3), m^2, from the face area vectors (F, 3): a third of each adjacent face's area
         vector, pointing out of the chamber (exact for a closed triangulated surface). The pressure force
-        of gauge pressures p is sum_i p_i dV_i/dx, `forces_from_areas`.
-
-        With ``face_modes`` W (F, 3, r) of modes V (`face_modes`): V^T dV_i/dx (C, r), summed over the
-        faces, -sum_{f in i} area_f . W_f, without the (C, N, 3) gradients (a reduced solver's every step)."""
-        if face_modes is not None:
-            return -np.add.reduceat(np.einsum('fa,far->fr', area, face_modes), self._starts)
+        of gauge pressures p is sum_i p_i dV_i/dx, `forces_from_areas`."""
         return np.stack([self._scatter @ (-area * (self.owner == i)[:, None]) for i in range(self.n_chambers)])
 
     def face_modes(self, V: np.ndarray) -> np.ndarray:
-        """W (F, 3, r): the mean of node modes V (N, 3, r) over each face's three nodes (`volume_gradients`)."""
+        """W (F, 3, r): the mean of node modes V (N, 3, r) over each face's three nodes
+        (`modal_volume_gradients`)."""
         return (self._scatter.T @ V.reshape(len(V), -1)).reshape(len(self.faces), 3, -1)
+
+    def modal_volume_gradients(self, area: np.ndarray, W: np.ndarray) -> np.ndarray:
+        """V^T dV_i/dx (C, r), m^2 per mode unit, for modes V given by their face modes W (F, 3, r)
+        (`face_modes`): -sum_{f in i} area_f . W_f over the faces (F, 3), without the (C, N, 3) gradients of
+        `volume_gradients` (a reduced solver's every step)."""
+        return -np.add.reduceat(np.einsum('fa,far->fr', area, W), self._starts)
 
     def forces_from_areas(self, area: np.ndarray, gauge: np.ndarray) -> np.ndarray:
         """`forces` from precomputed face area vectors (F, 3)."""

@@ -278,7 +278,7 @@ class ReducedImplicitEuler:
         else:
             if self._face_modes is None or self._face_modes[0] is not gas.surfaces:
                 self._face_modes = (gas.surfaces, gas.surfaces.face_modes(self.model.V))
-            g = gas.surfaces.volume_gradients(gas.area, self._face_modes[1]).T   # (r, C): V^T dV_i/dx
+            g = gas.surfaces.modal_volume_gradients(gas.area, self._face_modes[1]).T   # (r, C): V^T dV_i/dx
             volume, mRT, p_atm = gas.volume, gas.mRT, gas.p_atm
 
         def volumes(w1):                                             # V_i at q_n + h w1, linearised
