@@ -8,8 +8,11 @@ A model file (kind ``model``, docs/file_formats.md) holds the constant
 weights of only the nodes training reached (the rest are zero), in single
 precision (the weights are known to far fewer digits than that), compressed;
 the lattice specification; and what is needed to use it on the robot: the
-POD basis's C_r, y_ref, x_center, x_scale and basis id. Its content hash is
-the ``model_id`` the monitor reports.
+POD basis's C_r, y_ref, x_center, x_scale and basis id; and, from version 3, the model's coverage
+(`softfd_identify.coverage`: the excitation of the nodes training reached and the command-driven state
+predictor), so that a monitor knows where the model can judge. Its metadata names the plant it was trained
+on (``plant``) and the input envelope of its training tasks (``input_envelope``) when the trainer was told
+them. Its content hash is the ``model_id`` the monitor reports.
 """
 
 from __future__ import annotations
@@ -19,10 +22,11 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
+from softfd_identify.coverage import Coverage
 from softfd_identify.rbf_lattice import LatticeSpec, RBFLattice
 from softfd_sim import npz_io
 
-KIND, VERSION = 'model', 2       # 2: the affine rows A1_bar, A2_bar (a version-1 file has none)
+KIND, VERSION = 'model', 3       # 2: the affine rows A1_bar, A2_bar (a version-1 file has none); 3: the coverage
 ARRAYS = ('nodes', 'W1_bar', 'W2_bar', 'lattice', 'C_r', 'y_ref', 'x_center', 'x_scale')
 
 
@@ -57,6 +61,7 @@ class ConstantModel:
     metadata: dict = field(default_factory=dict)
     A1_bar: np.ndarray | None = None     # (r + 1, r) or (0, r): the affine regressors' f weights
     A2_bar: np.ndarray | None = None     # (r + 1, r, m) or (0, r, m)
+    coverage: Coverage | None = None     # where the model can judge (None: a file before version 3)
 
     def __post_init__(self):
         self._lattice = RBFLattice(self.spec)
@@ -113,14 +118,15 @@ class ConstantModel:
         lattice = np.array([self.spec.dim, self.spec.n_per_dim, self.spec.eta, self.spec.cutoff])
         arrays = {'nodes': self.nodes, 'W1_bar': self.W1_bar, 'W2_bar': self.W2_bar, 'lattice': lattice,
                   'C_r': self.C_r, 'y_ref': self.y_ref, 'x_center': self.x_center, 'x_scale': self.x_scale,
-                  'A1_bar': self.A1_bar, 'A2_bar': self.A2_bar}
+                  'A1_bar': self.A1_bar, 'A2_bar': self.A2_bar,
+                  **(self.coverage.arrays() if self.coverage is not None else {})}
         meta = {'basis_id': self.basis_id, **self.metadata, **(metadata or {})}
         self.model_id = npz_io.save(path, KIND, VERSION, arrays, meta, compress=True)
         return self.model_id
 
     @classmethod
     def load(cls, path) -> 'ConstantModel':
-        arrays, metadata, model_id = npz_io.load(path, KIND, (1, VERSION), required=ARRAYS)
+        arrays, metadata, model_id = npz_io.load(path, KIND, (1, 2, VERSION), required=ARRAYS)
         dim, n, eta, cutoff = arrays['lattice']
         spec = LatticeSpec(int(dim), int(n), float(eta), float(cutoff))
         K = len(arrays['nodes'])
@@ -130,8 +136,9 @@ class ConstantModel:
                 or (K and not 0 <= arrays['nodes'][0] <= arrays['nodes'][-1] < spec.n_nodes)):
             raise npz_io.FileFormatError(f'{path}: model arrays do not fit its lattice')
         try:
+            coverage = Coverage.from_arrays(arrays, spec, arrays['x_center'], arrays['x_scale'])
             return cls(spec, arrays['nodes'], arrays['W1_bar'], arrays['W2_bar'], arrays['C_r'], arrays['y_ref'],
                        arrays['x_center'], arrays['x_scale'], metadata.get('basis_id', ''), model_id, metadata,
-                       arrays.get('A1_bar'), arrays.get('A2_bar'))
+                       arrays.get('A1_bar'), arrays.get('A2_bar'), coverage)
         except ValueError as exc:
             raise npz_io.FileFormatError(f'{path}: {exc}') from None

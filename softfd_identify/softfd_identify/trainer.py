@@ -109,7 +109,7 @@ class Trainer:
         m = series[0].u.shape[1]
         ident = RBFIdentifier(RBFLattice(cfg.lattice), m, cfg.identifier, basis.to_lattice, self.threads)
         self.identifier, self.history = ident, TrainHistory()
-        inputs = [self._nn_input(s) for s in series]
+        inputs = [self.nn_input(s) for s in series]
         dt, done, next_norm = cfg.identifier.dt, 0, 0.0
         for p in range(cfg.passes):
             if p == cfg.passes - cfg.average_passes:
@@ -144,7 +144,7 @@ class Trainer:
                 raise ValueError(f'{s.source}: samples must be {self.config.identifier.dt} s apart '
                                  f'(resample first); got {spacing.min():g}..{spacing.max():g} s')
 
-    def _nn_input(self, s: Series) -> np.ndarray:
+    def nn_input(self, s: Series) -> np.ndarray:
         """x_r (state feedback) or x_check of eq. (17) along the series (output feedback)."""
         if self.config.feedback == 'state':
             return s.x_r

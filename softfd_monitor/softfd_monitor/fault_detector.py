@@ -26,13 +26,23 @@ model and the commands alone (eq. 19 without output injection) and feedback
 resumes with the next sample, with no restart and no new warm-up. A longer
 gap restarts the observer from the measurement with ``resume_warmup``.
 
+Where the model can judge (`softfd_identify.coverage`, a model file of version 3): beside the observer,
+the command-driven state predictor runs on the same commands, and a sample is judged only when the
+model's coverage at the predicted state has been at least ``min_coverage`` for the last window T (the
+window then holds no residual from outside the trained region). The prediction comes from the commands
+alone, which no fault of the plant changes: a blocked tube or a stuck segment that drives the trunk out
+of its usual region is judged as long as the commands are those of a trained task, so a fault cannot
+hide behind UNTRAINED. A model without coverage judges everywhere.
+
 States (softfd_msgs/FaultStatus): WARMUP for ``warmup`` s after the start
 (``resume_warmup`` s after a restart or a re-arm): the observer converges and
-the window fills, residuals computed, no decision; MONITORING; FAULT
-(latched); STALE when no valid sample arrived for ``stale_timeout`` s: no
-decision until data resumes (a dropout is never an alarm). Non-finite
-samples, stamps out of order and bad commands are rejected and counted, and
-change nothing.
+the window fills, residuals computed, no decision; MONITORING; UNTRAINED: the
+commands drive the trunk where the model was not trained, residuals
+computed, no decision; FAULT (latched); STALE when no valid sample arrived
+for ``stale_timeout`` s: no decision until data resumes (a dropout is never
+an alarm). The time after the warm-up is counted as judged or not judged
+(`Counters`). Non-finite samples, stamps out of order and bad commands are
+rejected and counted, and change nothing.
 """
 
 from __future__ import annotations
@@ -51,8 +61,9 @@ from softfd_monitor.stream_gaps import StreamGaps
 if TYPE_CHECKING:
     from softfd_identify.training_data import Samples
 
-WARMUP, MONITORING, FAULT, STALE = 0, 1, 2, 3
-STATE_NAMES = {WARMUP: 'warm-up', MONITORING: 'monitoring', FAULT: 'fault', STALE: 'stale'}
+WARMUP, MONITORING, FAULT, STALE, UNTRAINED = 0, 1, 2, 3, 4
+STATE_NAMES = {WARMUP: 'warm-up', MONITORING: 'monitoring', FAULT: 'fault', STALE: 'stale',
+               UNTRAINED: 'untrained'}
 
 
 @dataclass(frozen=True)
@@ -68,6 +79,8 @@ class DetectorConfig:
     command_wait: float = 0.1              # s of newer samples a sample waits at most for its commands (live)
     max_bridge: float = 0.5                # s: a longer gap restarts the observer, a shorter one is bridged
                                            # (why 0.5: docs/fault_detection.md)
+    min_coverage: float = 0.5              # the model's coverage c at the commanded state needed to judge
+                                           # (softfd_identify.coverage; why 0.5: docs/fault_detection.md)
 
     def validate(self, p: int = 6) -> None:
         th = np.asarray(self.thresholds, float)
@@ -79,6 +92,8 @@ class DetectorConfig:
         for name in ('warmup', 'resume_warmup', 'max_bridge', 'command_wait'):
             if not (np.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 raise ValueError(f'{name}: must be >= 0 s, got {getattr(self, name)}')
+        if not 0 <= self.min_coverage <= 1:
+            raise ValueError(f'min_coverage: must lie in [0, 1], got {self.min_coverage}')
 
 
 @dataclass
@@ -118,6 +133,14 @@ class Counters:
     rejected_pressures: int = 0
     bridged: int = 0          # gaps bridged by the model
     restarts: int = 0         # gaps longer than max_bridge: observer restarted
+    judged_time: float = 0.0  # s after the warm-up in which decisions were made (MONITORING or FAULT)
+    untrained_time: float = 0.0   # s after the warm-up not judged: the commands outside the model's coverage
+
+    @property
+    def judged_share(self) -> float | None:
+        """The share of the time after the warm-up that was judged (None before any)."""
+        total = self.judged_time + self.untrained_time
+        return self.judged_time / total if total > 0 else None
 
 
 class FaultDetector:
@@ -144,6 +167,10 @@ class FaultDetector:
         self._warmup_next = config.warmup
         self._pending: deque = deque()         # (t, y, arrival) submitted, waiting for their commands
         self._last_pressure = -np.inf          # stamp of the last chamber pressures accepted
+        self.coverage = model.coverage if getattr(model, 'coverage', None) is not None else None
+        self.predictor = self.coverage.predictor() if self.coverage is not None else None
+        self.covered = self.coverage is None   # the coverage at the commanded state is >= min_coverage
+        self._covered_since = -np.inf if self.coverage is None else None
 
     def command(self, t: float, u) -> str | None:
         """Actuator command u (m,) stamped t (s), in force from t; None, or why it was rejected (counted)."""
@@ -177,14 +204,17 @@ class FaultDetector:
             return None
         self.counters.samples += 1
         gap = self.gaps.add(t)
+        previous = None if self._last is None else self._last[0]
         if self._last is None or t - self._last[0] > self.config.max_bridge:
             if self._last is not None:
                 self.counters.restarts += 1
+                self._predict(self._last[0], t)
             self._restart(t, y)
         else:
             t0, y0 = self._last
             n = self.observer.substeps(t - t0)
             u = self.commands.means(t0 + (t - t0) * np.arange(n + 1) / n)
+            self._predict(t0, t, u)
             period = self.gaps.period
             feedback_for = np.inf if period is None else 1.5 * period
             self.observer.step(y0, u, t - t0, feedback_for=feedback_for)
@@ -202,8 +232,17 @@ class FaultDetector:
         if self.isolator is not None:
             self.isolator.update(t, y, bool(gap))
         exceeded = residual > self.thresholds
-        if self.state == WARMUP and t >= self._decide_from:
-            self.state = MONITORING
+        judged = self.covered and t - self._covered_since >= self.config.window_length - 1e-9
+        if self.state in (WARMUP, UNTRAINED) and t >= self._decide_from:
+            self.state = MONITORING if judged else UNTRAINED
+        elif self.state == MONITORING and not judged:
+            self.state = UNTRAINED
+        if previous is not None and t > self._decide_from and self.state in (MONITORING, UNTRAINED, FAULT):
+            span = t - max(previous, self._decide_from)        # the part of the last interval after the warm-up
+            if self.state == UNTRAINED:
+                self.counters.untrained_time += span
+            else:
+                self.counters.judged_time += span
         if self.state == MONITORING and exceeded.any():
             self.state = FAULT
             self.alarms.append(Alarm(len(self.alarms) + 1, t, np.flatnonzero(exceeded).tolist(), residual.copy(),
@@ -231,6 +270,24 @@ class FaultDetector:
                 out.append(status)
         return out
 
+    def _predict(self, t0: float, t: float, u: np.ndarray | None = None) -> None:
+        """Advance the command-driven state predictor from t0 to t on the commands in force (``u``: their means
+        over the observer's sub-steps, if already taken) and judge the model's coverage at its state."""
+        if self.predictor is None:
+            return
+        if self.predictor.L is None:
+            self.predictor.reset(self.commands.at(t0))
+        if u is None:
+            n = max(1, int(np.ceil((t - t0) / 0.01 - 1e-9)))
+            u = self.commands.means(t0 + (t - t0) * np.arange(n + 1) / n)
+        h = (t - t0) / len(u)
+        for uj in u:
+            self.predictor.step(uj, h)
+        covered = self.coverage.judge(self.predictor.x) >= self.config.min_coverage
+        if covered and not self.covered:
+            self._covered_since = t
+        self.covered = covered
+
     def _restart(self, t: float, y: np.ndarray) -> None:
         """Observer from the measurement, window emptied, warm-up; a latched fault stays latched."""
         self.observer.reset(y)
@@ -251,7 +308,7 @@ class FaultDetector:
         (its queue holds older samples) is not starved of data.
         """
         stale = self._last is None or now - self._last_arrival > self.config.stale_timeout
-        if stale and self.state in (WARMUP, MONITORING):
+        if stale and self.state in (WARMUP, MONITORING, UNTRAINED):
             self.state = STALE
         return stale
 

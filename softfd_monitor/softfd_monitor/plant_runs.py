@@ -35,13 +35,13 @@ class PlantRun:
     """The simulator, mocap and mocap_state's estimator stepped together; the series they produced:
     ``t`` (n,) step ends, ``u`` (n, m) the command applied over the step ending at t, ``y_true`` (n, 6),
     ``p`` (n, 3) the chambers' gauge pressures at t (Pa), ``t_y`` (k,) and ``y`` (k, 6) the estimator's stamps
-    and outputs (SI)."""
+    and outputs (SI). ``program``: the input-program mapping it runs (default: the plan's own)."""
 
-    def __init__(self, plan: Plan, seed: int):
+    def __init__(self, plan: Plan, seed: int, program: dict | None = None):
         self.driver = SimDriver(plan.driver_config(seed))
         self.estimator = EndEffectorEstimator(EstimatorConfig(template=DEFAULT_MARKERS,
                                                               velocity_window=plan.velocity_window))
-        self.program = InputProgram.from_mapping(plan.program())
+        self.program = InputProgram.from_mapping(plan.program() if program is None else program)
         self.clear()
 
     def clear(self) -> None:

@@ -6,7 +6,7 @@ import pytest
 
 from softfd_identify.model import ConstantModel
 from softfd_identify.rbf_lattice import LatticeSpec
-from softfd_monitor.fault_detector import FAULT, MONITORING, STALE, WARMUP, DetectorConfig, FaultDetector
+from softfd_monitor.fault_detector import FAULT, MONITORING, STALE, UNTRAINED, WARMUP, DetectorConfig, FaultDetector
 from softfd_identify.training_data import Samples
 
 DT, GAIN = 0.01, 2.0
@@ -171,3 +171,58 @@ def test_submitted_samples_wait_for_their_commands():
     assert det.submit(0.02, np.zeros(6)) == []
     assert [s.t for s in det.submit(0.13, np.zeros(6))] == [0.02]  # 0.1 s of newer samples: waits no longer
     assert [s.t for s in det.release(flush=True)] == [0.13]
+
+
+def covered_model():
+    """The zero model with a coverage whose command-driven state is x_1 = u_1 (through the 1 s lag) and whose
+    training excited only the lattice nodes within 0.25 of the origin: commands |u_1| < ~0.2 are judged."""
+    from softfd_identify.coverage import Coverage
+    model = zero_model()
+    spec = model.spec
+    centers = spec.centers()
+    near = np.flatnonzero(np.abs(centers).max(axis=1) <= 0.25 + 1e-9)
+    B = np.zeros((1 + 2 * 3 * 3, 6))
+    B[1 + 3, 0] = 1.0                          # phi = [1, L (tau, m) flattened, L^2]: L_{1 s}(u_1) -> x_1
+    model.coverage = Coverage(spec, near, np.full(len(near), 10.0), (0.3, 1.0, 3.0), B, np.zeros(6), np.ones(6))
+    return model
+
+
+def test_outside_the_trained_region_no_decision_is_made_and_the_time_is_counted():
+    det = FaultDetector(covered_model(), DetectorConfig(thresholds=(1e-2,) * 6, window_length=1.0,
+                                                          observer_gain=GAIN, warmup=2.0))
+    y_fault = np.array([0.05, 0, 0, 0, 0, 0])
+    def run(t0, t1, u1, y):
+        out = []
+        for t in np.arange(t0, t1 - 1e-9, DT):
+            det.command(t, [u1, 0, 0])
+            out.append(det.sample(t, y))
+        return out
+    run(0.0, 10.0, 0.0, np.zeros(6))
+    assert det.state == MONITORING
+    statuses = run(10.0, 20.0, 0.9, np.zeros(6))                 # a task the model never saw
+    states = [s.state for s in statuses]
+    assert UNTRAINED in states and statuses[-1].state == UNTRAINED
+    # the 1 s lag reaches the edge of the trained nodes (coverage 0.5) well within 2 s of the change
+    assert next(s.t for s in statuses if s.state == UNTRAINED) < 12.0
+    statuses = run(20.0, 25.0, 0.9, y_fault)                     # residuals far above threshold: no alarm
+    assert not det.alarms and all(s.state == UNTRAINED for s in statuses)
+    statuses = run(25.0, 40.0, 0.0, np.zeros(6))                  # back to the trained task
+    back = next(s.t for s in statuses if s.state == MONITORING)
+    # judged again only once the coverage has held for a whole window (1 s) after the lag came back
+    assert 26.0 < back < 35.0 and not det.alarms
+    c = det.counters
+    assert c.judged_time + c.untrained_time == pytest.approx(40.0 - 2.0 - DT, abs=1e-6)
+    assert 10.0 < c.untrained_time < 25.0 and c.judged_share == pytest.approx(c.judged_time / 37.99, rel=1e-6)
+
+
+def test_a_fault_that_moves_the_measured_state_out_of_the_region_is_still_detected():
+    det = FaultDetector(covered_model(), DetectorConfig(thresholds=(1e-3,) * 6, window_length=1.0,
+                                                          observer_gain=GAIN, warmup=2.0))
+    for t in np.arange(0.0, 10.0 - 1e-9, DT):
+        det.command(t, [0.0, 0, 0])
+        det.sample(t, np.zeros(6))
+    # the commands stay those of the trained task; the measured trunk goes far outside the trained region
+    for t in np.arange(10.0, 12.0 - 1e-9, DT):
+        det.command(t, [0.0, 0, 0])
+        det.sample(t, np.array([0.9, 0, 0, 0, 0, 0]))
+    assert det.alarms and 10.0 <= det.alarms[0].t_d < 10.1 and det.state == FAULT

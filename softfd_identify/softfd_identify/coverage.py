@@ -1,0 +1,186 @@
+"""Where a constant model can judge: the lattice region its training covered, and the state the commands imply.
+
+Deterministic learning makes W_bar^T S(x) accurate only near the recurrent orbits it was trained on (paper
+Section IV-B, eq. 16; [15]); elsewhere the weights of the nodes a state excites never converged. So a model
+carries its coverage, learned from the training run:
+
+- **the excitation of every lattice node** e_i = sum_k s_i(z_k) dt over the training's NN inputs z_k (the
+  time the node was active, weighted by its activation; s; eq. 7), kept for the nodes with e_i > 0;
+- **the coverage at a state** x: the share of the Gaussians' mass at z = (x - x_center) / x_scale that lies
+  on nodes trained at least ``e_min`` s,
+
+      c(x) = sum_i s_i(z) min(1, e_i / e_min) / sum_i s_i(z)    in [0, 1];
+
+- **a command-driven state predictor**, so that a fault cannot hide behind "untrained": the monitor judges
+  coverage on the state the commands imply, which no fault of the plant distorts, not on the measured one.
+  Each command u_j is passed through first-order lags of time constants ``taus`` (the chambers fill in
+  2-3 s), and x is regressed (ridge) on phi = [1, L_tau(u), L_tau(u)^2]: a stable, drift-free estimate of
+  the reduced state from the command history alone (it converges in about 3 max(taus) from any start).
+
+`Coverage.fit(trainer, series)` learns both from a fitted `Trainer` and its series; `judge(x)` gives c;
+`CommandState` runs the predictor live. A model file stores the arrays (`softfd_identify.model`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from softfd_identify.rbf_lattice import LatticeSpec, RBFLattice
+
+TAUS = (0.3, 1.0, 3.0)        # s: the predictor's command lags
+E_MIN = 1.0                   # s of activation at which a node counts as trained
+RIDGE = 1e-6                  # of the predictor's regression, relative to the features' scale
+ARRAYS = ('coverage_nodes', 'coverage_excitation', 'coverage_taus', 'coverage_B', 'coverage_settings')
+
+
+def lags(U: np.ndarray, dt: float, taus) -> np.ndarray:
+    """The lagged commands L (k, len(taus), m) along commands U (k, m) on a grid of step dt, from rest on U[0]:
+    L[k] after the commands U[:k] acted (exact for commands held over each step)."""
+    taus = np.asarray(taus, float)
+    a = 1.0 - np.exp(-dt / taus)[:, None]
+    L = np.empty((len(U), len(taus), U.shape[1]))
+    L[0] = U[0]
+    for k in range(1, len(U)):
+        L[k] = L[k - 1] + a * (U[k - 1] - L[k - 1])
+    return L
+
+
+def lag_features(L: np.ndarray) -> np.ndarray:
+    """phi (..., 1 + 2 L.size) of the lagged commands L (..., len(taus), m)."""
+    flat = L.reshape(*L.shape[:-2], -1)
+    return np.concatenate([np.ones((*flat.shape[:-1], 1)), flat, flat * flat], axis=-1)
+
+
+class CommandState:
+    """The command-driven state predictor, stepped live: lags of u, the regression B (features, r)."""
+
+    def __init__(self, taus, B: np.ndarray, m: int):
+        self.taus, self.B, self.m = np.asarray(taus, float), np.asarray(B, float), m
+        self.L = None
+
+    def reset(self, u) -> None:
+        """Lags at rest on the command u (m,)."""
+        self.L = np.tile(np.asarray(u, float), (len(self.taus), 1))
+
+    def step(self, u, dt: float) -> None:
+        """Advance the lags by dt s with u (m,) held (exact for a held command)."""
+        u = np.asarray(u, float)
+        if self.L is None:
+            self.reset(u)
+        a = 1.0 - np.exp(-dt / self.taus)[:, None]
+        self.L = self.L + a * (u - self.L)
+
+    @property
+    def x(self) -> np.ndarray:
+        """The predicted reduced state (r,)."""
+        return lag_features(self.L) @ self.B
+
+    def run(self, U: np.ndarray, dt: float) -> np.ndarray:
+        """Predicted states (k, r) along commands U (k, m) on a grid of step dt, from rest on U[0] (`lags`)."""
+        L = lags(np.asarray(U, float), dt, self.taus)
+        self.L = L[-1]
+        return lag_features(L) @ self.B
+
+
+def fit_predictor(U: list, X: list, dt: float, taus=TAUS) -> np.ndarray:
+    """The predictor's regression B (features, r): states X[j] (k_j, r) on the lagged commands U[j] (k_j, m)
+    (grids of step dt, each from rest on its first command), by ridge least squares over the samples at
+    least 3 max(taus) into each run (before that the lags have not forgotten their start)."""
+    taus = np.asarray(taus, float)
+    Phi = np.vstack([lag_features(lags(np.asarray(u, float), dt, taus)) for u in U])
+    settled = np.concatenate([np.arange(len(u)) * dt >= 3 * taus.max() for u in U])
+    X, Phi = np.vstack(X)[settled], Phi[settled]
+    if len(X) < Phi.shape[1]:
+        raise ValueError(f'coverage: {len(X)} settled samples for {Phi.shape[1]} features; train on longer runs')
+    scale = np.maximum(np.abs(Phi).max(axis=0), 1e-12)
+    G = (Phi / scale).T @ (Phi / scale)
+    B = np.linalg.solve(G + RIDGE * np.trace(G) / len(G) * np.eye(len(G)), (Phi / scale).T @ X)
+    return B / scale[:, None]
+
+
+@dataclass
+class Coverage:
+    """A model's coverage (module docstring): ``nodes`` (K,) lattice indices with ``excitation`` (K,) s;
+    the predictor's ``taus`` (s) and ``B`` (features, r); ``e_min`` s; the lattice ``spec``; the basis's
+    ``x_center``, ``x_scale``."""
+
+    spec: LatticeSpec
+    nodes: np.ndarray
+    excitation: np.ndarray
+    taus: np.ndarray
+    B: np.ndarray
+    x_center: np.ndarray
+    x_scale: np.ndarray
+    e_min: float = E_MIN
+
+    def __post_init__(self):
+        self.nodes = np.asarray(self.nodes, np.int64)
+        self.excitation = np.asarray(self.excitation, float)
+        self.taus, self.B = np.asarray(self.taus, float), np.asarray(self.B, float)
+        if self.nodes.shape != self.excitation.shape or np.any(self.excitation < 0) or not self.e_min > 0:
+            raise ValueError('coverage: nodes and excitation must match, excitation >= 0, e_min > 0')
+        self._lattice = RBFLattice(self.spec)
+        self._trained = np.zeros(self.spec.n_nodes, np.float32)     # min(1, e_i / e_min), dense
+        self._trained[self.nodes] = np.minimum(1.0, self.excitation / self.e_min)
+
+    @property
+    def m(self) -> int:
+        return (self.B.shape[0] - 1) // (2 * len(self.taus))
+
+    @classmethod
+    def fit(cls, trainer, series: list | None = None, taus=TAUS, e_min: float = E_MIN) -> 'Coverage':
+        """From a fitted `Trainer` (its basis and lattice) and the series it was fitted on (default: the
+        trainer's own, after its skip)."""
+        if trainer.identifier is None:
+            raise RuntimeError('fit the trainer first')
+        basis, spec = trainer.basis, trainer.config.lattice
+        lattice, dt = RBFLattice(spec), trainer.config.identifier.dt
+        series = trainer.series if series is None else series
+        excitation = np.zeros(spec.n_nodes)
+        X, U = [], []
+        for s in series:
+            x = trainer.nn_input(s)
+            for zk in basis.to_lattice(x):
+                idx, sk = lattice.active(zk)
+                excitation[idx] += sk * dt
+            X.append(x)
+            U.append(s.u)
+        B = fit_predictor(U, X, dt, taus)
+        nodes = np.flatnonzero(excitation)
+        return cls(spec, nodes, excitation[nodes], taus, B, basis.x_center, basis.x_scale, e_min)
+
+    def judge(self, x) -> float:
+        """c(x) in [0, 1]: the share of the Gaussians' mass at the state x (r,) on trained nodes."""
+        z = (np.asarray(x, float) - self.x_center) / self.x_scale
+        if not np.all(np.isfinite(z)):
+            return 0.0
+        idx, s = self._lattice.active(z)
+        total = s.sum()
+        return 0.0 if total <= 0 else float(s @ self._trained[idx] / total)
+
+    def predictor(self) -> CommandState:
+        return CommandState(self.taus, self.B, self.m)
+
+    # --- the model file's arrays ---------------------------------------------------------------------------------
+    def arrays(self) -> dict:
+        return {'coverage_nodes': self.nodes, 'coverage_excitation': self.excitation.astype(np.float32),
+                'coverage_taus': self.taus, 'coverage_B': self.B, 'coverage_settings': np.array([self.e_min])}
+
+    @classmethod
+    def from_arrays(cls, arrays: dict, spec: LatticeSpec, x_center, x_scale) -> 'Coverage | None':
+        """From a model file's arrays (None if it has none); ValueError if they do not fit."""
+        if not any(name in arrays for name in ARRAYS):
+            return None
+        missing = [name for name in ARRAYS if name not in arrays]
+        if missing:
+            raise ValueError(f'coverage arrays incomplete: {", ".join(missing)} missing')
+        nodes, taus, B = arrays['coverage_nodes'], arrays['coverage_taus'], arrays['coverage_B']
+        r = len(x_center)
+        if (nodes.ndim != 1 or (len(nodes) and not 0 <= nodes.min() <= nodes.max() < spec.n_nodes)
+                or taus.ndim != 1 or not len(taus) or np.any(taus <= 0) or B.ndim != 2 or B.shape[1] != r
+                or (B.shape[0] - 1) % (2 * len(taus))):
+            raise ValueError('coverage arrays do not fit the lattice and the basis')
+        return cls(spec, nodes, arrays['coverage_excitation'], taus, B, x_center, x_scale,
+                   float(arrays['coverage_settings'][0]))

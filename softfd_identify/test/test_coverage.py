@@ -1,0 +1,84 @@
+"""A model's coverage: the nodes its training excited, the coverage at a state, the command-driven predictor."""
+
+import numpy as np
+import pytest
+
+import oscillator
+from softfd_identify.coverage import Coverage, CommandState, fit_predictor, lags
+from softfd_identify.identifier import IdentifierParams
+from softfd_identify.model import ConstantModel
+from softfd_identify.rbf_lattice import LatticeSpec
+from softfd_identify.trainer import TrainConfig, Trainer
+from softfd_sim.npz_io import FileFormatError
+
+
+@pytest.fixture(scope='module')
+def trained():
+    data = oscillator.simulate(200.0)
+    basis = oscillator.basis(data.x_r)
+    config = TrainConfig(passes=1, average_passes=1, feedback='state', lattice=LatticeSpec(2, 15, 0.15, 1e-6),
+                         identifier=IdentifierParams.paper(K=-2.0, gamma=10.0, sigma=1e-4))
+    trainer = Trainer(basis, config).fit([data])
+    return data, basis, trainer, Coverage.fit(trainer)
+
+
+def test_a_lag_follows_a_held_command_exactly():
+    taus = (0.5, 2.0)
+    U = np.zeros((401, 1))
+    U[100:] = 1.0                                       # a step at t = 1 s
+    L = lags(U, 0.01, taus)
+    t = 0.01 * np.arange(401)
+    for j, tau in enumerate(taus):
+        expected = np.where(t >= 1.01, 1 - np.exp(-(t - 1.0) / tau), 0.0)
+        np.testing.assert_allclose(L[:, j, 0], expected, atol=1e-12)
+
+
+def test_the_predictor_recovers_a_first_order_plant_with_one_of_its_time_constants():
+    rng = np.random.default_rng(3)
+    U = [np.repeat(rng.uniform(-1, 1, size=(60, 2)), 50, axis=0)]    # 2 inputs, held 0.5 s each, 30 s
+    L = lags(U[0], 0.01, (0.3, 1.0, 3.0))
+    X = [np.column_stack([2.0 * L[:, 1, 0] - 0.5, L[:, 2, 1] ** 2])]   # x1 linear, x2 quadratic in the lags
+    B = fit_predictor(U, X, 0.01)
+    predictor = CommandState((0.3, 1.0, 3.0), B, 2)
+    np.testing.assert_allclose(predictor.run(U[0], 0.01)[1000:], X[0][1000:], atol=1e-4)   # the ridge: 1e-5
+    live = CommandState((0.3, 1.0, 3.0), B, 2)        # stepped live gives the same states
+    live.reset(U[0][0])
+    for u in U[0][:1500]:
+        live.step(u, 0.01)
+    np.testing.assert_allclose(live.x, X[0][1500], atol=1e-4)
+
+
+def test_coverage_is_high_on_the_trained_orbit_and_low_away_from_it(trained):
+    data, _, _, coverage = trained
+    on = [coverage.judge(x) for x in data.x_r[-2000::50]]
+    assert min(on) > 0.9
+    # the limit cycle has |x1| up to 2: its inside (the origin) and far outside were never visited
+    assert coverage.judge(np.zeros(2)) < 0.1
+    assert coverage.judge(3.0 * data.x_r.max(axis=0)) == 0.0
+    assert coverage.judge(np.array([np.nan, 0.0])) == 0.0
+
+
+def test_excitation_is_the_time_the_nodes_were_active(trained):
+    data, _, trainer, coverage = trained
+    # the Gaussians of the 2-D lattice sum to about pi eta^2 / spacing^2 everywhere inside it
+    spec = trainer.config.lattice
+    total = coverage.excitation.sum()
+    duration = len(trainer.series[0].t) * trainer.config.identifier.dt
+    assert total == pytest.approx(duration * np.pi * spec.eta ** 2 / spec.spacing ** 2, rel=0.05)
+
+
+def test_a_model_file_keeps_its_coverage_and_refuses_a_broken_one(trained, tmp_path):
+    _, basis, trainer, coverage = trained
+    model = trainer.model()
+    model.coverage = coverage
+    model.save(tmp_path / 'm.npz')
+    back = ConstantModel.load(tmp_path / 'm.npz')
+    np.testing.assert_array_equal(back.coverage.nodes, coverage.nodes)
+    np.testing.assert_allclose(back.coverage.B, coverage.B)
+    x = basis.x_center + 0.3 * basis.x_scale
+    assert back.coverage.judge(x) == pytest.approx(coverage.judge(x), abs=1e-6)
+    arrays = dict(np.load(tmp_path / 'm.npz'))
+    arrays['coverage_B'] = arrays['coverage_B'][:, :1]
+    np.savez(tmp_path / 'broken.npz', **arrays)
+    with pytest.raises(FileFormatError):
+        ConstantModel.load(tmp_path / 'broken.npz')
