@@ -41,58 +41,35 @@ from pathlib import Path
 
 import numpy as np
 
-WARMUP_PERIODS = 1.0          # of each task's input skipped in training (the start from rest)
-HOLD_TIME = 30.0              # s a hold task runs
+POD_EVERY = 5                 # of the cached snapshots (every 10th step) kept for the POD: about 1100
 
 
-def task_duration(task, periods: float) -> float:
-    """Sim s a task runs: ``periods`` input periods after the first, at least 40 s; a hold HOLD_TIME."""
-    if not np.isfinite(task.period):
-        return HOLD_TIME
-    return float(max(40.0, task.period * (1 + periods)))
-
-
-def simulate(task_dict: dict, duration: float, seed: int, every: int, path: str) -> str:
-    """One healthy run of a task (in a worker process): PlantRun's series, and q, v every ``every`` steps."""
+def fault_runs(tasks: list, cache: Path, after: float, seed: int, first_onset: float) -> dict:
+    """Per task, every bank mode (tube blocked and segment stuck on each segment, supply overvoltage) at its full
+    magnitude, each at an onset drawn uniformly over one input period (16 s at most) from ``first_onset`` on
+    (rng of ``seed`` and the task's index), forked off the task's healthy run (`plant_runs.branches`, mocap seed
+    ``seed``): {task name: [(mode, onset, joined series), ...]}, cached."""
     from softfd_monitor.demo import Plan
-    from softfd_monitor.plant_runs import PlantRun
-    from softfd_sim.threads import single_threaded_blas
-    single_threaded_blas()
-    run = PlantRun(Plan(), seed, task_dict['program'])
-    sim = run.driver.sim
-    q, v, k = [], [], 0
-    start = time.monotonic()
-    while run.time < duration - 1e-9:
-        run.step()
-        k += 1
-        if every and k % every == 0:
-            q.append(sim.x.reshape(-1).copy())
-            v.append(sim.v.reshape(-1).copy())
-    arrays = run.arrays()
-    if every:
-        arrays.update(q=np.asarray(q), v=np.asarray(v), q_rest=sim.q_rest.reshape(-1),
-                      ee_nodes=sim.mesh.cap_top)
-    np.savez(path, **arrays)
-    print(f'[task_repertoire] {task_dict["name"]} seed {seed}: {duration:g} s in {time.monotonic() - start:.0f} s',
-          flush=True)
-    return path
-
-
-def run_all(jobs: list, cache: Path, workers: int) -> dict:
-    """jobs: (key, task, duration, seed, every); the cached or freshly simulated arrays per key."""
-    cache.mkdir(parents=True, exist_ok=True)
-    todo = [(key, task, d, s, e) for key, task, d, s, e in jobs if not (cache / f'{key}.npz').exists()]
-    if todo:
-        with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context('spawn')) as pool:
-            for f in [pool.submit(simulate, task.as_dict(), d, s, e, str(cache / f'{key}.npz'))
-                      for key, task, d, s, e in todo]:
-                f.result()
-    return {key: dict(np.load(cache / f'{key}.npz')) for key, *_ in jobs}
-
-
-def samples(run: dict):
-    from softfd_identify.training_data import Samples
-    return Samples(run['t'], run['u']), Samples(run['t_y'], run['y'])
+    from softfd_monitor.fault_recordings import BANK_MODES, fault_of
+    from softfd_monitor.plant_runs import branches, joined
+    out = {}
+    for k, task in enumerate(tasks):
+        rng = np.random.default_rng([seed, k])
+        span = min(task.period, 16.0) if np.isfinite(task.period) else 16.0
+        onsets = [float(first_onset + rng.uniform(0, span)) for _ in BANK_MODES]
+        path = cache / f'faults_{task.name}_{seed}.npz'
+        if not path.exists():
+            faults = [fault_of(mode, onset) for mode, onset in zip(BANK_MODES, onsets)]
+            healthy, runs = branches(Plan(), seed, faults, after, cache, program=task.program)
+            arrays = {}
+            for j, (branch, onset) in enumerate(zip(runs, onsets)):
+                arrays.update({f'{j}_{key}': v for key, v in joined(healthy, branch, onset).items()})
+            np.savez(path, onsets=np.array(onsets), **arrays)
+        data = dict(np.load(path))
+        out[task.name] = [(mode, float(data['onsets'][j]), {key: data[f'{j}_{key}'] for key in ('t', 'u', 't_y', 'y')})
+                          for j, mode in enumerate(BANK_MODES)]
+        print(f'[task_repertoire] {task.name}: {len(BANK_MODES)} fault runs ready', flush=True)
+    return out
 
 
 def main(argv=None) -> int:
@@ -103,6 +80,7 @@ def main(argv=None) -> int:
     ap.add_argument('--periods', type=float, default=3.0, help='input periods per run after the first')
     ap.add_argument('--passes', type=int, default=20)
     ap.add_argument('--workers', type=int, default=2)
+    ap.add_argument('--after', type=float, default=6.0, help='s simulated after each fault onset')
     ap.add_argument('--json', help='results JSON')
     ap.add_argument('--plot', help='PNG of the held-out runs')
     args = ap.parse_args(argv)
@@ -116,14 +94,24 @@ def main(argv=None) -> int:
     outside = envelope.outside()
     train_seed, cal_seed, test_seed = seeds.take('training', 1)[0], seeds.take('calibration', 1)[0], \
         seeds.take('test', 1)[0]
-    jobs = [(f'train_{t.name}', t, task_duration(t, args.periods), train_seed, 10) for t in training]
-    jobs += [(f'cal_{t.name}', t, task_duration(t, args.periods), cal_seed, 0) for t in training]
-    jobs += [(f'test_{t.name}', t, task_duration(t, args.periods), test_seed, 0) for t in held_out + outside]
+    from softfd_monitor import repertoire
+    from softfd_monitor.demo import Plan
+    keys = [f'train_{t.name}' for t in training] + [f'cal_{t.name}' for t in training] + \
+        [f'test_{t.name}' for t in held_out + outside]
+    jobs = [repertoire.Job(t, train_seed, repertoire.duration(t, args.periods), cache / f'train_{t.name}.npz', 10)
+            for t in training]
+    jobs += [repertoire.Job(t, cal_seed, repertoire.duration(t, args.periods), cache / f'cal_{t.name}.npz')
+             for t in training]
+    jobs += [repertoire.Job(t, test_seed, repertoire.duration(t, args.periods), cache / f'test_{t.name}.npz')
+             for t in held_out + outside]
     start = time.monotonic()
-    runs = run_all(jobs, cache, args.workers)
+    runs = dict(zip(keys, repertoire.run_all(Plan(), jobs, args.workers)))
     sim_wall = time.monotonic() - start
-    print(f'[task_repertoire] {len(jobs)} runs ready ({sim_wall:.0f} s)', flush=True)
-    result = judge(envelope, training, held_out, outside, runs, args)
+    print(f'[task_repertoire] {len(jobs)} runs ready ({time.monotonic() - start:.0f} s)', flush=True)
+    plan_warmup, window = 10.0, 1.5
+    faults = fault_runs(held_out + outside, cache, args.after, test_seed, plan_warmup + window)
+    sim_wall = time.monotonic() - start
+    result = judge(envelope, training, held_out, outside, runs, faults, args)
     result['simulation_wall_time'] = sim_wall
     print(json.dumps(result['summary'], indent=1))
     if args.json:
@@ -132,35 +120,40 @@ def main(argv=None) -> int:
     return 0
 
 
-def judge(envelope, training, held_out, outside, runs, args) -> dict:
-    from softfd_identify.coverage import Coverage
+def judge(envelope, training, held_out, outside, runs, faults, args) -> dict:
     from softfd_identify.evaluate import open_loop_errors
     from softfd_identify.fd_observer import FDObserver
     from softfd_identify.pod import PODBasis
     from softfd_identify.trainer import TrainConfig, Trainer
     from softfd_identify.training_data import resample, skip_start
+    from softfd_identify.model import ConstantModel
     from softfd_monitor.calibrate import calibrate
     from softfd_monitor.demo import Plan
     from softfd_monitor.fault_detector import DetectorConfig, FaultDetector, MONITORING, UNTRAINED
+    from softfd_monitor.repertoire import SETTLE, samples as run_samples
     from dataclasses import replace
 
     plan = Plan()
-    train_runs = [runs[f'train_{t.name}'] for t in training]
-    q = np.vstack([r['q'] for r in train_runs])
-    v = np.vstack([r['v'] for r in train_runs])
-    basis = PODBasis.fit(q, v, train_runs[0]['q_rest'], train_runs[0]['ee_nodes'])
-    series = []
-    for task, r in zip(training, train_runs):
-        u, y = samples(r)
-        skip = task.period * WARMUP_PERIODS if np.isfinite(task.period) else 5.0
-        series += skip_start(resample(u, y, None, 0.01, 0.1, task.name), skip)
-    t0 = time.monotonic()
-    config = TrainConfig(passes=args.passes)
-    trainer = Trainer(basis, config).fit(series)
-    model = trainer.model({'sources': [t.name for t in training]})
-    model.coverage = Coverage.fit(trainer)
+    dt = plan.driver_config().dt
+    samples = lambda run: run_samples(run, dt)          # noqa: E731
+    cache, t0 = Path(args.cache), time.monotonic()
+    if (cache / 'model.npz').exists():
+        model = ConstantModel.load(cache / 'model.npz')
+        print(f'[task_repertoire] model from {cache / "model.npz"}', flush=True)
+    else:
+        train_runs = [runs[f'train_{t.name}'] for t in training]
+        q = np.vstack([r['q'][::POD_EVERY] for r in train_runs])
+        v = np.vstack([r['v'][::POD_EVERY] for r in train_runs])
+        basis = PODBasis.fit(q, v, train_runs[0]['q_rest'], train_runs[0]['ee_nodes'])
+        series = []
+        for task, r in zip(training, train_runs):
+            u, y = samples(r)
+            series += skip_start(resample(u, y, None, dt, 0.1, task.name), SETTLE)
+        trainer = Trainer(basis, TrainConfig(passes=args.passes)).fit(series)
+        model = trainer.model({'sources': [t.name for t in training], 'plant': plan.plant_model()})
+        model.save(cache / 'model.npz')
     train_wall = time.monotonic() - t0
-    print(f'[task_repertoire] trained on {len(series)} series in {train_wall:.0f} s', flush=True)
+    print(f'[task_repertoire] model ready in {train_wall:.0f} s', flush=True)
 
     det = DetectorConfig(warmup=plan.warmup)
     cal = [samples(runs[f'cal_{t.name}']) for t in training]
@@ -183,7 +176,8 @@ def judge(envelope, training, held_out, outside, runs, args) -> dict:
             err = np.vstack([open_loop_errors(FDObserver(model, 0.0), s, 1.0) for s in tested])
             persistence = np.vstack([s.y[100:] - s.y[:-100] for s in tested if len(s.t) > 100])
             spread = np.vstack([s.y for s in tested]).std(axis=0)
-            cases.append({'group': group, 'task': task.as_dict(), 'inside_envelope': envelope.contains(task),
+            cases.append({'group': group, 'task': task.as_dict(),
+                          'inside_envelope': bool(envelope.contains(task)),
                           'duration': float(t[-1]), 'judged_share': float(judged[monitored].mean()),
                           'untrained_share': float((state == UNTRAINED)[monitored].mean()),
                           'max_ratio_judged': float(ratio[judged].max()) if judged.any() else None,
@@ -191,16 +185,39 @@ def judge(envelope, training, held_out, outside, runs, args) -> dict:
                           'first_alarm': alarms[0] if alarms else None,
                           'open_loop_nrmse': (np.sqrt((err ** 2).mean(axis=0)) / spread).tolist(),
                           'persistence_nrmse': (np.sqrt((persistence ** 2).mean(axis=0)) / spread).tolist()})
+            detections = []
+            for mode, onset, run in faults[task.name]:
+                d = FaultDetector(model, replace(det, thresholds=tuple(thresholds)))
+                st = d.run(*samples(run))
+                state_at = next((x.state for x in st if x.t >= onset), None)
+                alarm = d.alarms[0].t_d if d.alarms else None
+                detections.append({'mode': list(mode), 'onset': onset, 'detected_at': alarm,
+                                   'delay': None if alarm is None or alarm < onset else alarm - onset,
+                                   'before_onset': bool(alarm is not None and alarm < onset),
+                                   'judged_at_onset': bool(state_at == MONITORING),
+                                   'max_ratio_after': float(max((np.max(x.residual / thresholds) for x in st
+                                                                 if x.t >= onset), default=0.0))})
+            cases[-1]['faults'] = detections
             print(f'[task_repertoire] {task.name} ({task.kind}): judged {cases[-1]["judged_share"]:.2f}, '
                   f'max ratio judged {cases[-1]["max_ratio_judged"]}, all {cases[-1]["max_ratio_all"]:.2f}, '
-                  f'alarm {cases[-1]["first_alarm"]}', flush=True)
+                  f'alarm {cases[-1]["first_alarm"]}; delays '
+                  + ', '.join('-' if x['delay'] is None else f'{x["delay"]:.2f}' for x in detections), flush=True)
     inside = [c for c in cases if c['group'] == 'held_out']
+    delays = {}
+    for c in inside:
+        for x in c['faults']:
+            delays.setdefault(x['mode'][0], []).append(x['delay'])
     return {'cases': cases, 'thresholds': thresholds.tolist(), 'calibration': report,
             'training_wall_time': train_wall, 'summary': {
                 'held_out_tasks': len(inside),
                 'false_alarms_held_out': sum(c['first_alarm'] is not None for c in inside),
                 'judged_share_held_out': float(np.mean([c['judged_share'] for c in inside])),
-                'false_alarms_outside': sum(c['first_alarm'] is not None for c in cases if c['group'] == 'outside')}}
+                'false_alarms_outside': sum(c['first_alarm'] is not None for c in cases if c['group'] == 'outside'),
+                'delays_held_out': {k: {'detected': sum(v is not None for v in d), 'of': len(d),
+                                        'median': float(np.median([v for v in d if v is not None])) if any(
+                                            v is not None for v in d) else None,
+                                        'worst': max((v for v in d if v is not None), default=None)}
+                                    for k, d in delays.items()}}}
 
 
 if __name__ == '__main__':

@@ -4,12 +4,19 @@ Deterministic learning makes W_bar^T S(x) accurate only near the recurrent orbit
 Section IV-B, eq. 16; [15]); elsewhere the weights of the nodes a state excites never converged. So a model
 carries its coverage, learned from the training run:
 
-- **the excitation of every lattice node** e_i = sum_k s_i(z_k) dt over the training's NN inputs z_k (the
-  time the node was active, weighted by its activation; s; eq. 7), kept for the nodes with e_i > 0;
+- **the learning exponent of every lattice node** e_i = Gamma passes sum_k s_i(z_k)^2 dt over the training's
+  NN inputs z_k (eq. 7): under the adaptive law (15)/(18) a node's weight error decays about as exp(-e_i)
+  (the gradient law's rate Gamma P s_i^2, P = 1, summed over every pass), kept for the nodes with e_i > 0;
 - **the coverage at a state** x: the share of the Gaussians' mass at z = (x - x_center) / x_scale that lies
-  on nodes trained at least ``e_min`` s,
+  on nodes whose weights converged, e_i >= ``e_min`` (3: 5 % of the initial error left),
 
-      c(x) = sum_i s_i(z) min(1, e_i / e_min) / sum_i s_i(z)    in [0, 1];
+      c(x) = min(1, sum_i s_i(z) min(1, e_i / e_min) / (c_train sum_i s_i(z)))    in [0, 1],
+
+  normalised by the training's own: c_train is the 5th percentile of that share along the training, at the
+  states the command-driven predictor (below) gives, as the monitor evaluates it. A 1-D orbit in the 6-D
+  lattice leaves most of a point's Gaussian mass on nodes beside the orbit, so the raw share on a trained
+  orbit is 0.3-0.5 for one task and near 1 for a repertoire; c = 1 means "as well covered as the training
+  itself", 0.5 "half as well";
 
 - **a command-driven state predictor**, so that a fault cannot hide behind "untrained": the monitor judges
   coverage on the state the commands imply, which no fault of the plant distorts, not on the measured one.
@@ -17,7 +24,13 @@ carries its coverage, learned from the training run:
   2-3 s), and x is regressed (ridge) on phi = [1, L_tau(u), L_tau(u)^2]: a stable, drift-free estimate of
   the reduced state from the command history alone (it converges in about 3 max(taus) from any start).
 
-`Coverage.fit(trainer, series)` learns both from a fitted `Trainer` and its series; `judge(x)` gives c;
+- **the commands' history the training saw**: the lagged commands L (above) along the training, kept every
+  ``LAG_EVERY`` samples; `command_distance` is the distance (units of u) from the current lags to the nearest
+  of them. The reduced state hides the chambers' pressures (they follow the lagged commands): the same
+  state reached with another command history is another point of the plant's true state space, on which
+  the model was not trained. So a sample is judged only where both c(x) and this distance say so.
+
+`Coverage.fit(trainer, series)` learns all three from a fitted `Trainer` and its series; `judge(x)` gives c;
 `CommandState` runs the predictor live. A model file stores the arrays (`softfd_identify.model`).
 """
 
@@ -30,9 +43,11 @@ import numpy as np
 from softfd_identify.rbf_lattice import LatticeSpec, RBFLattice
 
 TAUS = (0.3, 1.0, 3.0)        # s: the predictor's command lags
-E_MIN = 1.0                   # s of activation at which a node counts as trained
+LAG_EVERY = 10                # training samples between the kept lagged commands
+E_MIN = 3.0                   # learning exponent at which a node counts as trained (exp(-3): 5 % error left)
 RIDGE = 1e-6                  # of the predictor's regression, relative to the features' scale
-ARRAYS = ('coverage_nodes', 'coverage_excitation', 'coverage_taus', 'coverage_B', 'coverage_settings')
+ARRAYS = ('coverage_nodes', 'coverage_excitation', 'coverage_taus', 'coverage_B', 'coverage_settings',
+          'coverage_lags')
 
 
 def lags(U: np.ndarray, dt: float, taus) -> np.ndarray:
@@ -102,9 +117,9 @@ def fit_predictor(U: list, X: list, dt: float, taus=TAUS) -> np.ndarray:
 
 @dataclass
 class Coverage:
-    """A model's coverage (module docstring): ``nodes`` (K,) lattice indices with ``excitation`` (K,) s;
-    the predictor's ``taus`` (s) and ``B`` (features, r); ``e_min`` s; the lattice ``spec``; the basis's
-    ``x_center``, ``x_scale``."""
+    """A model's coverage (module docstring): ``nodes`` (K,) lattice indices with their learning exponents
+    ``excitation`` (K,); the predictor's ``taus`` (s) and ``B`` (features, r); ``e_min``; the lattice ``spec``;
+    the basis's ``x_center``, ``x_scale``; the training's lagged commands ``lags``."""
 
     spec: LatticeSpec
     nodes: np.ndarray
@@ -114,16 +129,25 @@ class Coverage:
     x_center: np.ndarray
     x_scale: np.ndarray
     e_min: float = E_MIN
+    lags: np.ndarray | None = None     # (k, len(taus) m): the training's lagged commands (None: not judged)
+    c_train: float = 1.0               # the raw share's 5th percentile along the training (the normalisation)
 
     def __post_init__(self):
         self.nodes = np.asarray(self.nodes, np.int64)
         self.excitation = np.asarray(self.excitation, float)
         self.taus, self.B = np.asarray(self.taus, float), np.asarray(self.B, float)
-        if self.nodes.shape != self.excitation.shape or np.any(self.excitation < 0) or not self.e_min > 0:
-            raise ValueError('coverage: nodes and excitation must match, excitation >= 0, e_min > 0')
+        if (self.nodes.shape != self.excitation.shape or np.any(self.excitation < 0) or not self.e_min > 0
+                or not 0 < self.c_train <= 1):
+            raise ValueError('coverage: nodes and excitation must match, excitation >= 0, e_min > 0, '
+                             '0 < c_train <= 1')
         self._lattice = RBFLattice(self.spec)
         self._trained = np.zeros(self.spec.n_nodes, np.float32)     # min(1, e_i / e_min), dense
         self._trained[self.nodes] = np.minimum(1.0, self.excitation / self.e_min)
+        self._tree = None
+        if self.lags is not None:
+            from scipy.spatial import cKDTree
+            self.lags = np.asarray(self.lags, float).reshape(len(self.lags), -1)
+            self._tree = cKDTree(self.lags)
 
     @property
     def m(self) -> int:
@@ -137,22 +161,29 @@ class Coverage:
             raise RuntimeError('fit the trainer first')
         basis, spec = trainer.basis, trainer.config.lattice
         lattice, dt = RBFLattice(spec), trainer.config.identifier.dt
+        rate = trainer.config.identifier.gamma * trainer.config.passes * dt       # Gamma passes dt
         series = trainer.series if series is None else series
         excitation = np.zeros(spec.n_nodes)
-        X, U = [], []
+        X, U, kept = [], [], []
         for s in series:
             x = trainer.nn_input(s)
             for zk in basis.to_lattice(x):
                 idx, sk = lattice.active(zk)
-                excitation[idx] += sk * dt
+                excitation[idx] += rate * sk * sk
             X.append(x)
             U.append(s.u)
+            L = lags(s.u, dt, taus)
+            kept.append(L[np.arange(len(L)) * dt >= 3 * max(taus)][::LAG_EVERY].reshape(-1, L[0].size))
         B = fit_predictor(U, X, dt, taus)
         nodes = np.flatnonzero(excitation)
-        return cls(spec, nodes, excitation[nodes], taus, B, basis.x_center, basis.x_scale, e_min)
+        coverage = cls(spec, nodes, excitation[nodes], taus, B, basis.x_center, basis.x_scale, e_min, np.vstack(kept))
+        predictor = coverage.predictor()
+        raw = [coverage.share(x) for u in U for x in predictor.run(u, dt)[int(3 * max(taus) / dt)::LAG_EVERY]]
+        coverage.c_train = float(np.clip(np.percentile(raw, 5), 1e-6, 1.0)) if raw else 1.0
+        return coverage
 
-    def judge(self, x) -> float:
-        """c(x) in [0, 1]: the share of the Gaussians' mass at the state x (r,) on trained nodes."""
+    def share(self, x) -> float:
+        """The share of the Gaussians' mass at the state x (r,) on trained nodes, in [0, 1]."""
         z = (np.asarray(x, float) - self.x_center) / self.x_scale
         if not np.all(np.isfinite(z)):
             return 0.0
@@ -160,13 +191,26 @@ class Coverage:
         total = s.sum()
         return 0.0 if total <= 0 else float(s @ self._trained[idx] / total)
 
+    def judge(self, x) -> float:
+        """c(x) in [0, 1]: the share at x relative to the training's own (module docstring)."""
+        return min(1.0, self.share(x) / self.c_train)
+
+    def command_distance(self, L) -> float:
+        """The distance (units of u) from the lagged commands L (len(taus), m) to the nearest the training saw
+        (0 if the coverage keeps none)."""
+        if self._tree is None:
+            return 0.0
+        return float(self._tree.query(np.asarray(L, float).reshape(-1))[0])
+
     def predictor(self) -> CommandState:
         return CommandState(self.taus, self.B, self.m)
 
     # --- the model file's arrays ---------------------------------------------------------------------------------
     def arrays(self) -> dict:
         return {'coverage_nodes': self.nodes, 'coverage_excitation': self.excitation.astype(np.float32),
-                'coverage_taus': self.taus, 'coverage_B': self.B, 'coverage_settings': np.array([self.e_min])}
+                'coverage_taus': self.taus, 'coverage_B': self.B, 'coverage_settings': np.array([self.e_min, self.c_train]),
+                'coverage_lags': (np.zeros((0, len(self.taus) * self.m)) if self.lags is None else self.lags
+                                  ).astype(np.float32)}
 
     @classmethod
     def from_arrays(cls, arrays: dict, spec: LatticeSpec, x_center, x_scale) -> 'Coverage | None':
@@ -177,10 +221,13 @@ class Coverage:
         if missing:
             raise ValueError(f'coverage arrays incomplete: {", ".join(missing)} missing')
         nodes, taus, B = arrays['coverage_nodes'], arrays['coverage_taus'], arrays['coverage_B']
+        kept = arrays['coverage_lags']
         r = len(x_center)
         if (nodes.ndim != 1 or (len(nodes) and not 0 <= nodes.min() <= nodes.max() < spec.n_nodes)
                 or taus.ndim != 1 or not len(taus) or np.any(taus <= 0) or B.ndim != 2 or B.shape[1] != r
-                or (B.shape[0] - 1) % (2 * len(taus))):
+                or (B.shape[0] - 1) % (2 * len(taus)) or kept.ndim != 2
+                or kept.shape[1] != (B.shape[0] - 1) // 2 or arrays['coverage_settings'].shape != (2,)):
             raise ValueError('coverage arrays do not fit the lattice and the basis')
         return cls(spec, nodes, arrays['coverage_excitation'], taus, B, x_center, x_scale,
-                   float(arrays['coverage_settings'][0]))
+                   float(arrays['coverage_settings'][0]), kept if len(kept) else None,
+                   float(arrays['coverage_settings'][1]))

@@ -159,8 +159,9 @@ class TaskEnvelope:
     def training(self) -> list[Task]:
         """The training repertoire: orbits at the four corners of (period, amplitude) and one in the middle (at
         the middle offset and circle share), a sequence of four steps through the level range (each segment at
-        10 %, 20 %, 50 % and 90 % of it, holds at both ends of the hold range) and two holds (at a third and
-        two thirds of the level range): eight tasks spanning the envelope."""
+        10 %, 20 %, 50 % and 90 % of it, holds at both ends of the hold range), every pose of a 3 x 3 x 3 grid
+        of levels held in turn (the middle of the hold range each) and two holds (at a third and two thirds of
+        the level range): nine tasks spanning the envelope."""
         (p0, p1), (a0, a1) = self.period, self.amplitude
         w, o = float(np.mean(self.circle_share)), float(np.mean(self.offset))
         pm, am = float(np.sqrt(p0 * p1)), (a0 + a1) / 2
@@ -171,6 +172,10 @@ class TaskEnvelope:
         fractions = ((0.9, 0.2, 0.5), (0.2, 0.5, 0.9), (0.5, 0.9, 0.2), (0.1, 0.1, 0.1))
         tasks.append(steps('steps_train', [[lo + span * f for f in row] for row in fractions],
                            [self.hold[1], self.hold[0], float(np.mean(self.hold)), self.hold[1]], self.duration))
+        grid = [lo, (lo + hi) / 2, hi]                      # every held pose of a 3 x 3 x 3 grid of levels
+        tasks.append(steps('steps_grid', [[grid[i], grid[(i + j) % 3], grid[(i + 2 * j + k) % 3]]
+                                          for i in range(3) for j in range(3) for k in range(3)],
+                           [float(np.mean(self.hold))] * 27, self.duration))
         tasks += [hold('hold_low', lo + span / 3), hold('hold_high', lo + 2 * span / 3)]
         return tasks
 

@@ -60,8 +60,11 @@ def config_from(args, basis: PODBasis) -> TrainConfig:
                        identifier=IdentifierParams(args.K, 1.0, args.gamma, args.sigma, args.dt, args.affine))
 
 
-def fit(data: list, basis: PODBasis, basis_file, config: TrainConfig, threads: int, desc: str = 'train'):
-    """The trainer fitted on ``data`` (bag folders or snapshot files), with a progress bar, and its model."""
+def fit(data: list, basis: PODBasis, basis_file, config: TrainConfig, threads: int, desc: str = 'train',
+        metadata: dict | None = None, coverage: bool = True):
+    """The trainer fitted on ``data`` (bag folders or snapshot files), with a progress bar, and its model
+    (``metadata`` added to its own: the plant, the input envelope; with its coverage unless ``coverage`` is
+    false: `Trainer.model`)."""
     series = training_data.load(data, config.identifier.dt, use_state=True, basis=basis)
     trainer = Trainer(basis, config, threads=threads)
     steps = trainer.total_steps(series)
@@ -70,7 +73,8 @@ def fit(data: list, basis: PODBasis, basis_file, config: TrainConfig, threads: i
         trainer.fit(series, progress)
     wall = time.monotonic() - start
     model = trainer.model({'sources': [str(p) for p in data], 'basis_file': str(basis_file),
-                           'wall_time': wall, 'steps_per_s': steps / max(wall, 1e-9)})
+                           'wall_time': wall, 'steps_per_s': steps / max(wall, 1e-9), **(metadata or {})},
+                          coverage=coverage)
     return trainer, model
 
 
@@ -80,7 +84,19 @@ def parse_args(argv=None):
     p.add_argument('--output', required=True, help='model .npz to write')
     add_training_options(p)
     p.add_argument('--plots', help='folder for the PNG figures')
+    p.add_argument('--plant', default='', help="the plant the bags were recorded on, as fd_monitor's plant parameter "
+                                               'will name it (fem_sim: its /diagnostics plant_identity)')
+    p.add_argument('--envelope', help='the task envelope YAML the bags\' tasks were drawn from (recorded in the model)')
     return p.parse_args(argv)
+
+
+def provenance(args) -> dict:
+    """The model's metadata on what it was trained for: ``plant`` and ``input_envelope`` (if given)."""
+    from softfd_identify.tasks import TaskEnvelope
+    out = {'plant': args.plant}
+    if args.envelope:
+        out['input_envelope'] = TaskEnvelope.from_yaml(args.envelope).as_dict()
+    return out
 
 
 def write_plots(trainer: Trainer, folder: Path) -> list[Path]:
@@ -106,7 +122,7 @@ def main(argv=None) -> int:
     try:
         basis = PODBasis.load(args.basis)
         config = config_from(args, basis)
-        trainer, model = fit(args.data, basis, args.basis, config, args.threads)
+        trainer, model = fit(args.data, basis, args.basis, config, args.threads, metadata=provenance(args))
     except (ValueError, FileNotFoundError, FileFormatError) as exc:
         print(f'train: {exc}', file=sys.stderr)
         return 2
@@ -116,7 +132,9 @@ def main(argv=None) -> int:
     print(f'train: {len(used)} stretch(es) of data, {sum(s.duration for s in used):.1f} s x {config.passes} passes '
           f'in {model.metadata["wall_time"]:.1f} s ({model.metadata["steps_per_s"]:.0f} steps/s); '
           f'|x_hat - x| / x_scale first pass {np.mean(error[0] / basis.x_scale):.4f}, '
-          f'last {np.mean(error[-1] / basis.x_scale):.4f}; {len(model.nodes)} nodes stored')
+          f'last {np.mean(error[-1] / basis.x_scale):.4f}; {len(model.nodes)} nodes stored, '
+          f'{int(np.count_nonzero(model.coverage.excitation >= model.coverage.e_min))} trained >= '
+          f'{model.coverage.e_min:g} s')
     print(f'wrote {args.output} (model {model_id[:12]})')
     if args.plots:
         for path in write_plots(trainer, Path(args.plots)):

@@ -46,7 +46,7 @@ def main(argv=None) -> int:
         elif HEALTHY not in labelled:
             raise ValueError('no bag labelled none and no --healthy model: the bank needs the healthy model')
         for m, bags in sorted(labelled.items(), key=lambda item: mode_name(item[0])):
-            _, model = fit(bags, basis, args.basis, config, args.threads, desc=mode_name(m))
+            _, model = fit(bags, basis, args.basis, config, args.threads, desc=mode_name(m), coverage=False)
             entries.append((m, model))
             print(f'train_bank: {mode_name(m)} from {len(bags)} bag(s), {len(model.nodes)} nodes stored', flush=True)
         bank = ModelBank(entries)

@@ -21,6 +21,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from softfd_identify.coverage import Coverage
 from softfd_identify.identifier import HighGainObserver, IdentifierParams, RBFIdentifier
 from softfd_identify.model import ConstantModel
 from softfd_identify.rbf_lattice import LatticeSpec, RBFLattice
@@ -173,10 +174,16 @@ class Trainer:
             k = max(k + 1, int(np.searchsorted(t, next_norm)))
         return next_norm
 
-    def model(self, metadata: dict | None = None) -> ConstantModel:
-        """The constant model of eq. (16) from the averaging window."""
+    def model(self, metadata: dict | None = None, coverage: bool = True) -> ConstantModel:
+        """The constant model of eq. (16) from the averaging window, with its coverage (`Coverage.fit`: the
+        nodes the training excited and the command-driven state predictor; ValueError if the series are too
+        short for the predictor) unless ``coverage`` is false (a bank's fault models: the isolator compares them
+        where the healthy model judges)."""
         if self.identifier is None:
             raise RuntimeError('fit() first')
         meta = {'training': self.config.as_metadata(),
                 'final_pass_error': np.asarray(self.history.pass_error[-1]).tolist(), **(metadata or {})}
-        return ConstantModel.from_identifier(self.identifier, self.basis, meta)
+        model = ConstantModel.from_identifier(self.identifier, self.basis, meta)
+        if coverage:
+            model.coverage = Coverage.fit(self)
+        return model

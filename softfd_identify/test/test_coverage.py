@@ -48,23 +48,28 @@ def test_the_predictor_recovers_a_first_order_plant_with_one_of_its_time_constan
     np.testing.assert_allclose(live.x, X[0][1500], atol=1e-4)
 
 
-def test_coverage_is_high_on_the_trained_orbit_and_low_away_from_it(trained):
+def test_the_trained_share_is_high_on_the_orbit_and_low_away_from_it(trained):
     data, _, _, coverage = trained
-    on = [coverage.judge(x) for x in data.x_r[-2000::50]]
+    on = [coverage.share(x) for x in data.x_r[-2000::50]]
     assert min(on) > 0.9
     # the limit cycle has |x1| up to 2: its inside (the origin) and far outside were never visited
-    assert coverage.judge(np.zeros(2)) < 0.1
+    assert coverage.share(np.zeros(2)) < 0.1
+    assert coverage.share(3.0 * data.x_r.max(axis=0)) == 0.0
+    assert coverage.share(np.array([np.nan, 0.0])) == 0.0
+    # judge: the share relative to the training's own (its 5th percentile at the predicted states), at most 1
+    x = data.x_r[-1000]
+    assert coverage.judge(x) == pytest.approx(min(1.0, coverage.share(x) / coverage.c_train))
     assert coverage.judge(3.0 * data.x_r.max(axis=0)) == 0.0
-    assert coverage.judge(np.array([np.nan, 0.0])) == 0.0
 
 
-def test_excitation_is_the_time_the_nodes_were_active(trained):
+def test_the_learning_exponents_add_up_to_the_training_time_the_gaussians_cover(trained):
     data, _, trainer, coverage = trained
-    # the Gaussians of the 2-D lattice sum to about pi eta^2 / spacing^2 everywhere inside it
-    spec = trainer.config.lattice
-    total = coverage.excitation.sum()
-    duration = len(trainer.series[0].t) * trainer.config.identifier.dt
-    assert total == pytest.approx(duration * np.pi * spec.eta ** 2 / spec.spacing ** 2, rel=0.05)
+    # the squared Gaussians of the 2-D lattice sum to about pi (eta^2 / 2) / spacing^2 everywhere inside it,
+    # so the exponents sum to Gamma passes duration times that
+    spec, cfg = trainer.config.lattice, trainer.config
+    duration = len(trainer.series[0].t) * cfg.identifier.dt
+    expected = cfg.identifier.gamma * cfg.passes * duration * np.pi * spec.eta ** 2 / 2 / spec.spacing ** 2
+    assert coverage.excitation.sum() == pytest.approx(expected, rel=0.05)
 
 
 def test_a_model_file_keeps_its_coverage_and_refuses_a_broken_one(trained, tmp_path):
@@ -82,3 +87,12 @@ def test_a_model_file_keeps_its_coverage_and_refuses_a_broken_one(trained, tmp_p
     np.savez(tmp_path / 'broken.npz', **arrays)
     with pytest.raises(FileFormatError):
         ConstantModel.load(tmp_path / 'broken.npz')
+
+
+def test_the_command_distance_is_small_on_the_training_commands_and_large_on_others(trained):
+    data, _, trainer, coverage = trained
+    L = lags(data.u, 0.01, coverage.taus)
+    # the kept lags are every 10th settled training sample: any training sample is within a step's change
+    assert max(coverage.command_distance(L[k]) for k in range(2000, 6000, 397)) < 0.05
+    held = np.full((len(coverage.taus), 1), 0.95)                 # the training's input never held still
+    assert coverage.command_distance(held) > 0.3

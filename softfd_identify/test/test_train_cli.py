@@ -8,11 +8,17 @@ import pytest
 from softfd_identify import evaluate, pod_basis, train, training_data
 from softfd_identify.model import ConstantModel
 from softfd_identify.pod import PODBasis
+from softfd_identify.tasks import default_envelope_path
 from softfd_sim import snapshots
 from softfd_sim.input_program import InputProgram
 from softfd_sim.trunk import TrunkSimulator
 
 PNG = b'\x89PNG\r\n\x1a\n'
+
+
+def _states(path):
+    arrays, _ = snapshots.load(path)
+    return arrays['q'], arrays['v']
 
 
 @pytest.fixture(scope='module')
@@ -22,7 +28,7 @@ def sim_files(tmp_path_factory):
                                          'period': [4.0] * 3, 'phase': [0.0, 2.0944, 4.1888]})
     path = folder / 'snapshots.npz'
     sim = TrunkSimulator('default', dt=0.01)
-    snapshots.save(path, snapshots.record(sim, program, 8.0, 1, None), {'source': 'test'})
+    snapshots.save(path, snapshots.record(sim, program, 16.0, 1, None), {'source': 'test'})
     assert pod_basis.main([str(path), '--output', str(folder / 'basis.npz'), '--plot', str(folder / 'fig4.png')]) == 0
     return folder, path
 
@@ -32,15 +38,20 @@ def test_pipeline_writes_a_model_that_tracks_its_data(sim_files, capsys):
     assert (folder / 'fig4.png').read_bytes()[:8] == PNG
     model_path, plots = folder / 'model.npz', folder / 'plots'
     assert train.main([str(snaps), '--basis', str(folder / 'basis.npz'), '--output', str(model_path),
-                       '--passes', '15', '--skip', '4', '--plots', str(plots), '--threads', '1']) == 0
+                       '--passes', '15', '--skip', '4', '--plots', str(plots), '--threads', '1', '--plant', 'trunk A',
+                       '--envelope', default_envelope_path()]) == 0
     model, basis = ConstantModel.load(model_path), PODBasis.load(folder / 'basis.npz')
+    assert model.metadata['plant'] == 'trunk A' and model.metadata['input_envelope']['period'] == [4.0, 16.0]
+    # the coverage: the training's own states are covered, and the commands predict them
+    x = np.array([model.coverage.judge(xk) for xk in basis.project(*_states(snaps))[-400::20]])
+    assert x.min() > 0.5
     assert model.basis_id == basis.basis_id and model.metadata['training']['passes'] == 15
     np.testing.assert_array_equal(model.C_r, basis.C_r)
     for name in ('identifier_tracking', 'weight_norms', 'observer_tracking'):
         assert (plots / f'{name}.png').read_bytes()[:8] == PNG
     assert evaluate.main([str(model_path), str(snaps), '--skip', '4', '--json', str(folder / 'eval.json')]) == 0
     result = json.loads((folder / 'eval.json').read_text())
-    assert result['model_id'] == model.model_id and result['samples'] == 400
+    assert result['model_id'] == model.model_id and result['samples'] == 1200
     # on its own training data the observer-driven model tracks the tip position closely
     assert max(result['observer']['nrmse'][:2]) < 0.1
     assert 'train: 100%' in capsys.readouterr().err          # progress line

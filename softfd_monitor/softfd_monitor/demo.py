@@ -2,23 +2,28 @@
 
     demo --output demo_output [--paper] [--quick]
 
-1. simulate the training run headless (full FEM state: the POD snapshots);
-2. POD basis, r = 3 + 3 (paper Section IV-A, Fig. 4);
-3. record the training run through the real nodes (fem_sim -> markers -> mocap_state) to a bag;
-4. train the output-feedback identifier on the bag (eqs. 17-18, 16; Figs. 5-6);
-5. record each fault mode forked off healthy runs (two mocap seeds) at several onsets and train the model bank on
-   those bags (issue #16: one model per mode, the same trainer);
-6. record healthy runs (several seeds, one long) and calibrate the FD thresholds on them for a
-   stated false-alarm rate;
-7. evaluate the model on a held-out healthy run (Fig. 10);
-8. run the paper's three fault scenarios (Figs. 12-14) and healthy runs through the real nodes,
-   fd_monitor isolating each alarm with the bank;
-9. print the summary table and write ``report.md`` with the figures and ``demo.json``.
+1. run the training repertoire (the task envelope's training tasks, `softfd_identify.tasks`) on the plant in
+   process (the nodes' code: simulator, mocap, mocap_state's estimator), each recorded as a bag, the full FEM
+   state kept for the POD;
+2. POD basis on the union of the snapshots, r = 3 + 3 (paper Section IV-A, Fig. 4);
+3. train the output-feedback identifier on every bag (eqs. 17-18, 16; Figs. 5-6), with the model's coverage,
+   the plant and the envelope in the model file;
+4. record each fault mode forked off healthy runs (two mocap seeds) at several onsets and train the model bank
+   on those bags (one model per mode, the same trainer);
+5. run the repertoire again with calibration mocap seeds and calibrate the FD thresholds on it for a stated
+   false-alarm rate;
+6. evaluate the model on a held-out task (Fig. 10) beside baselines fitted on the same repertoire;
+7. run the paper's three fault scenarios (Figs. 12-14) and healthy runs through the real nodes, each on a task
+   drawn from the envelope with a test seed (never trained or calibrated on), and one healthy run on a task
+   outside it; fd_monitor judging only where its model was trained and isolating each alarm with the bank;
+8. print the summary table (with the task and the share of time judged) and write ``report.md`` with the
+   figures and ``demo.json``.
 
 Every scenario file it runs is written to ``<output>/scenarios`` (re-run one
 with ``scenario``). ``--paper`` uses the paper-size mesh (9273 nodes, about
-15x slower); ``--quick`` a shortened plan (4 s input period, shorter runs,
-one fault) for CI. The choices (onsets, noise, margins) and why: docs/demo.md.
+15x slower); ``--quick`` a shortened plan (a small envelope of 4-6 s orbits,
+shorter runs, one fault) for CI. The choices (onsets, noise, margins) and why:
+docs/demo.md.
 """
 
 from __future__ import annotations
@@ -33,8 +38,10 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from softfd_identify.tasks import Task, TaskEnvelope, default_envelope_path
 from softfd_sim import PROTOTYPE_REDUCED_MODEL
 
+EVALUATION_SEED = 50          # the evaluation run's test seed: the 50th (the scenarios take the first ones)
 PAPER_DELAY = {'tube_blocked': 1.09, 'segment_stuck': 2.89, 'supply_overvoltage': 3.72}   # s, Figs. 12-14
 
 
@@ -47,17 +54,30 @@ class Plan:
     reduced_model: str = str(PROTOTYPE_REDUCED_MODEL)   # a reduced_model file (bench/reduced_plant.py) the plant
                                           # steps in ('': the full FEM); this one: the converged trunk, 30 modes
     plant: str = 'prototype'              # softfd_sim.trunk.PLANTS
+    # the reference task: the tip circles twice while the trunk extends once per period (an orbit of the task
+    # envelope, softfd_identify.tasks.orbit); the bank's fault recordings and the benches replay it
     period: float = 8.0                   # input period
     offset: float = 0.2                   # of every chamber's command
     amplitude: float = 0.4                # of three sines 120 deg apart (the tip circles), at period / 2
     common_amplitude: float = 0.4         # of a sine common to the chambers at the period (the trunk extends)
+    # what the model is trained on (docs/demo.md): 'reference', the reference task (train_duration s; the
+    # thresholds on its runs of the calibration durations; every scenario on it, with other mocap seeds, and
+    # one healthy run on a task it never saw); 'envelope', the envelope's training tasks (all, or those named),
+    # each for training_periods input periods after the first (at least training_minimum s), the scenarios on
+    # tasks drawn from the envelope with test seeds and one outside it (bench/task_repertoire.py measures it)
+    repertoire: str = 'reference'
     train_duration: float = 32.0          # 4 periods; the first (start from rest) is skipped in training
+    calibration: tuple = (30.0, 30.0, 240.0)   # healthy runs (s) of the reference task the thresholds are set on
+    envelope: str = ''                    # task envelope YAML ('': softfd_identify's config/task_envelope.yaml)
+    training_tasks: tuple = ()
+    training_periods: float = 3.0
+    training_minimum: float = 40.0
+    snapshot_every: int = 2               # steps between the POD's snapshots (the envelope's repertoire: 50)
     passes: int = 20
     run_duration: float = 30.0
     onset: float = 18.0                   # after the 10 s warm-up and one monitored period
     warmup: float = 10.0
-    calibration: tuple = (30.0, 30.0, 240.0)   # healthy runs (s) the thresholds are calibrated on
-    healthy_runs: int = 3
+    healthy_runs: int = 3                 # and one more on a task the model was not trained on
     faults: tuple = (('tube_blocked', 0), ('segment_stuck', 0), ('supply_overvoltage', 'all'))
     mocap_noise: float = 1.0e-4           # a lab's optical system (docs/demo.md)
     mocap_dropout: float = 0.01           # probability that a marker is hidden in a frame
@@ -106,10 +126,49 @@ class Plan:
                             mocap_latency=self.mocap_latency, seed=seed)
 
     def plant_model(self) -> str:
-        """The simulated trunk in words: its mesh, its elements and what steps it."""
-        elements = 'quadratic' if self.element_order == 2 else 'linear'
-        stepped = f', stepped by the reduced model {Path(self.reduced_model).name}' if self.reduced_model else ''
-        return f'mesh {self.mesh}, {elements} tetrahedra{stepped}'
+        """The simulated trunk in one line (`softfd_sim.sim_driver.plant_identity`): what the model file records
+        as the plant it was trained on, and fd_monitor is told it monitors."""
+        from softfd_sim.sim_driver import plant_identity
+        return plant_identity(self.driver_config())
+
+    def task_envelope(self) -> TaskEnvelope:
+        return TaskEnvelope.from_yaml(self.envelope or default_envelope_path())
+
+    def reference_task(self, name: str = 'reference') -> Task:
+        return Task(name, 'orbit', {'period': self.period, 'offset': self.offset, 'amplitude': self.amplitude,
+                                    'common_amplitude': self.common_amplitude}, self.program(), self.period)
+
+    def training_repertoire(self) -> list:
+        """The tasks this plan trains on: the reference task, or the envelope's training tasks (those named)."""
+        if self.repertoire == 'reference':
+            return [self.reference_task()]
+        if self.repertoire != 'envelope':
+            raise ValueError(f"repertoire: 'reference' or 'envelope', got {self.repertoire!r}")
+        tasks = self.task_envelope().training()
+        if not self.training_tasks:
+            return tasks
+        known = {t.name: t for t in tasks}
+        unknown = [n for n in self.training_tasks if n not in known]
+        if unknown:
+            raise ValueError(f'training_tasks: {", ".join(unknown)} not among the envelope\'s training tasks '
+                             f'({", ".join(known)})')
+        return [known[n] for n in self.training_tasks]
+
+    def held_out_tasks(self) -> list:
+        """The tasks the scenarios monitor: one per fault, then one per healthy run, and last one the model was
+        not trained on. 'reference': the reference task (run with test mocap seeds), then excitation's shipped
+        program (the paper's three sines, 0.6 at 8 s: what a newcomer runs by hand); 'envelope': each drawn from
+        the envelope with its own test seed (`softfd_identify.seeds`), then the envelope's first task outside
+        it."""
+        from softfd_identify import seeds
+        n = len(self.faults) + self.healthy_runs
+        if self.repertoire == 'reference':
+            untrained = {'type': 'sine', 'amplitude': [0.6] * 3, 'offset': [0.0] * 3, 'period': [8.0] * 3,
+                         'phase': [0.0, 2.0944, 4.1888]}
+            return [self.reference_task()] * n + [Task('paper_sines', 'orbit', {'period': 8.0}, untrained, 8.0)]
+        envelope = self.task_envelope()
+        drawn = [envelope.draw(np.random.default_rng(s), f'task_{s}') for s in seeds.take('test', n)]
+        return drawn + envelope.outside()[:1]
 
     def bank_runs(self) -> list[tuple[int, tuple]]:
         """The bank's fault recordings as (mocap seed, its onsets): onset k on seed bank_seeds[k % len]."""
@@ -134,8 +193,9 @@ class Plan:
                 'terms': [{**circle, 'period': self.period / 2}, {'amplitude': self.common_amplitude, 'period': self.period}]}
 
     def scenario(self, seed: int, duration: float, model: str | None, faults=(), record=(), thresholds=None,
-                 bank=None) -> dict:
-        doc = {'seed': seed, 'duration': duration, 'input': self.program(),
+                 bank=None, program: dict | None = None) -> dict:
+        """A scenario file's mapping; ``program`` the input (default the reference task's)."""
+        doc = {'seed': seed, 'duration': duration, 'input': self.program() if program is None else program,
                'mocap': {'noise_std': self.mocap_noise, 'dropout_rate': self.mocap_dropout,
                          'latency': self.mocap_latency},
                'mocap_state': {'velocity_window': self.velocity_window},
@@ -164,6 +224,10 @@ def outputs(folder: Path):
     return plan, ConstantModel.load(folder / 'model.npz'), config
 
 
+def _share(value) -> str:
+    return '-' if value is None else f'{value:.0%}'
+
+
 def _rate(value) -> str:
     return 'an unestimated number of' if value is None else f'{value:.3g}'
 
@@ -180,6 +244,12 @@ def isolation_note(isolation: dict | None, plan: Plan) -> str:
             'often told by its type alone: the segments are parallel columns under one cap.')
 
 
+def _pooled_share(rows: list, results: list) -> float | None:
+    judged = sum(r.get('judged_time') or 0.0 for _, r in results)
+    total = judged + sum(r.get('untrained_time') or 0.0 for _, r in results)
+    return judged / total if total > 0 else None
+
+
 def _flushed(line: str) -> None:
     print(line, flush=True)
 
@@ -188,6 +258,12 @@ def _answer(row: dict) -> tuple:
     """(type, segment) of a row's diagnosis (the scenario result's ``isolated``); (None, None) without one."""
     iso = row.get('isolated') or {}
     return iso.get('type'), iso.get('segment')
+
+
+def task_cell(row: dict) -> str:
+    """The table's "task" cell: the task's name, kind and period."""
+    period = row.get('task_period')
+    return f'{row["task"]} ({row["task_kind"]}{"" if period is None or not np.isfinite(period) else f", {period:.1f} s"})'
 
 
 def isolated_as(row: dict) -> str:
@@ -220,31 +296,134 @@ class Demo:
         return time.monotonic()
 
     # --- the steps ---------------------------------------------------------------------------
-    def simulate_training(self) -> Path:
-        from softfd_sim import snapshots
-        from softfd_sim.input_program import InputProgram
-        from softfd_sim.threads import single_threaded_blas
-        from softfd_sim.progress import sim_time_bar
-        from softfd_sim.sim_driver import simulator
-        path = self.folder / 'training_snapshots.npz'
-        if path.exists():
-            print(f'{path} exists: reused')
-            return path
-        single_threaded_blas()
-        sim = simulator(self.plan.driver_config())
-        program = InputProgram.from_mapping(self.plan.program())
-        with sim_time_bar(round(self.plan.train_duration / sim.dt), 'sim_snapshots', sim.dt) as progress:
-            arrays = snapshots.record(sim, program, self.plan.train_duration, 2, progress)
-        snapshots.save(path, arrays, {'source': 'demo', 'program': program.source, 'plant': self.plan.plant,
-                                      'duration': self.plan.train_duration, 'every': 2, **snapshots.sim_metadata(sim)})
+    def repertoire_runs(self, use: str, snapshots: bool) -> tuple[list, list]:
+        """(tasks, runs) of the training repertoire simulated in process (`repertoire.run_all`) with mocap seeds
+        of ``use`` (`softfd_identify.seeds`): 'training', with the full state for the POD, or 'calibration'. The
+        reference repertoire trains on one run of train_duration s and calibrates on runs of the calibration
+        durations, each its own seed; the envelope's on every task, one seed. Cached in ``runs/<use>/`` by task,
+        seed and duration (a demo re-run reuses them)."""
+        from softfd_identify import seeds
+        from softfd_monitor import repertoire
+        p = self.plan
+        if p.repertoire == 'reference':
+            durations = (p.train_duration,) if use == 'training' else p.calibration
+            plan = [(p.reference_task(), seed, d) for seed, d in zip(seeds.take(use, len(durations)), durations)]
+        else:
+            seed = seeds.take(use, 1)[0]
+            plan = [(t, seed, repertoire.duration(t, p.training_periods, p.training_minimum))
+                    for t in p.training_repertoire()]
+        jobs = [repertoire.Job(t, seed, d, self.runs / use / f'{t.name}_seed{seed}_{d:g}s.npz',
+                               p.snapshot_every if snapshots else 0) for t, seed, d in plan]
+        return [t for t, _, _ in plan], repertoire.run_all(p, jobs, log=_flushed)
+
+    def record_training(self) -> tuple[list[Path], list]:
+        """The training repertoire's bags (``bags/<task>``: actuator_cmd and end_effector, as `record` writes
+        them) and runs."""
+        from softfd_identify.training_data import write_bag
+        tasks, runs = self.repertoire_runs('training', snapshots=True)
+        bags = []
+        for task, run in zip(tasks, runs):
+            bag = self.folder / 'bags' / task.name
+            if bag.exists():
+                import shutil
+                shutil.rmtree(bag)                    # a bag is written whole from its run, never appended to
+            bag.parent.mkdir(parents=True, exist_ok=True)
+            # u applied over the step that ended at t was commanded at the step's start (fem_sim's lockstep)
+            write_bag(bag, run['t'] - self._dt, run['u'], run['t_y'], run['y'])
+            bags.append(bag)
+        return bags, runs
+
+    @property
+    def _dt(self) -> float:
+        return self.plan.driver_config().dt
+
+    def pod(self, runs: list) -> Path:
+        from softfd_identify import figures
+        from softfd_identify.pod import PODBasis
+        path = self.folder / 'basis.npz'
+        q, v = np.vstack([r['q'] for r in runs]), np.vstack([r['v'] for r in runs])
+        start = time.monotonic()
+        basis = PODBasis.fit(q, v, runs[0]['q_rest'], runs[0]['ee_nodes'])
+        seconds = time.monotonic() - start
+        basis_id = basis.save(path, {'sources': [t.name for t in self.plan.training_repertoire()],
+                                     'snapshots': int(q.shape[0]), 'n': int(q.shape[1]), 'svd_seconds': seconds})
+        figures.singular_values(basis, self.figures / 'fig4_singular_values.png')
+        print(f'POD: {q.shape[1]} x {q.shape[0]} snapshots in {seconds:.1f} s; energy {basis.energy_q:.5f} (q) '
+              f'{basis.energy_v:.5f} (v); basis {basis_id[:12]}', flush=True)
         return path
 
-    def pod(self, snapshots_path: Path) -> Path:
-        from softfd_identify import pod_basis
-        path = self.folder / 'basis.npz'
-        self._check(pod_basis.main([str(snapshots_path), '--output', str(path),
-                                    '--plot', str(self.figures / 'fig4_singular_values.png')]), 'pod_basis')
+    def train(self, bags: list[Path], basis_path: Path) -> Path:
+        """The identifier on every training bag (`train.fit`, the start of each skipped), with the plant
+        and the envelope in the model's metadata; Figs. 5-6 and the weight norms."""
+        from softfd_identify import train
+        from softfd_identify.pod import PODBasis
+        from softfd_identify.rbf_lattice import LatticeSpec
+        from softfd_identify.trainer import TrainConfig
+        from softfd_monitor.repertoire import SETTLE
+        p, path = self.plan, self.folder / 'model.npz'
+        basis = PODBasis.load(basis_path)
+        skip = p.period if p.repertoire == 'reference' else SETTLE      # the start from rest is off the orbit
+        config = TrainConfig(passes=p.passes, skip=skip, lattice=LatticeSpec(basis.r))
+        trainer, model = train.fit([str(b) for b in bags], basis, basis_path, config, threads=1,
+                                   metadata={'plant': p.plant_model(), 'input_envelope': p.task_envelope().as_dict()})
+        model_id = model.save(path)
+        train.write_plots(trainer, self.figures)
+        trained = int(np.count_nonzero(model.coverage.excitation >= model.coverage.e_min))
+        print(f'train: {len(trainer.series)} stretch(es), {sum(s.duration for s in trainer.series):.0f} s x {p.passes} '
+              f'passes in {model.metadata["wall_time"]:.0f} s; {len(model.nodes)} nodes stored, {trained} trained '
+              f'>= {model.coverage.e_min:g} s; model {model_id[:12]}', flush=True)
         return path
+
+    def calibrate(self, model_path: Path) -> tuple[Path, dict]:
+        """Thresholds for the plan's false-alarm rate on the repertoire re-run with a calibration mocap seed
+        (`calibrate.calibrate`: the offline replay is the live detector's code), written as fd_monitor's
+        parameters."""
+        from softfd_identify.model import ConstantModel
+        from softfd_monitor import calibrate, repertoire
+        from softfd_monitor.fault_detector import DetectorConfig
+        p = self.plan
+        tasks, runs = self.repertoire_runs('calibration', snapshots=False)
+        config = DetectorConfig(warmup=p.warmup)
+        report = calibrate.calibrate(ConstantModel.load(model_path), [repertoire.samples(r, self._dt) for r in runs],
+                                     config, p.margin, 'rate', p.false_alarm_rate, p.block)
+        report['bags'] = [f'{t.name} (in process)' for t in tasks]
+        path = self.folder / 'thresholds.yaml'
+        calibrate.write_thresholds(path, report, config)
+        (self.folder / 'calibration.json').write_text(json.dumps(report, indent=1))
+        print(f'thresholds {[f"{x:.3g}" for x in report["thresholds"]]}: {calibrate.note(report)}', flush=True)
+        return path, report
+
+    def evaluate(self, model_path: Path, training_bags: list[Path]) -> dict:
+        """The model on the first healthy run's task (simulated in process with a test seed no scenario uses,
+        recorded as ``bags/held_out``), beside the baselines fitted on the training bags (`evaluate.evaluate`)."""
+        from softfd_identify import baselines, evaluate, figures, training_data
+        from softfd_identify.fd_observer import FDObserver
+        from softfd_identify.model import ConstantModel
+        from softfd_monitor import repertoire
+        from softfd_identify import seeds
+        p = self.plan
+        task = p.held_out_tasks()[len(p.faults)]
+        seed = seeds.take('test', 1, start=EVALUATION_SEED)[0]
+        (run,) = repertoire.run_all(p, [repertoire.Job(task, seed, p.run_duration, self.runs / 'held_out' /
+                                                       f'{task.name}_seed{seed}.npz')], log=_flushed)
+        bag = self.folder / 'bags' / 'held_out'
+        if bag.exists():
+            import shutil
+            shutil.rmtree(bag)
+        training_data.write_bag(bag, run['t'] - self._dt, run['u'], run['t_y'], run['y'])
+        model = ConstantModel.load(model_path)
+        dt = model.metadata['training']['identifier']['dt']
+        series = training_data.load([bag], dt=dt, use_state=False)
+        training = training_data.skip_start(training_data.load(training_bags, dt=dt, use_state=False),
+                                            model.metadata['training']['skip'])
+        result = evaluate.evaluate(model, series, skip=p.warmup, baselines=baselines.fit(training, baselines.NAMES))
+        result['task'] = task.as_dict()
+        (self.folder / 'evaluation.json').write_text(json.dumps(result, indent=1))
+        s = training_data.skip_start(series, p.warmup)[0]
+        figures.outputs(s.t, s.y, evaluate.observer_errors(FDObserver(model, 2.0), s)[0],
+                        self.figures / 'fig10_observer_tracking.png', f'FD observer (19), gain 2: held-out {task.name}')
+        print(evaluate.table(result))
+        return result
 
     def run(self, name: str, doc: dict) -> dict:
         """Write the scenario file and run it through the real nodes; its result."""
@@ -264,19 +443,6 @@ class Demo:
         result = run_scenario(Scenario.from_yaml(path), out)
         return result
 
-    def record_training(self) -> Path:
-        self.run('training', self.plan.scenario(0, self.plan.train_duration, None,
-                                                record=('actuator_cmd', 'end_effector')))
-        return self.runs / 'training' / 'bag'
-
-    def train(self, bag: Path, basis: Path) -> Path:
-        from softfd_identify import train
-        path = self.folder / 'model.npz'
-        self._check(train.main([str(bag), '--basis', str(basis), '--output', str(path), '--skip',
-                                str(self.plan.period), '--passes', str(self.plan.passes), '--plots',
-                                str(self.figures)]), 'train')
-        return path
-
     def train_bank(self, basis: Path, model: Path) -> Path | None:
         """The fault recordings (`fault_recordings.record`, in a fresh process: it forks, which is unsafe after
         this one's simulator started its threads) and the bank trained on them beside the healthy model."""
@@ -295,40 +461,19 @@ class Demo:
                                      '--passes', str(p.passes)]), 'train_bank')
         return bank
 
-    def calibrate(self, model: Path) -> tuple[Path, dict]:
-        from softfd_monitor import calibrate
-        bags = []
-        for k, duration in enumerate(self.plan.calibration):
-            self.run(f'calibration_{k + 1}', self.plan.scenario(1 + k, duration, str(model),
-                                                                record=('actuator_cmd', 'end_effector')))
-            bags.append(str(self.runs / f'calibration_{k + 1}' / 'bag'))
-        path, report = self.folder / 'thresholds.yaml', self.folder / 'calibration.json'
-        p = self.plan
-        self._check(calibrate.main([str(model), *bags, '--rule', 'rate', '--false-alarm-rate', str(p.false_alarm_rate),
-                                    '--block', str(p.block), '--margin', str(p.margin), '--warmup', str(p.warmup),
-                                    '--output', str(path), '--json', str(report)]), 'calibrate_thresholds')
-        return path, json.loads(report.read_text())
-
-    def evaluate(self, model: Path) -> dict:
-        from softfd_identify import evaluate
-        bag = self.runs / 'calibration_1' / 'bag'
-        path = self.folder / 'evaluation.json'
-        self._check(evaluate.main([str(model), str(bag), '--skip', str(self.plan.warmup), '--json', str(path),
-                                   '--plot', str(self.figures / 'fig10_observer_tracking.png'),
-                                   '--train', str(self.runs / 'training' / 'bag')]), 'evaluate')
-        return json.loads(path.read_text())
-
     def scenarios_run(self, model: Path, thresholds: Path, bank: Path | None) -> list[tuple[str, dict]]:
+        """The fault scenarios and healthy runs through the nodes, each on its held-out task (`Plan.held_out_tasks`,
+        the task's test seed also the mocap's; the run outside the envelope on the next test seed)."""
+        from softfd_identify import seeds
         results, p = [], self.plan
         bank = None if bank is None else str(bank)
-        for k, (kind, segment) in enumerate(p.faults):
-            name = f'fault_{kind}'
-            results.append((name, self.run(name, p.scenario(20 + k, p.run_duration, str(model), [(kind, segment)],
-                                                            thresholds=str(thresholds), bank=bank))))
-        for k in range(p.healthy_runs):
-            name = f'healthy_{k + 1}'
-            results.append((name, self.run(name, p.scenario(30 + k, p.run_duration, str(model),
-                                                            thresholds=str(thresholds), bank=bank))))
+        tasks = p.held_out_tasks()
+        named = [(f'fault_{kind}', [(kind, segment)]) for kind, segment in p.faults]
+        named += [(f'healthy_{k + 1}', []) for k in range(p.healthy_runs)] + [('outside_envelope', [])]
+        for (name, faults), task, seed in zip(named, tasks, seeds.take('test', len(named))):
+            result = self.run(name, p.scenario(seed, p.run_duration, str(model), faults, thresholds=str(thresholds),
+                                               bank=bank, program=task.program))
+            results.append((name, {**result, 'task': task.as_dict()}))
         return results
 
     @staticmethod
@@ -348,7 +493,10 @@ class Demo:
             status_file = self.runs / name / 'status.npz'
             # what the margin rule's thresholds would have done with the same FD signals
             margin_alarm = first_alarm(dict(np.load(status_file)), margin_thresholds) if status_file.exists() else None
-            rows.append({'scenario': name, 'fault': fault['type'] if fault else 'none',
+            rows.append({'scenario': name, 'task': r['task']['name'], 'task_kind': r['task']['kind'],
+                         'task_period': r['task']['period'], 'judged_share': r.get('judged_share'),
+                         'plant_mismatch': r.get('plant_mismatch', False),
+                         'fault': fault['type'] if fault else 'none',
                          'segment': fault['segment'] if fault else None,
                          'onset': fault['onset'] if fault else None,
                          'detected_at': fault['detected_at'] if fault else None,
@@ -378,16 +526,22 @@ class Demo:
                 'rules': calibration['rules'],
                 'leave_one_out_margin': calibration.get('leave_one_out_margin'),
                 'evaluation_nrmse': evaluation['observer']['nrmse'], 'evaluation_table': evaluate.table(evaluation),
+                'evaluation_task': evaluation.get('task', {}).get('name'),
+                # the share of the time after the warm-up judged, over every run fd_monitor reported it for
+                'judged_share': _pooled_share(rows, results),
+                'plant_mismatch': any(row['plant_mismatch'] for row in rows),
                 'timing': self.timing}
 
     def table(self, summary: dict) -> str:
-        lines = ['| scenario | fault | onset (s) | detected at (s) | delay (s) | margin-rule delay (s) | paper delay (s) '
-                 '| isolated as (sim s) | false alarms | samples lost (mocap_state / fd_monitor) |',
-                 '| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |']
+        lines = ['| scenario | task | judged | fault | onset (s) | detected at (s) | delay (s) | margin-rule delay (s) '
+                 '| paper delay (s) | isolated as (sim s) | false alarms | samples lost (mocap_state / fd_monitor) |',
+                 '| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |']
         fmt = lambda v: '-' if v is None else f'{v:.2f}'   # noqa: E731
         for row in summary['rows']:
             fault = row['fault'] if row['fault'] == 'none' else f'{row["fault"]} (segment {row["segment"]})'
-            lines.append(f'| {row["scenario"]} | {fault} | {fmt(row["onset"])} | {fmt(row["detected_at"])} | '
+            judged = '-' if row.get('judged_share') is None else f'{row["judged_share"]:.0%}'
+            lines.append(f'| {row["scenario"]} | {task_cell(row)} | {judged} | {fault} | {fmt(row["onset"])} | '
+                         f'{fmt(row["detected_at"])} | '
                          f'{fmt(row["delay"]) if row["fault"] == "none" or row["delay"] is not None else "missed"} | '
                          f'{fmt(row["margin_rule_delay"])} | {fmt(row["paper_delay"])} | {isolated_as(row)} | '
                          f'{row["false_alarms"]} | '
@@ -400,8 +554,11 @@ class Demo:
         runs = [(name, self.runs / name / 'residuals.png') for name in (r['scenario'] for r in summary['rows'])]
         text = [
             '# softfd demo report', '',
-            f'Plant `{p.plant}` ({p.plant_model()}), input period {p.period:g} s, training run {p.train_duration:g} s x {p.passes} passes, '
-            f'runs of {p.run_duration:g} s with the fault at {p.onset:g} s, warm-up {p.warmup:g} s, mocap noise '
+            f'Plant: {p.plant_model()}. Trained on {len(p.training_repertoire())} tasks of the envelope '
+            f'`{Path(p.envelope or default_envelope_path()).name}` ({", ".join(t.name for t in p.training_repertoire())}) '
+            f'x {p.passes} passes; monitored on tasks drawn from it with test seeds, never trained or calibrated on, '
+            f'and one outside it; runs of {p.run_duration:g} s with the fault at {p.onset:g} s, warm-up {p.warmup:g} s, '
+            f'mocap noise '
             f'{p.mocap_noise * 1e3:g} mm per marker coordinate ({p.mocap_dropout:.0%} of markers hidden, latency '
             f'{p.mocap_latency * 1e3:g} ms). Thresholds: {summary["thresholds_note"]}; the '
             f'margin rule ({p.margin:g} x the largest healthy FD signal) is predicted to give '
@@ -410,11 +567,13 @@ class Demo:
             '## Fault detection', '', self.table(summary), '',
             f'All faults detected: **{summary["all_detected"]}**; every one faster than in the paper: '
             f'**{summary["faster_than_paper"]}**; false alarms over all runs: **{summary["false_alarms_total"]}** '
-            f'({summary["healthy_runs"]} healthy runs); samples lost in transport: **{summary["samples_lost_total"]}**.',
+            f'({summary["healthy_runs"]} healthy runs); samples lost in transport: **{summary["samples_lost_total"]}**; '
+            f'time judged over all runs: **{_share(summary["judged_share"])}** (fd_monitor judges only where its model '
+            'was trained: UNTRAINED elsewhere, docs/fault_detection.md).',
             '', isolation_note(summary['isolation'], p), '',
             '## The model against the baselines', '',
-            'On a held-out healthy run (`calibration_1`, after the warm-up), the learned model beside models '
-            'fitted on the same training bag (`evaluate --train`, softfd_identify/baselines.py):', '',
+            f'On a held-out task (`{summary["evaluation_task"]}`, after the warm-up), the learned model beside models '
+            'fitted on the same training bags (softfd_identify/baselines.py):', '',
             summary['evaluation_table'], '',
             '## Figures', '']
         for fig in figs:
@@ -427,44 +586,44 @@ class Demo:
         return path
 
     def execute(self) -> dict:
-        total = 9
-        t = self.step(1, total, f'simulating the training run ({self.plan.train_duration:g} s, plant {self.plan.plant}, '
-                                f'{self.plan.plant_model()})')
-        snaps = self.simulate_training()
-        self.timing['simulate'] = time.monotonic() - t
+        p, total = self.plan, 8
+        tasks = p.training_repertoire()
+        t = self.step(1, total, f'the training repertoire: {len(tasks)} tasks of the envelope in process (plant '
+                                f'{p.plant_model()})')
+        bags, runs = self.record_training()
+        self.timing['repertoire'] = time.monotonic() - t
         t = self.step(2, total, 'POD basis')
-        basis = self.pod(snaps)
+        basis = self.pod(runs)
+        del runs
         self.timing['pod'] = time.monotonic() - t
-        t = self.step(3, total, 'recording the training run through the nodes')
-        bag = self.record_training()
-        self.timing['record'] = time.monotonic() - t
-        t = self.step(4, total, f'training the identifier ({self.plan.passes} passes)')
-        model = self.train(bag, basis)
+        t = self.step(3, total, f'training the identifier on {len(bags)} bags ({p.passes} passes)')
+        model = self.train(bags, basis)
         self.timing['train'] = time.monotonic() - t
         from softfd_monitor.fault_recordings import BANK_MODES       # (it imports this module: here, not above)
-        t = self.step(5, total, f'the model bank: {len(self.plan.bank_onsets)} onsets x {len(BANK_MODES)} fault modes, '
-                                f'{self.plan.bank_after:g} s each, then training' if self.plan.bank_onsets else
+        t = self.step(4, total, f'the model bank: {len(p.bank_onsets)} onsets x {len(BANK_MODES)} fault modes, '
+                                f'{p.bank_after:g} s each, then training' if p.bank_onsets else
                       'the model bank: none in this plan')
         bank = self.train_bank(basis, model)
         self.timing['bank'] = time.monotonic() - t
-        t = self.step(6, total, f'calibrating thresholds on {len(self.plan.calibration)} healthy run(s) '
-                                f'({sum(self.plan.calibration):g} s)')
+        t = self.step(5, total, f'calibrating thresholds on the repertoire with calibration seeds ({len(tasks)} runs)')
         thresholds, calibration = self.calibrate(model)
         self.timing['calibrate'] = time.monotonic() - t
-        t = self.step(7, total, 'evaluating the model on a healthy run')
-        evaluation = self.evaluate(model)
+        t = self.step(6, total, 'evaluating the model on a held-out task')
+        evaluation = self.evaluate(model, bags)
         self.timing['evaluate'] = time.monotonic() - t
-        t = self.step(8, total, f'{len(self.plan.faults)} fault scenarios and {self.plan.healthy_runs} healthy runs')
+        t = self.step(7, total, f'{len(p.faults)} fault scenarios and {p.healthy_runs} healthy runs on held-out tasks, '
+                                'one healthy run outside the envelope')
         results = self.scenarios_run(model, thresholds, bank)
         self.timing['scenarios'] = time.monotonic() - t
-        self.step(9, total, 'summary')
+        self.step(8, total, 'summary')
         summary = self.summary(results, calibration, evaluation)
         (self.folder / 'demo.json').write_text(json.dumps(summary, indent=1))
         print(self.table(summary))
         report = self.report(summary)
         print(f'\nall detected: {summary["all_detected"]}, faster than the paper: {summary["faster_than_paper"]}, '
-              f'false alarms: {summary["false_alarms_total"]}; report: {report}')
-        print(isolation_note(summary['isolation'], self.plan))
+              f'false alarms: {summary["false_alarms_total"]}, time judged: {_share(summary["judged_share"])}; '
+              f'report: {report}')
+        print(isolation_note(summary['isolation'], p))
         return summary
 
 

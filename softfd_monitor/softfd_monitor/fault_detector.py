@@ -28,8 +28,10 @@ gap restarts the observer from the measurement with ``resume_warmup``.
 
 Where the model can judge (`softfd_identify.coverage`, a model file of version 3): beside the observer,
 the command-driven state predictor runs on the same commands, and a sample is judged only when the
-model's coverage at the predicted state has been at least ``min_coverage`` for the last window T (the
-window then holds no residual from outside the trained region). The prediction comes from the commands
+model's coverage at the predicted state has been at least ``min_coverage``, and the lagged commands within
+``max_command_distance`` of those the training saw (the reduced state hides the chambers' pressures, which
+follow the commands), for the last window T (the window then holds no residual from outside the trained
+region). The prediction comes from the commands
 alone, which no fault of the plant changes: a blocked tube or a stuck segment that drives the trunk out
 of its usual region is judged as long as the commands are those of a trained task, so a fault cannot
 hide behind UNTRAINED. A model without coverage judges everywhere.
@@ -81,6 +83,7 @@ class DetectorConfig:
                                            # (why 0.5: docs/fault_detection.md)
     min_coverage: float = 0.5              # the model's coverage c at the commanded state needed to judge
                                            # (softfd_identify.coverage; why 0.5: docs/fault_detection.md)
+    max_command_distance: float = 0.1      # units of u: the lagged commands' distance to the training's, at most
 
     def validate(self, p: int = 6) -> None:
         th = np.asarray(self.thresholds, float)
@@ -94,6 +97,8 @@ class DetectorConfig:
                 raise ValueError(f'{name}: must be >= 0 s, got {getattr(self, name)}')
         if not 0 <= self.min_coverage <= 1:
             raise ValueError(f'min_coverage: must lie in [0, 1], got {self.min_coverage}')
+        if not self.max_command_distance > 0:
+            raise ValueError(f'max_command_distance: must be > 0, got {self.max_command_distance}')
 
 
 @dataclass
@@ -146,6 +151,8 @@ class Counters:
 class FaultDetector:
     """Eq. (19) + L1 residuals + thresholds on a `ConstantModel` (its C_r, y_ref, W1_bar, W2_bar)."""
 
+    RECENT = 60.0                              # s of judged / untrained spans kept for `untrained_share`
+
     def __init__(self, model, config: DetectorConfig = DetectorConfig(), isolator=None):
         """``isolator``: a `softfd_monitor.fault_isolator.FaultIsolator` whose bank observers this steps beside
         its own (the same arguments) and which isolates each alarm; None: detection only."""
@@ -171,6 +178,7 @@ class FaultDetector:
         self.predictor = self.coverage.predictor() if self.coverage is not None else None
         self.covered = self.coverage is None   # the coverage at the commanded state is >= min_coverage
         self._covered_since = -np.inf if self.coverage is None else None
+        self._recent: deque = deque()          # (t, span, untrained) of the samples of the last RECENT s
 
     def command(self, t: float, u) -> str | None:
         """Actuator command u (m,) stamped t (s), in force from t; None, or why it was rejected (counted)."""
@@ -243,6 +251,9 @@ class FaultDetector:
                 self.counters.untrained_time += span
             else:
                 self.counters.judged_time += span
+            self._recent.append((t, span, self.state == UNTRAINED))
+            while self._recent and self._recent[0][0] < t - self.RECENT:
+                self._recent.popleft()
         if self.state == MONITORING and exceeded.any():
             self.state = FAULT
             self.alarms.append(Alarm(len(self.alarms) + 1, t, np.flatnonzero(exceeded).tolist(), residual.copy(),
@@ -270,6 +281,15 @@ class FaultDetector:
                 out.append(status)
         return out
 
+    def untrained_share(self, last: float = RECENT) -> float:
+        """The share of the monitored time in the ``last`` s (at most RECENT) of stamps not judged (0 if none)."""
+        if not self._recent:
+            return 0.0
+        since = self._recent[-1][0] - min(last, self.RECENT)
+        spans = [(span, untrained) for t, span, untrained in self._recent if t > since]
+        total = sum(span for span, _ in spans)
+        return sum(span for span, u in spans if u) / total if total > 0 else 0.0
+
     def _predict(self, t0: float, t: float, u: np.ndarray | None = None) -> None:
         """Advance the command-driven state predictor from t0 to t on the commands in force (``u``: their means
         over the observer's sub-steps, if already taken) and judge the model's coverage at its state."""
@@ -283,7 +303,8 @@ class FaultDetector:
         h = (t - t0) / len(u)
         for uj in u:
             self.predictor.step(uj, h)
-        covered = self.coverage.judge(self.predictor.x) >= self.config.min_coverage
+        covered = (self.coverage.judge(self.predictor.x) >= self.config.min_coverage
+                   and self.coverage.command_distance(self.predictor.L) <= self.config.max_command_distance)
         if covered and not self.covered:
             self._covered_since = t
         self.covered = covered

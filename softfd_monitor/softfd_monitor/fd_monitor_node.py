@@ -11,8 +11,10 @@ still gets it) once per detection, with a model bank (``bank_folder``, train_ban
 isolated by `FaultIsolator`, or unknown (with a bank it also subscribes ``actuator_state``: chamber
 pressures, where reported, tell a stuck segment's segment), and ``/diagnostics`` at 1 Hz of wall time
 (also while the sim clock is paused): OK while warming up or monitoring,
-ERROR with a latched fault, STALE when no valid sample arrived within
-``stale_timeout`` (on the node clock) or none yet; its values count the
+WARN while the commands drive the trunk where the model was not trained (UNTRAINED: no decision; its
+values give the share of the last minute not judged and of all the time since the warm-up judged) or
+when the model was trained on another plant than ``plant`` names, ERROR with a latched fault, STALE when
+no valid sample arrived within ``stale_timeout`` (on the node clock) or none yet; its values count the
 samples, gaps, samples lost, bridged gaps, restarts and late commands.
 Service ``fd_monitor/rearm`` (Rearm) releases the latch. A model that does
 not fit the topics (not 6 outputs and 3 inputs) or a bad parameter stops the
@@ -22,6 +24,7 @@ node at start with the reason. Parameters: config/fd_monitor.yaml.
 from __future__ import annotations
 
 import sys
+from dataclasses import fields
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -33,7 +36,7 @@ from softfd_msgs.srv import Rearm
 
 from softfd_identify.model import ConstantModel
 from softfd_identify.model_bank import SEGMENTED, ModelBank, mode_name
-from softfd_monitor.fault_detector import FAULT, STALE, STATE_NAMES, DetectorConfig, FaultDetector
+from softfd_monitor.fault_detector import FAULT, STALE, STATE_NAMES, UNTRAINED, DetectorConfig, FaultDetector
 from softfd_monitor.fault_isolator import FaultIsolator, IsolatorConfig
 from softfd_monitor.stream_gaps import StreamGaps
 from softfd_sim.faults import SEGMENT_ALL, FaultType
@@ -46,10 +49,9 @@ class FDMonitorNode(Node):
     def __init__(self):
         super().__init__('fd_monitor')
         d = DetectorConfig()
-        declared = {'model_file': '', 'thresholds': [float('inf')] * 6, 'window_length': d.window_length,
-                    'observer_gain': d.observer_gain, 'warmup': d.warmup, 'resume_warmup': d.resume_warmup,
-                    'stale_timeout': d.stale_timeout, 'max_bridge': d.max_bridge, 'command_wait': d.command_wait,
-                    'frame_id': 'softfd_base',
+        detector_fields = [f.name for f in fields(DetectorConfig)]
+        declared = {'model_file': '', **{name: getattr(d, name) for name in detector_fields},
+                    'thresholds': [float('inf')] * 6, 'frame_id': 'softfd_base', 'plant': '',
                     'thresholds_note': '', 'thresholds_block_length': float('nan'),
                     'thresholds_predicted_rate': float('nan'), 'bank_folder': '',
                     **{f'isolation_{name}': value for name, value in vars(IsolatorConfig()).items()}}
@@ -61,8 +63,8 @@ class FDMonitorNode(Node):
             raise ValueError(f'model {p["model_file"]} has {model.C_r.shape[0]} outputs and {model.m} inputs; '
                              'end_effector carries 6 and actuator_cmd 3')
         try:
-            config = DetectorConfig(tuple(p['thresholds']), p['window_length'], p['observer_gain'], p['warmup'],
-                                    p['resume_warmup'], p['stale_timeout'], p['max_bridge'], p['command_wait'])
+            config = DetectorConfig(**{name: p[name] for name in detector_fields if name != 'thresholds'},
+                                    thresholds=tuple(p['thresholds']))
             isolator = self.make_isolator(p, model, config) if p['bank_folder'] else None
             self.detector = FaultDetector(model, config, isolator)
         except ValueError as exc:
@@ -71,6 +73,14 @@ class FDMonitorNode(Node):
             self.get_logger().warn('no thresholds set: residuals are published, no fault can be detected '
                                    '(calibrate_thresholds writes them)')
         self.model_id, self.frame_id, self.thresholds_note = model.model_id, p['frame_id'], p['thresholds_note']
+        self.model_plant, self.plant = model.metadata.get('plant', ''), p['plant']
+        self.plant_mismatch = bool(self.plant and self.model_plant and self.plant != self.model_plant)
+        if self.plant_mismatch:
+            self.get_logger().warn(f'the model was trained on {self.model_plant!r}, not on the plant monitored '
+                                   f'({self.plant!r}): its residuals may not mean a fault')
+        if model.coverage is None:
+            self.get_logger().warn('the model records no coverage (a file before version 3): every sample is judged, '
+                                   'also where the model was never trained')
         self.predicted_rate = p['thresholds_predicted_rate']
         self.create_subscription(ActuatorCommand, 'actuator_cmd', self.on_command, STREAM)
         self.create_subscription(EndEffectorState, 'end_effector', self.on_end_effector, STREAM)
@@ -191,6 +201,13 @@ class FDMonitorNode(Node):
         elif det.state == STALE:
             status.level, status.message = DiagnosticStatus.STALE, 'no valid end_effector sample within ' \
                 f'{det.config.stale_timeout:g} s'
+        elif det.state == UNTRAINED:
+            status.level, status.message = DiagnosticStatus.WARN, (
+                'untrained: the commands drive the trunk where the model was not trained; no decision '
+                f'({det.untrained_share(60.0):.0%} of the last minute not judged)')
+        elif self.plant_mismatch:
+            status.level, status.message = DiagnosticStatus.WARN, (
+                f'{STATE_NAMES[det.state]}; the model was trained on {self.model_plant!r}, the plant is {self.plant!r}')
         else:
             status.level, status.message = DiagnosticStatus.OK, STATE_NAMES[det.state]
         c = det.counters
@@ -199,6 +216,9 @@ class FDMonitorNode(Node):
                   'rejected_commands': c.rejected_commands, 'rejected_pressures': c.rejected_pressures,
                   'late_commands': det.commands.late,
                   'alarms': len(det.alarms), 'model_id': self.model_id, 'thresholds': self.thresholds_note,
+                  'judged_time': round(c.judged_time, 3), 'untrained_time': round(c.untrained_time, 3),
+                  'untrained_share_last_minute': det.untrained_share(60.0), 'model_plant': self.model_plant,
+                  'plant': self.plant, 'plant_mismatch': self.plant_mismatch,
                   'predicted_false_alarms_per_hour': self.predicted_rate}
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         msg = DiagnosticArray(status=[status])

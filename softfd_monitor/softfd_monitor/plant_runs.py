@@ -78,17 +78,18 @@ def _reap(children: set, keep: int) -> None:
 
 
 def branches(plan: Plan, seed: int, faults: list[Fault], after: float, folder: Path,
-             log=print, workers: int = 2) -> tuple[dict, list[dict]]:
+             log=print, workers: int = 2, program: dict | None = None) -> tuple[dict, list[dict]]:
     """The healthy run (up to the last onset + ``after``) and, per fault (its ``onset`` in sim s), the
     faulty run's series from its onset on, ``after`` s long; ``folder`` holds the children's results.
     At most ``workers`` children run at once (the parent waits for one to end before forking the next, so
-    it mostly sleeps: 2 on this 2-core machine). BLAS is limited to one thread in this process and its
+    it mostly sleeps: 2 on this 2-core machine); ``program``: the input-program mapping (default the plan's).
+    BLAS is limited to one thread in this process and its
     children (`softfd_sim.threads`): they only run simulators, side by side."""
     if not (isinstance(workers, int) and workers >= 1):
         raise ValueError(f'workers must be an integer >= 1, got {workers!r}')
     single_threaded_blas()
     faults = sorted(enumerate(faults), key=lambda item: item[1].onset)
-    run = PlantRun(plan, seed)
+    run = PlantRun(plan, seed, program)
     end = faults[-1][1].onset + after
     children, k, start = set(), 0, time.monotonic()
     paths = {}

@@ -46,6 +46,7 @@ from softfd_monitor.scenario import Scenario
 from softfd_sim.faults import FaultType
 from softfd_sim.ros_qos import CLOCK, LATCHED, STREAM
 from softfd_sim.ros_time import to_seconds
+from softfd_sim.sim_driver import plant_identity
 from softfd_sim.progress import sim_time_bar
 
 
@@ -231,7 +232,7 @@ def commands(sc: Scenario, folder: Path) -> dict[str, list[str]]:
                                  f'thresholds in {sc.thresholds} were calibrated with')
         given = {'thresholds': [float(x) for x in sc.thresholds]} if isinstance(sc.thresholds, list) else {}
         params = node_parameters(folder, 'fd_monitor', calibrated, given,
-                                 {'use_sim_time': True, 'model_file': str(sc.model),
+                                 {'use_sim_time': True, 'model_file': str(sc.model), 'plant': plant_identity(sc.driver_config()),
                                   **({'bank_folder': str(sc.bank)} if sc.bank else {})},
                                  {k: float(v) for k, v in sc.monitor.items()})
         out['fd_monitor'] = [executable('softfd_monitor', 'fd_monitor'), '--ros-args', '--params-file', str(params)]
@@ -357,6 +358,8 @@ def run_scenario(sc: Scenario, folder: Path, timeout: float | None = None, quiet
     out['alarms'] = [{'detection_time': to_seconds(a.detection_time), 'channels': list(a.channels),
                       'message': a.message} for a in watcher.alarms]
     out.update(watcher.losses(counting))
+    if 'fd_monitor' in argv:                     # the time judged, and the plant its model was trained on
+        out.update(scenario_core.judged(watcher.diagnostics.get('fd_monitor', (0, {}))[1]))
     if sc.links:            # what each relay did, from its diagnostics after the end
         out['links'] = [{'topic': link.topic, 'to': link.to, **{k: int(v) for k, v in
                          watcher.diagnostics.get(f'link_{k}', (0, {}))[1].items()}} for k, link in enumerate(sc.links)]

@@ -236,6 +236,11 @@ class Scenario:
         except ValueError as exc:
             raise ValueError(f'{path}: {exc}') from None
 
+    def driver_config(self) -> DriverConfig:
+        """The simulated plant's part of fem_sim's configuration (mesh, elements, reduced model, plant)."""
+        return DriverConfig(mesh=self.mesh, element_order=self.element_order, plant=self.plant,
+                            reduced_model=str(self.reduced_model) if self.reduced_model else '')
+
     def fault_document(self) -> dict:
         """The ``faults:`` list for fem_sim's fault_schedule file."""
         return {'faults': [{'type': f.type.name.lower(), 'segment': 'all' if f.segment == SEGMENT_ALL else f.segment,
@@ -266,6 +271,17 @@ def result(faults: list[Fault], alarm_times: list[float], duration: float, wall_
             out[-1]['isolated'] = None if d is None else {'type': d[0], 'segment': d[1], 'at': d[2]}
     return {'faults': out, 'false_alarms': [t for t in alarm_times if t < first_onset],
             'alarm_count': len(alarm_times), 'duration': duration, 'wall_time': wall_time}
+
+
+def judged(values: dict) -> dict:
+    """The result's share of the monitored time judged and the plant check, from fd_monitor's last /diagnostics
+    values: ``judged_time``, ``untrained_time`` (s after the warm-up), ``judged_share`` (None if none),
+    ``model_plant`` (the plant the model was trained on, '' if it does not say), ``plant_mismatch``."""
+    judged_time, untrained = float(values.get('judged_time', 0.0)), float(values.get('untrained_time', 0.0))
+    total = judged_time + untrained
+    return {'judged_time': judged_time, 'untrained_time': untrained,
+            'judged_share': judged_time / total if total > 0 else None, 'model_plant': values.get('model_plant', ''),
+            'plant_mismatch': values.get('plant_mismatch') == 'True'}
 
 
 def first_alarm(status: dict, thresholds) -> float | None:

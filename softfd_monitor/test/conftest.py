@@ -9,10 +9,9 @@ import pytest
 
 @pytest.fixture(scope='session')
 def quick_demo(installed, tmp_path_factory):
-    """(output folder, exit code, stdout, stderr) of ``demo --quick --plant legacy``."""
+    """(output folder, exit code, stdout, stderr) of ``demo --quick`` (the demo's plant)."""
     out = tmp_path_factory.mktemp('quick_demo') / 'demo'
-    proc = subprocess.Popen([str(installed('softfd_monitor', 'demo')), '--quick', '--plant', 'legacy',
-                             '--output', str(out)],
+    proc = subprocess.Popen([str(installed('softfd_monitor', 'demo')), '--quick', '--output', str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         stdout, stderr = proc.communicate(timeout=1800)

@@ -14,9 +14,10 @@ from softfd_monitor.scenario import Scenario
 
 def test_every_scenario_the_plan_writes_is_valid(tmp_path):
     for plan in (Plan(), Plan.quick(), Plan().on_legacy(), Plan.quick().on_legacy()):
-        docs = [plan.scenario(0, plan.train_duration, None, record=('actuator_cmd', 'end_effector')),
-                plan.scenario(1, plan.run_duration, 'model.npz', record=('actuator_cmd',)),
-                *[plan.scenario(2, plan.run_duration, 'model.npz', [f], thresholds='th.yaml') for f in plan.faults]]
+        tasks = plan.held_out_tasks()
+        docs = [plan.scenario(1, plan.run_duration, 'model.npz', record=('actuator_cmd',)),
+                *[plan.scenario(2, plan.run_duration, 'model.npz', [f], thresholds='th.yaml', program=task.program)
+                  for f, task in zip(plan.faults, tasks)]]
         for doc in docs:
             sc = Scenario.from_mapping(doc, tmp_path)
             assert sc.duration > max((f.onset for f in sc.faults), default=0) > plan.warmup or not sc.faults
@@ -54,10 +55,14 @@ def test_the_prototype_plan_extends_the_trunk_with_a_common_term():
 def test_table_marks_misses_and_paper_delays(tmp_path):
     demo = Demo(Plan.quick(), tmp_path)
     lost = {'samples_lost': {'mocap_state': 0, 'fd_monitor': 2}, 'gaps': {'mocap_state': 0, 'fd_monitor': 1}}
+    task = {'task': {'name': 'task_1000', 'kind': 'orbit', 'period': 8.0}}
     results = [('fault_segment_stuck', {'faults': [{'type': 'segment_stuck', 'segment': 0, 'onset': 10.0,
                                                     'detected_at': None, 'delay': None}],
-                                        'false_alarms': [], 'wall_time': 1.0, **lost}),
-               ('healthy_1', {'faults': [], 'false_alarms': [3.5], 'wall_time': 1.0, **lost})]
+                                        'false_alarms': [], 'wall_time': 1.0, **lost, **task, 'judged_time': 15.0,
+                                        'untrained_time': 5.0, 'judged_share': 0.75}),
+               ('healthy_1', {'faults': [], 'false_alarms': [3.5], 'wall_time': 1.0, **lost,
+                              'task': {'name': 'outside_vacuum', 'kind': 'hold', 'period': float('inf')},
+                              'judged_time': 0.0, 'untrained_time': 20.0, 'judged_share': 0.0})]
     calibration = {'thresholds': [1.0] * 6, 'rule': 'rate', 'target_rate_per_hour': 0.01, 'runs': 1,
                    'monitored_time': 50.0, 'blocks': 12, 'block_length': 4.0, 'predicted_rate_per_hour': 0.01,
                    'model_id': 'abc', 'rules': {'margin': {'thresholds': [2.0] * 6, 'predicted_rate_per_hour': 1e-9}}}
@@ -71,8 +76,10 @@ def test_table_marks_misses_and_paper_delays(tmp_path):
     assert not summary['all_detected'] and summary['false_alarms_total'] == 1
     assert summary['samples_lost_total'] == 4                     # what fd_monitor missed, over both runs
     table = demo.table(summary)
-    assert '| fault_segment_stuck | segment_stuck (segment 0) | 10.00 | - | missed | - | 2.89 | - | 0 | 0 / 2 |' in table
-    assert '| healthy_1 | none | - | - | - | - | - | - | 1 | 0 / 2 |' in table
+    assert ('| fault_segment_stuck | task_1000 (orbit, 8.0 s) | 75% | segment_stuck (segment 0) | 10.00 | - | missed | - '
+            '| 2.89 | - | 0 | 0 / 2 |') in table
+    assert '| healthy_1 | outside_vacuum (hold) | 0% | none | - | - | - | - | - | - | 1 | 0 / 2 |' in table
+    assert summary['judged_share'] == pytest.approx(15.0 / 40.0)      # pooled over the runs' time
     assert summary['isolation'] is None                            # no bank: no isolation counted
 
 
@@ -88,8 +95,9 @@ def test_the_table_says_how_each_alarm_was_isolated(tmp_path, isolated, cell):
     demo = Demo(Plan.quick(), tmp_path)
     lost = {'samples_lost': {'mocap_state': 0, 'fd_monitor': 0}, 'gaps': {'mocap_state': 0, 'fd_monitor': 0}}
     fault = {'type': 'tube_blocked', 'segment': 1, 'onset': 10.0, 'detected_at': 10.5, 'delay': 0.5, 'isolated': isolated}
-    results = [('fault_tube_blocked', {'faults': [fault], 'false_alarms': [], 'wall_time': 1.0, **lost}),
-               ('healthy_1', {'faults': [], 'false_alarms': [], 'wall_time': 1.0, **lost})]
+    task = {'task': {'name': 'task_1000', 'kind': 'orbit', 'period': 8.0}}
+    results = [('fault_tube_blocked', {'faults': [fault], 'false_alarms': [], 'wall_time': 1.0, **lost, **task}),
+               ('healthy_1', {'faults': [], 'false_alarms': [], 'wall_time': 1.0, **lost, **task})]
     calibration = {'thresholds': [1.0] * 6, 'rule': 'rate', 'target_rate_per_hour': 0.01, 'runs': 1,
                    'monitored_time': 50.0, 'blocks': 12, 'block_length': 4.0, 'predicted_rate_per_hour': 0.01,
                    'model_id': 'abc', 'rules': {'margin': {'thresholds': [2.0] * 6, 'predicted_rate_per_hour': 1e-9}}}
@@ -105,17 +113,20 @@ def test_the_table_says_how_each_alarm_was_isolated(tmp_path, isolated, cell):
 
 
 def test_quick_demo_end_to_end(quick_demo):
-    """On the legacy plant: the prototype plant's quick demo took 990 s on this 2-core machine (passed, in
-    BENCHMARKS.md), the legacy one 523 s inside the suite, and CI has 30 min for the whole suite (23 min with
-    this test); the prototype plan's scenario files are checked above. The run itself: the ``quick_demo``
-    fixture (conftest.py), shared with the multi-host test."""
+    """The quick plan on the demo's plant (the converged trunk, reduced): trained on the small envelope's orbits,
+    monitoring tasks drawn from it. The run itself: the ``quick_demo`` fixture (conftest.py), shared with the
+    multi-host test."""
     out, returncode, stdout, stderr = quick_demo
     assert returncode == 0, stdout[-3000:] + stderr[-3000:]
     summary = json.loads((out / 'demo.json').read_text())
     (fault,) = [r for r in summary['rows'] if r['fault'] != 'none']
     assert fault['onset'] < fault['detected_at'] < fault['onset'] + 5.0
-    assert summary['false_alarms_total'] == 0 and summary['healthy_runs'] == 1
-    for step in ('=== [1/9]', '=== [4/9]', '=== [5/9]', '=== [9/9]', 'train: 100%', 'tube_blocked_0: 100%',
+    assert summary['false_alarms_total'] == 0 and summary['healthy_runs'] == 2      # one outside the envelope
+    assert [r['task'] for r in summary['rows']] == [t.name for t in Plan.quick().held_out_tasks()]
+    assert summary['judged_share'] > 0.5 and not summary['plant_mismatch']
+    model = json.loads((out / 'evaluation.json').read_text())
+    assert model['task']['name'] == Plan.quick().held_out_tasks()[1].name      # evaluated on a held-out task
+    for step in ('=== [1/8]', '=== [3/8]', '=== [4/8]', '=== [8/8]', 'train: 100%', 'tube_blocked_0: 100%',
                  'supply_overvoltage: 100%'):
         assert step in stdout + stderr
     # the bank: the healthy model and one per fault mode; the fault's alarm isolated (an answer, in time) or not

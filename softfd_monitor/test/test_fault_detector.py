@@ -226,3 +226,20 @@ def test_a_fault_that_moves_the_measured_state_out_of_the_region_is_still_detect
         det.command(t, [0.0, 0, 0])
         det.sample(t, np.array([0.9, 0, 0, 0, 0, 0]))
     assert det.alarms and 10.0 <= det.alarms[0].t_d < 10.1 and det.state == FAULT
+
+
+def test_a_command_history_the_training_never_saw_is_not_judged_even_at_a_trained_state():
+    model = covered_model()
+    model.coverage.lags = np.zeros((1, 9))                 # the training only ever held u = 0
+    model.coverage.__post_init__()
+    det = FaultDetector(model, DetectorConfig(thresholds=(1e-2,) * 6, window_length=1.0, observer_gain=GAIN,
+                                              warmup=2.0, max_command_distance=0.1))
+    for t in np.arange(0.0, 10.0 - 1e-9, DT):
+        det.command(t, [0.0, 0, 0])
+        det.sample(t, np.zeros(6))
+    assert det.state == MONITORING
+    for t in np.arange(10.0, 20.0 - 1e-9, DT):
+        det.command(t, [0.1, 0, 0])                          # state x_1 = 0.1: trained nodes; lags 0.17 away
+        det.sample(t, np.zeros(6))
+    assert det.coverage.judge(det.predictor.x) > 0.5 and det.state == UNTRAINED
+    assert det.coverage.command_distance(det.predictor.L) == pytest.approx(np.sqrt(3) * 0.1, rel=0.02)  # 3 s lag: 96 %

@@ -288,3 +288,36 @@ def test_an_invalid_sample_is_counted_as_invalid_and_a_missing_one_as_lost(proce
     assert ros_node.spin_until(counted, 30), (processes.output(proc), diags[-1:] and diags[-1].values)
     values = counted()
     assert (values['invalid_samples'], values['samples_lost'], values['gaps']) == ('1', '1', '1')
+
+
+def test_commands_outside_the_trained_region_are_untrained_and_warned_with_the_plant(processes, ros_node, installed,
+                                                                                      tmp_path):
+    from test_fault_detector import covered_model
+    model = covered_model()
+    model.metadata['plant'] = 'trunk A'
+    proc = start(processes, installed, tmp_path, '-p', 'plant:=trunk B', model=model)
+    diags = []
+    ros_node.node.create_subscription(DiagnosticArray, '/diagnostics',
+                                      lambda m: diags.extend(s for s in m.status if s.name.startswith('fd_monitor')),
+                                      STREAM)
+    ee, cmd, status = connect(ros_node, processes, proc)
+    end = time.monotonic() + 3.0
+    while time.monotonic() < end:                     # a command the model never saw, a measurement far off
+        stamp = ros_node.node.get_clock().now().to_msg()
+        c = ActuatorCommand(u=[0.9, 0.0, 0.0])
+        c.header.stamp = stamp
+        cmd.publish(c)
+        msg = EndEffectorState(valid=True, velocity_valid=True)
+        msg.header.stamp, msg.header.frame_id = stamp, 'softfd_base'
+        msg.position.x = 0.05
+        ee.publish(msg)
+        ros_node.spin_for(0.01)
+    assert ros_node.spin_until(lambda: status and status[-1].state == FaultStatus.STATE_UNTRAINED, 10), \
+        processes.output(proc)
+    assert not any(s.fault for s in status)                # no decision outside the trained region
+    assert ros_node.spin_until(lambda: diags and diags[-1].level == DiagnosticStatus.WARN, 10)
+    values = {v.key: v.value for v in diags[-1].values}
+    assert diags[-1].message.startswith('untrained: the commands drive the trunk where the model was not trained')
+    assert float(values['untrained_share_last_minute']) == 1.0 and float(values['untrained_time']) > 0
+    assert (values['model_plant'], values['plant'], values['plant_mismatch']) == ('trunk A', 'trunk B', 'True')
+    assert 'trained on \'trunk A\', not on the plant monitored (\'trunk B\')' in processes.output(proc)

@@ -47,7 +47,7 @@ def test_the_scenario_plant_reaches_fem_sim(tmp_path):
     assert argv[argv.index('plant:=prototype') - 1] == '-p' and 'element_order:=1' in argv
     assert not any(a.startswith('reduced_model') for a in argv)
     (tmp_path / 'trunk.npz').write_bytes(b'')          # its content is fem_sim's to check (test_sim_driver)
-    sc = Scenario.from_mapping({**GOOD, 'element_order': 2, 'reduced_model': 'trunk.npz'}, tmp_path)
+    sc = Scenario.from_mapping({**GOOD, 'model': None, 'element_order': 2, 'reduced_model': 'trunk.npz'}, tmp_path)
     argv = commands(sc, tmp_path)['fem_sim']
     assert 'element_order:=2' in argv and argv[argv.index(f'reduced_model:={tmp_path / "trunk.npz"}') - 1] == '-p'
 
@@ -129,3 +129,23 @@ def test_with_a_bank_each_detected_fault_gets_its_diagnosis(tmp_path):
     assert Scenario.from_mapping({**GOOD, 'bank': 'bank'}, tmp_path).bank == tmp_path / 'bank'
     with pytest.raises(ValueError, match='need a model'):
         Scenario.from_mapping({**GOOD, 'model': None, 'bank': 'bank'}, tmp_path)
+
+
+def test_fd_monitor_is_told_the_plant_the_scenario_simulates(tmp_path):
+    from softfd_monitor.parameter_file import read_parameters
+    from softfd_monitor.ros_scenario import commands
+    from softfd_sim import PROTOTYPE_REDUCED_MODEL
+    from softfd_sim.sim_driver import plant_identity
+    sc = Scenario.from_mapping({**GOOD, 'element_order': 2, 'reduced_model': str(PROTOTYPE_REDUCED_MODEL)}, tmp_path)
+    argv = commands(sc, tmp_path)['fd_monitor']
+    params = read_parameters(argv[argv.index('--params-file') + 1], 'fd_monitor')
+    assert params['plant'] == plant_identity(sc.driver_config())
+    assert params['plant'].startswith('prototype trunk, mesh default, quadratic tetrahedra, reduced model ')
+
+
+def test_the_result_counts_the_time_judged_and_a_plant_mismatch():
+    from softfd_monitor.scenario import judged
+    out = judged({'judged_time': '27.5', 'untrained_time': '2.5', 'model_plant': 'trunk A', 'plant_mismatch': 'True'})
+    assert out == {'judged_time': 27.5, 'untrained_time': 2.5, 'judged_share': pytest.approx(27.5 / 30),
+                   'model_plant': 'trunk A', 'plant_mismatch': True}
+    assert judged({})['judged_share'] is None and judged({})['plant_mismatch'] is False

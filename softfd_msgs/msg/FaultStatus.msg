@@ -7,6 +7,7 @@ uint8 STATE_WARMUP=0      # observer converging: residuals computed, no decision
 uint8 STATE_MONITORING=1  # decisions made; no fault
 uint8 STATE_FAULT=2       # a fault was detected and is latched until re-armed
 uint8 STATE_STALE=3       # no valid measurement within the timeout: no decision
+uint8 STATE_UNTRAINED=4   # the commands drive the robot where the model was not trained: no decision
 
 # stamp: stamp of the end_effector sample. frame_id: the robot base frame.
 std_msgs/Header header

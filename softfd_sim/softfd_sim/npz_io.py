@@ -75,6 +75,19 @@ def save(path, kind: str, version: int, arrays: dict, metadata: dict, compress: 
     return digest
 
 
+def stored_hash(path) -> str:
+    """The content hash a softfd ``.npz`` records, read alone (the arrays are neither read nor checked: `load`
+    checks them); FileNotFoundError, or FileFormatError if the file has none."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f'{path}: no such file')
+    try:
+        with np.load(path, allow_pickle=False) as archive:
+            return str(archive['content_hash'])
+    except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as exc:
+        raise FileFormatError(f'{path}: no softfd content hash ({exc})') from None
+
+
 def load(path, kind: str, versions, required=()) -> tuple[dict, dict, str]:
     """Read and check a softfd ``.npz``.
 

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from softfd_sim import basis_file, reduced_model
+from softfd_sim import basis_file, npz_io, reduced_model
 from softfd_sim.faults import Fault, FaultType
 from softfd_sim.mesh import RESOLUTIONS, build_trunk_mesh
 from softfd_sim.mocap_model import MocapModel
@@ -82,6 +82,20 @@ class Counters:
     commands: int = 0
     rejected_commands: int = 0
     watchdog_trips: int = 0
+
+
+def plant_identity(config: DriverConfig) -> str:
+    """The simulated plant in one line, as a model file records the plant it was trained on and fd_monitor's
+    ``plant`` parameter names the plant it monitors: the plant, its mesh, its elements and what steps it (the
+    full FEM, or a reduced model by its content hash). ValueError if the reduced model file has no hash."""
+    elements = 'quadratic' if config.element_order == 2 else 'linear'
+    stepped = 'full FEM'
+    if config.reduced_model:
+        try:
+            stepped = f'reduced model {npz_io.stored_hash(config.reduced_model)[:12]}'
+        except (OSError, ValueError) as exc:
+            raise ValueError(f'parameter reduced_model: {exc}') from None
+    return f'{config.plant} trunk, mesh {config.mesh}, {elements} tetrahedra, {stepped}'
 
 
 def simulator(config: DriverConfig) -> TrunkSimulator:

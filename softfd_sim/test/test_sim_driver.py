@@ -138,3 +138,17 @@ def test_a_stamped_command_acts_a_fixed_latency_after_its_stamp_whenever_it_arri
     assert d.counters.rejected_commands == 1
     with pytest.raises(ValueError, match='command_latency'):
         SimDriver(DriverConfig(command_latency=0.3))
+
+
+def test_the_plant_identity_names_the_plant_and_its_reduced_model_by_content(tmp_path):
+    from softfd_sim import PROTOTYPE_REDUCED_MODEL, npz_io
+    from softfd_sim.sim_driver import plant_identity
+    assert plant_identity(DriverConfig()) == 'prototype trunk, mesh default, linear tetrahedra, full FEM'
+    _, _, digest = npz_io.load(PROTOTYPE_REDUCED_MODEL, 'reduced_model', (reduced_model.VERSION,))
+    identity = plant_identity(DriverConfig(element_order=2, reduced_model=str(PROTOTYPE_REDUCED_MODEL)))
+    assert identity == f'prototype trunk, mesh default, quadratic tetrahedra, reduced model {digest[:12]}'
+    (tmp_path / 'copy.npz').write_bytes(PROTOTYPE_REDUCED_MODEL.read_bytes())     # the same model under another name
+    assert plant_identity(DriverConfig(element_order=2, reduced_model=str(tmp_path / 'copy.npz'))) == identity
+    (tmp_path / 'bad.npz').write_bytes(b'not a zip')
+    with pytest.raises(ValueError, match='parameter reduced_model: .*bad.npz: no softfd content hash'):
+        plant_identity(DriverConfig(reduced_model=str(tmp_path / 'bad.npz')))
