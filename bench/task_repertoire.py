@@ -81,6 +81,8 @@ def main(argv=None) -> int:
     ap.add_argument('--passes', type=int, default=20)
     ap.add_argument('--workers', type=int, default=2)
     ap.add_argument('--after', type=float, default=6.0, help='s simulated after each fault onset')
+    ap.add_argument('--command-lags', type=float, nargs='*', default=[], metavar='TAU',
+                    help="the identifier's lagged commands (s; softfd_identify.identifier; default none)")
     ap.add_argument('--json', help='results JSON')
     ap.add_argument('--plot', help='PNG of the held-out runs')
     args = ap.parse_args(argv)
@@ -136,10 +138,13 @@ def judge(envelope, training, held_out, outside, runs, faults, args) -> dict:
     plan = Plan()
     dt = plan.driver_config().dt
     samples = lambda run: run_samples(run, dt)          # noqa: E731
+    from softfd_identify.identifier import IdentifierParams
     cache, t0 = Path(args.cache), time.monotonic()
-    if (cache / 'model.npz').exists():
-        model = ConstantModel.load(cache / 'model.npz')
-        print(f'[task_repertoire] model from {cache / "model.npz"}', flush=True)
+    lagged = '_'.join(f'{t:g}' for t in args.command_lags)
+    model_path = cache / (f'model_lags_{lagged}.npz' if lagged else 'model.npz')
+    if model_path.exists():
+        model = ConstantModel.load(model_path)
+        print(f'[task_repertoire] model from {model_path}', flush=True)
     else:
         train_runs = [runs[f'train_{t.name}'] for t in training]
         q = np.vstack([r['q'][::POD_EVERY] for r in train_runs])
@@ -149,9 +154,10 @@ def judge(envelope, training, held_out, outside, runs, faults, args) -> dict:
         for task, r in zip(training, train_runs):
             u, y = samples(r)
             series += skip_start(resample(u, y, None, dt, 0.1, task.name), SETTLE)
-        trainer = Trainer(basis, TrainConfig(passes=args.passes)).fit(series)
+        config = TrainConfig(passes=args.passes, identifier=IdentifierParams(command_lags=tuple(args.command_lags)))
+        trainer = Trainer(basis, config).fit(series)
         model = trainer.model({'sources': [t.name for t in training], 'plant': plan.plant_model()})
-        model.save(cache / 'model.npz')
+        model.save(model_path)
     train_wall = time.monotonic() - t0
     print(f'[task_repertoire] model ready in {train_wall:.0f} s', flush=True)
 

@@ -30,7 +30,7 @@ carries its coverage, learned from the training run:
   state reached with another command history is another point of the plant's true state space, on which
   the model was not trained. So a sample is judged only where both c(x) and this distance say so.
 
-`Coverage.fit(trainer, series)` learns all three from a fitted `Trainer` and its series; `judge(x)` gives c;
+`Coverage.fit(trainer)` learns all three from a fitted `Trainer`; `judge(x)` gives c;
 `CommandState` runs the predictor live. A model file stores the arrays (`softfd_identify.model`).
 """
 
@@ -154,31 +154,28 @@ class Coverage:
         return (self.B.shape[0] - 1) // (2 * len(self.taus))
 
     @classmethod
-    def fit(cls, trainer, series: list | None = None, taus=TAUS, e_min: float = E_MIN) -> 'Coverage':
-        """From a fitted `Trainer` (its basis and lattice) and the series it was fitted on (default: the
-        trainer's own, after its skip)."""
+    def fit(cls, trainer, taus=TAUS, e_min: float = E_MIN) -> 'Coverage':
+        """From a fitted `Trainer`: the learning exponents along the series it trained on (after its skip), the
+        predictor and the kept lagged commands along the records as they were recorded (from their start,
+        where the lags start at rest: the samples from 3 max(taus) on)."""
         if trainer.identifier is None:
             raise RuntimeError('fit the trainer first')
         basis, spec = trainer.basis, trainer.config.lattice
         lattice, dt = RBFLattice(spec), trainer.config.identifier.dt
         rate = trainer.config.identifier.gamma * trainer.config.passes * dt       # Gamma passes dt
-        series = trainer.series if series is None else series
         excitation = np.zeros(spec.n_nodes)
-        X, U, kept = [], [], []
-        for s in series:
-            x = trainer.nn_input(s)
-            for zk in basis.to_lattice(x):
+        for s in trainer.series:
+            for zk in basis.to_lattice(trainer.nn_input(s)):
                 idx, sk = lattice.active(zk)
                 excitation[idx] += rate * sk * sk
-            X.append(x)
-            U.append(s.u)
-            L = lags(s.u, dt, taus)
-            kept.append(L[np.arange(len(L)) * dt >= 3 * max(taus)][::LAG_EVERY].reshape(-1, L[0].size))
-        B = fit_predictor(U, X, dt, taus)
+        U = [s.u for s in trainer.recorded]
+        B = fit_predictor(U, [trainer.nn_input(s) for s in trainer.recorded], dt, taus)
+        settle = int(np.ceil(3 * max(taus) / dt))
+        kept = np.vstack([lags(u, dt, taus)[settle::LAG_EVERY].reshape(-1, len(taus) * u.shape[1]) for u in U])
         nodes = np.flatnonzero(excitation)
-        coverage = cls(spec, nodes, excitation[nodes], taus, B, basis.x_center, basis.x_scale, e_min, np.vstack(kept))
+        coverage = cls(spec, nodes, excitation[nodes], taus, B, basis.x_center, basis.x_scale, e_min, kept)
         predictor = coverage.predictor()
-        raw = [coverage.share(x) for u in U for x in predictor.run(u, dt)[int(3 * max(taus) / dt)::LAG_EVERY]]
+        raw = [coverage.share(x) for u in U for x in predictor.run(u, dt)[settle::LAG_EVERY]]
         coverage.c_train = float(np.clip(np.percentile(raw, 5), 1e-6, 1.0)) if raw else 1.0
         return coverage
 

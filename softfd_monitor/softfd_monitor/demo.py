@@ -370,8 +370,8 @@ class Demo:
         train.write_plots(trainer, self.figures)
         trained = int(np.count_nonzero(model.coverage.excitation >= model.coverage.e_min))
         print(f'train: {len(trainer.series)} stretch(es), {sum(s.duration for s in trainer.series):.0f} s x {p.passes} '
-              f'passes in {model.metadata["wall_time"]:.0f} s; {len(model.nodes)} nodes stored, {trained} trained '
-              f'>= {model.coverage.e_min:g} s; model {model_id[:12]}', flush=True)
+              f'passes in {model.metadata["wall_time"]:.0f} s; {len(model.nodes)} nodes stored, {trained} converged '
+              f'(learning exponent >= {model.coverage.e_min:g}); model {model_id[:12]}', flush=True)
         return path
 
     def calibrate(self, model_path: Path) -> tuple[Path, dict]:
@@ -469,7 +469,7 @@ class Demo:
         bank = None if bank is None else str(bank)
         tasks = p.held_out_tasks()
         named = [(f'fault_{kind}', [(kind, segment)]) for kind, segment in p.faults]
-        named += [(f'healthy_{k + 1}', []) for k in range(p.healthy_runs)] + [('outside_envelope', [])]
+        named += [(f'healthy_{k + 1}', []) for k in range(p.healthy_runs)] + [('untrained_task', [])]
         for (name, faults), task, seed in zip(named, tasks, seeds.take('test', len(named))):
             result = self.run(name, p.scenario(seed, p.run_duration, str(model), faults, thresholds=str(thresholds),
                                                bank=bank, program=task.program))
@@ -588,8 +588,8 @@ class Demo:
     def execute(self) -> dict:
         p, total = self.plan, 8
         tasks = p.training_repertoire()
-        t = self.step(1, total, f'the training repertoire: {len(tasks)} tasks of the envelope in process (plant '
-                                f'{p.plant_model()})')
+        t = self.step(1, total, f'the training repertoire ({p.repertoire}: {", ".join(t.name for t in tasks)}) in '
+                                f'process, plant {p.plant_model()}')
         bags, runs = self.record_training()
         self.timing['repertoire'] = time.monotonic() - t
         t = self.step(2, total, 'POD basis')
