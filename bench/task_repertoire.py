@@ -41,6 +41,8 @@ from pathlib import Path
 
 import numpy as np
 
+from softfd_monitor.fault_detector import DetectorConfig
+
 POD_EVERY = 5                 # of the cached snapshots (every 10th step) kept for the POD: about 1100
 
 
@@ -81,8 +83,8 @@ def main(argv=None) -> int:
     ap.add_argument('--passes', type=int, default=20)
     ap.add_argument('--workers', type=int, default=2)
     ap.add_argument('--after', type=float, default=6.0, help='s simulated after each fault onset')
-    ap.add_argument('--command-lags', type=float, nargs='*', default=[], metavar='TAU',
-                    help="the identifier's lagged commands (s; softfd_identify.identifier; default none)")
+    ap.add_argument('--max-command-distance', type=float, default=DetectorConfig().max_command_distance,
+                    help="fd_monitor's max_command_distance (units of u; inf: judge on the state coverage alone)")
     ap.add_argument('--json', help='results JSON')
     ap.add_argument('--plot', help='PNG of the held-out runs')
     args = ap.parse_args(argv)
@@ -131,17 +133,15 @@ def judge(envelope, training, held_out, outside, runs, faults, args) -> dict:
     from softfd_identify.model import ConstantModel
     from softfd_monitor.calibrate import calibrate
     from softfd_monitor.demo import Plan
-    from softfd_monitor.fault_detector import DetectorConfig, FaultDetector, MONITORING, UNTRAINED
+    from softfd_monitor.fault_detector import FaultDetector, MONITORING, UNTRAINED
     from softfd_monitor.repertoire import SETTLE, samples as run_samples
     from dataclasses import replace
 
     plan = Plan()
     dt = plan.driver_config().dt
     samples = lambda run: run_samples(run, dt)          # noqa: E731
-    from softfd_identify.identifier import IdentifierParams
     cache, t0 = Path(args.cache), time.monotonic()
-    lagged = '_'.join(f'{t:g}' for t in args.command_lags)
-    model_path = cache / (f'model_lags_{lagged}.npz' if lagged else 'model.npz')
+    model_path = cache / 'model.npz'
     if model_path.exists():
         model = ConstantModel.load(model_path)
         print(f'[task_repertoire] model from {model_path}', flush=True)
@@ -153,15 +153,15 @@ def judge(envelope, training, held_out, outside, runs, faults, args) -> dict:
         series = []
         for task, r in zip(training, train_runs):
             u, y = samples(r)
-            series += skip_start(resample(u, y, None, dt, 0.1, task.name), SETTLE)
-        config = TrainConfig(passes=args.passes, identifier=IdentifierParams(command_lags=tuple(args.command_lags)))
+            series += resample(u, y, None, dt, 0.1, task.name)
+        config = TrainConfig(passes=args.passes, skip=SETTLE)
         trainer = Trainer(basis, config).fit(series)
         model = trainer.model({'sources': [t.name for t in training], 'plant': plan.plant_model()})
         model.save(model_path)
     train_wall = time.monotonic() - t0
     print(f'[task_repertoire] model ready in {train_wall:.0f} s', flush=True)
 
-    det = DetectorConfig(warmup=plan.warmup)
+    det = DetectorConfig(warmup=plan.warmup, max_command_distance=args.max_command_distance)
     cal = [samples(runs[f'cal_{t.name}']) for t in training]
     report = calibrate(model, cal, det, margin=plan.margin, rule='rate', rate=plan.false_alarm_rate,
                        block=8.0)

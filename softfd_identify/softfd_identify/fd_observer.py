@@ -7,9 +7,7 @@ eigenvalues < 0 as eq. (19) requires. y is taken about the basis's y_ref,
 as in the identifier. Advanced by forward Euler with y held over the step
 (sub-steps no longer than ``max_step``, so irregular sample spacing stays
 stable and accurate) and u held, or given per sub-step (its mean over the
-sub-step: `softfd_monitor.command_history`). A model with lagged commands among its regressors
-(`softfd_identify.identifier`) gets them from the observer, which lags every command it is given (from rest
-on the first; a `reset` keeps them: they depend on the commands alone). gain = 0 gives the open-loop
+sub-step: `softfd_monitor.command_history`). gain = 0 gives the open-loop
 model prediction; ``feedback_for`` ends the output injection part-way
 through a step, so a gap in the measurements is bridged by the model alone
 instead of pulling x_bar towards an old y.
@@ -37,8 +35,6 @@ class FDObserver:
         self.K_y = -self.gain * self.C_inv
         self.y_ref = np.asarray(model.y_ref, float)
         self.x_bar = None
-        self.taus = np.asarray(getattr(model, 'command_lags', ()), float)
-        self.L = None                # the lagged commands (len(taus), m) the model takes, from the commands seen
 
     def reset(self, y: np.ndarray) -> None:
         """Start at the state whose output is y: x_bar = C_r^-1 (y - y_ref)."""
@@ -63,14 +59,8 @@ class FDObserver:
         n = self.substeps(dt)
         h = dt / n
         u = np.broadcast_to(u, (n, u.shape[-1]))
-        lagged = len(self.taus) > 0
-        if lagged and self.L is None:
-            self.L = np.tile(u[0], (len(self.taus), 1))
-        a = 1.0 - np.exp(-h / self.taus)[:, None] if lagged else None
         for j in range(n):
-            f, g = self.model.f_g(self.x_bar, self.L) if lagged else self.model.f_g(self.x_bar)
-            if lagged:
-                self.L = self.L + a * (u[j] - self.L)
+            f, g = self.model.f_g(self.x_bar)
             if j * h < feedback_for:
                 self.x_bar = self.x_bar + h * (self.K_y @ (self.y_bar - y) + f + g @ u[j])
             else:

@@ -28,13 +28,6 @@ wherever the orbit did not dwell, and must build even a linear law bump by bump;
 the trunk's near-linear stiffness and damping everywhere and leave the nonlinear remainder to the
 Gaussians (a linear model fitted to the same bags, `softfd_identify.baselines`, is a strong baseline).
 
-The lagged commands (``IdentifierParams.command_lags``, off by default): the reduced state x_r = [q; v]
-hides the chambers' pressures, which follow the commands through the chambers' filling (time constants of
-2-3 s). On one periodic orbit the pressure is a function of the orbit's phase, so of x_r; over a repertoire
-of tasks it is not. The lagged commands L_tau(u) = (first-order lags of u, `softfd_identify.coverage.lags`)
-stand in for it: they are added to the affine regressors, [z; 1; L], learned and averaged like them, and
-computed from the commands alone wherever the model runs (the FD observer keeps its own).
-
 Cost per step is O(active nodes) (`rbf_lattice`), the sigma-modification of
 every weight included: the decay term is linear and the same for all
 weights, so W = alpha(t) W_s with a shared scale alpha(t) = exp(-Gamma sigma t)
@@ -61,8 +54,7 @@ from softfd_identify.rbf_lattice import LO, RBFLattice, factors, runs
 @dataclass(frozen=True)
 class IdentifierParams:
     """K (1/s, < 0), P, Gamma (learning rate), sigma (1/s, the sigma-modification), dt (s) of eq. (15);
-    affine: the regressor S(z) extended by [z; 1] (module docstring); command_lags: time constants (s) of
-    the lagged commands L_tau(u) added to the affine regressors, [z; 1; L] (module docstring; () none)."""
+    affine: the regressor S(z) extended by [z; 1] (module docstring)."""
 
     K: float = -1.5
     P: float = 1.0
@@ -70,7 +62,6 @@ class IdentifierParams:
     sigma: float = 0.001
     dt: float = 0.01
     affine: bool = True
-    command_lags: tuple = ()
 
     @classmethod
     def paper(cls, **changes) -> 'IdentifierParams':
@@ -80,8 +71,6 @@ class IdentifierParams:
     def __post_init__(self):
         if not (self.K < 0 and self.P > 0 and self.gamma > 0 and self.sigma >= 0 and self.dt > 0):
             raise ValueError(f'identifier needs K < 0, P > 0, Gamma > 0, sigma >= 0, dt > 0: {self}')
-        if self.command_lags and not (self.affine and all(t > 0 for t in self.command_lags)):
-            raise ValueError(f'command_lags need the affine part and time constants > 0, got {self.command_lags}')
 
 
 # alpha is brought back to 1 (the weights rescaled) when it falls below this: a difference of A,
@@ -135,10 +124,9 @@ def _update_row(row, phi, cs, v, acc):
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
-def _run(Z, X, U, E, x_hat, Ws, reached, I, A_at, state, norms_sq, work, lattice, K, dt, c, decay, alpha_integral,
+def _run(Z, X, U, x_hat, Ws, reached, I, A_at, state, norms_sq, work, lattice, K, dt, c, decay, alpha_integral,
          averaging, X_hat, norms_out):
-    """Eq. (15) over a sequence: NN inputs X (T, r) at lattice points Z (T, r), inputs U (T, m), extra affine
-    regressors E (T, k) (the lagged commands; k = 0: none); x_hat
+    """Eq. (15) over a sequence: NN inputs X (T, r) at lattice points Z (T, r), inputs U (T, m); x_hat
     (r,) advanced in place, X_hat (T, r) its values after each step. state = [alpha, A, t_avg] (the
     shared weight scale, the integral of alpha and the time in the averaging window), norms_sq =
     [|W1s|^2, |W2s|^2] kept up to date exactly from the step's sums (no pass over all weights),
@@ -168,11 +156,11 @@ def _run(Z, X, U, E, x_hat, Ws, reached, I, A_at, state, norms_sq, work, lattice
         out = outs[0, :width + 1].copy()
         for p in range(1, threads):
             out += outs[p, :width + 1]
-        for j in range(Ws.shape[0] - n_lattice):      # the affine regressors [z; 1; E], rows after the lattice's
+        for j in range(Ws.shape[0] - n_lattice):      # the affine regressors [z; 1], rows after the lattice's
             i = n_lattice + j
             if averaging:
                 _integrate(I, A_at, Ws, i, A)
-            phi = z[j] if j < r else (1.0 if j == r else E[t, j - r - 1])
+            phi = z[j] if j < r else 1.0
             _update_row(Ws[i], phi, cs, v, out)
             out[width] += phi * phi
         # |W - cs s v^T|^2 - |W|^2 = -2 cs (out . v) + cs^2 |v|^2 sum s_i^2, over W1's and W2's columns
@@ -232,9 +220,7 @@ class RBFIdentifier:
         if self.threads < 1:
             raise ValueError(f'threads must be >= 1 (0: every core), got {threads}')
         N = lattice.spec.n_nodes
-        self.taus = np.asarray(params.command_lags, float)
-        self.n_affine = self.r + 1 + len(self.taus) * m if params.affine else 0
-        self._L = None                         # the lagged commands (len(taus), m) before the next step
+        self.n_affine = self.r + 1 if params.affine else 0
         # per node [W1 (r); W2 (r x m, row-major)], scaled by alpha; then the affine regressors' rows
         self.Ws = np.zeros((N + self.n_affine, self.r * (1 + m)))
         self.reached = np.zeros(N, bool)       # nodes training has touched (the model keeps only these)
@@ -287,26 +273,9 @@ class RBFIdentifier:
         (Fig. 6)."""
         return tuple(self.alpha * float(np.sqrt(max(value, 0.0))) for value in self._norms_sq)
 
-    def reset(self, x0: np.ndarray, L0: np.ndarray | None = None) -> None:
-        """Start the estimate at x0 (weights kept), and the lagged commands at L0 (len(taus), m) (default: at
-        rest on the first command of the next run)."""
+    def reset(self, x0: np.ndarray) -> None:
+        """Start the estimate at x0 (weights kept)."""
         self.x_hat = np.asarray(x0, float).copy()
-        self._L = None if L0 is None else np.asarray(L0, float).reshape(len(self.taus), self.m).copy()
-
-    def _lag_regressors(self, U: np.ndarray) -> np.ndarray:
-        """E (T, len(taus) m): the lagged commands before each step's command acts, continued from the last run."""
-        if not len(self.taus):
-            return np.zeros((len(U), 0))
-        if self._L is None:
-            self._L = np.tile(U[0], (len(self.taus), 1))
-        a = 1.0 - np.exp(-self.params.dt / self.taus)[:, None]
-        E = np.empty((len(U), len(self.taus), self.m))
-        L = self._L
-        for k in range(len(U)):
-            E[k] = L
-            L = L + a * (U[k] - L)
-        self._L = L
-        return E.reshape(len(U), -1)
 
     def run(self, X: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Advance len(X) steps of dt with NN inputs X (T, r) (x_r, or x_check) and inputs U (T, m).
@@ -326,7 +295,7 @@ class RBFIdentifier:
         pool = numba.get_num_threads()
         numba.set_num_threads(min(self.threads, numba.config.NUMBA_NUM_THREADS))
         try:
-            _run(Z, X, U, self._lag_regressors(U), self.x_hat, self.Ws, self.reached, self._I if averaging else self.Ws,
+            _run(Z, X, U, self.x_hat, self.Ws, self.reached, self._I if averaging else self.Ws,
                  self._A_at if averaging else self._state, self._state, self._norms_sq, self._work,
                  *self._constants, averaging, X_hat, norms)
         finally:

@@ -62,7 +62,6 @@ class ConstantModel:
     A1_bar: np.ndarray | None = None     # (r + 1, r) or (0, r): the affine regressors' f weights
     A2_bar: np.ndarray | None = None     # (r + 1, r, m) or (0, r, m)
     coverage: Coverage | None = None     # where the model can judge (None: a file before version 3)
-    command_lags: tuple = ()             # s: the lagged commands among the affine regressors (identifier.py)
 
     def __post_init__(self):
         self._lattice = RBFLattice(self.spec)
@@ -72,33 +71,29 @@ class ConstantModel:
         r, m = self.W1_bar.shape[1], self.W2_bar.shape[2]
         if self.A1_bar is None:
             self.A1_bar, self.A2_bar = np.zeros((0, r), np.float32), np.zeros((0, r, m), np.float32)
-        self.command_lags = tuple(float(t) for t in self.command_lags)
-        k = r + 1 + len(self.command_lags) * m
-        if (self.A1_bar.shape not in ((0, r), (k, r)) or self.A2_bar.shape != (len(self.A1_bar), r, m)
-                or (self.command_lags and not len(self.A1_bar))):
-            raise ValueError(f'affine weights must be (r + 1 + lags m, r) and (r + 1 + lags m, r, m) or empty; got '
-                             f'{self.A1_bar.shape}, {self.A2_bar.shape} for r = {r}, m = {m}, '
-                             f'{len(self.command_lags)} command lags')
+        if (self.A1_bar.shape not in ((0, r), (r + 1, r))
+                or self.A2_bar.shape != (len(self.A1_bar), r, m)):
+            raise ValueError(f'affine weights must be (r + 1, r) and (r + 1, r, m) or empty; got '
+                             f'{self.A1_bar.shape}, {self.A2_bar.shape} for r = {r}, m = {m}')
 
     @classmethod
     def from_weights(cls, spec: LatticeSpec, W1_bar: np.ndarray, W2_bar: np.ndarray, reached: np.ndarray,
                      basis, metadata: dict | None = None, A1_bar: np.ndarray | None = None,
-                     A2_bar: np.ndarray | None = None, command_lags: tuple = ()) -> 'ConstantModel':
+                     A2_bar: np.ndarray | None = None) -> 'ConstantModel':
         """From full (N, r), (N, r, m) averaged weights, keeping the ``reached`` nodes, and the affine rows
         (or None); ``basis`` a PODBasis."""
         nodes = np.flatnonzero(reached)
         f32 = (lambda a: None if a is None else np.asarray(a, np.float32))
         return cls(spec, nodes, W1_bar[nodes].astype(np.float32), W2_bar[nodes].astype(np.float32),
                    basis.C_r, basis.y_ref, basis.x_center, basis.x_scale, basis.basis_id,
-                   metadata=dict(metadata or {}), A1_bar=f32(A1_bar), A2_bar=f32(A2_bar), command_lags=command_lags)
+                   metadata=dict(metadata or {}), A1_bar=f32(A1_bar), A2_bar=f32(A2_bar))
 
     @classmethod
     def from_identifier(cls, identifier, basis, metadata: dict | None = None) -> 'ConstantModel':
         """The constant weights of an `RBFIdentifier`'s averaging window (eq. 16), on ``basis``."""
         W1_bar, W2_bar, A1_bar, A2_bar = identifier.constant_weights()
-        model = cls.from_weights(identifier.lattice.spec, W1_bar, W2_bar, identifier.reached, basis, metadata,
-                                 A1_bar, A2_bar, tuple(identifier.taus))
-        return model
+        return cls.from_weights(identifier.lattice.spec, W1_bar, W2_bar, identifier.reached, basis, metadata,
+                                A1_bar, A2_bar)
 
     @property
     def r(self) -> int:
@@ -108,19 +103,14 @@ class ConstantModel:
     def m(self) -> int:
         return self.W2_bar.shape[2]
 
-    def f_g(self, x: np.ndarray, L: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """(f_r(x) (r,), g_r(x) (r, m)) of the constant model at a reduced state x (r,), with the lagged commands
-        L (len(command_lags), m) where the model has them (ValueError if they are missing)."""
+    def f_g(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(f_r(x) (r,), g_r(x) (r, m)) of the constant model at a reduced state x (r,)."""
         z = (np.asarray(x, float) - self.x_center) / self.x_scale
         idx, s = self._lattice.active(z)
         f, g = np.zeros(self.r), np.zeros((self.r, self.m))
         _weighted_sum(idx, s, self._row_of, self.W1_bar, self.W2_bar, f, g)
         if len(self.A1_bar):
             phi = np.append(z, 1.0)
-            if self.command_lags:
-                if L is None:
-                    raise ValueError(f'this model needs the lagged commands (time constants {self.command_lags} s)')
-                phi = np.concatenate([phi, np.asarray(L, float).reshape(-1)])
             f, g = f + phi @ self.A1_bar, g + np.einsum('k,krm->rm', phi, self.A2_bar)
         return f, g
 
@@ -128,7 +118,7 @@ class ConstantModel:
         lattice = np.array([self.spec.dim, self.spec.n_per_dim, self.spec.eta, self.spec.cutoff])
         arrays = {'nodes': self.nodes, 'W1_bar': self.W1_bar, 'W2_bar': self.W2_bar, 'lattice': lattice,
                   'C_r': self.C_r, 'y_ref': self.y_ref, 'x_center': self.x_center, 'x_scale': self.x_scale,
-                  'A1_bar': self.A1_bar, 'A2_bar': self.A2_bar, 'command_lags': np.asarray(self.command_lags, float),
+                  'A1_bar': self.A1_bar, 'A2_bar': self.A2_bar,
                   **(self.coverage.arrays() if self.coverage is not None else {})}
         meta = {'basis_id': self.basis_id, **self.metadata, **(metadata or {})}
         self.model_id = npz_io.save(path, KIND, VERSION, arrays, meta, compress=True)
@@ -149,7 +139,6 @@ class ConstantModel:
             coverage = Coverage.from_arrays(arrays, spec, arrays['x_center'], arrays['x_scale'])
             return cls(spec, arrays['nodes'], arrays['W1_bar'], arrays['W2_bar'], arrays['C_r'], arrays['y_ref'],
                        arrays['x_center'], arrays['x_scale'], metadata.get('basis_id', ''), model_id, metadata,
-                       arrays.get('A1_bar'), arrays.get('A2_bar'), coverage,
-                       tuple(arrays.get('command_lags', np.zeros(0)).tolist()))
+                       arrays.get('A1_bar'), arrays.get('A2_bar'), coverage)
         except ValueError as exc:
             raise npz_io.FileFormatError(f'{path}: {exc}') from None

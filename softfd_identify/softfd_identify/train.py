@@ -49,9 +49,6 @@ def add_training_options(p: argparse.ArgumentParser) -> None:
     p.add_argument('--affine', action=argparse.BooleanOptionalAction, default=di.affine,
                    help='learn an affine part beside the RBF network: regressor [S(z); z; 1] (--no-affine: '
                         "the paper's S(z) alone)")
-    p.add_argument('--command-lags', type=float, nargs='*', default=list(di.command_lags), metavar='TAU',
-                   help='time constants (s) of the lagged commands among the affine regressors (the chambers\' '
-                        'pressures, hidden from x_r; e.g. 0.3 1 3; default none)')
     p.add_argument('--threads', type=int, default=1,
                    help="threads sharing a step's active nodes (default 1; 0: every core, fastest on an idle machine)")
 
@@ -60,8 +57,7 @@ def config_from(args, basis: PODBasis) -> TrainConfig:
     return TrainConfig(passes=args.passes, average_passes=args.average_passes, skip=args.skip,
                        feedback=args.feedback, observer_gain=args.observer_gain,
                        lattice=LatticeSpec(basis.r, args.n_per_dim, args.eta, args.cutoff),
-                       identifier=IdentifierParams(args.K, 1.0, args.gamma, args.sigma, args.dt, args.affine,
-                                                   tuple(args.command_lags)))
+                       identifier=IdentifierParams(args.K, 1.0, args.gamma, args.sigma, args.dt, args.affine))
 
 
 def fit(data: list, basis: PODBasis, basis_file, config: TrainConfig, threads: int, desc: str = 'train',

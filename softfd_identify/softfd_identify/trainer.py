@@ -118,7 +118,7 @@ class Trainer:
                 ident.start_averaging()
             error, count = np.zeros(basis.r), 0
             for s, x_in in zip(series, inputs):
-                ident.reset(x_in[0], self._lags_at_start(s))
+                ident.reset(x_in[0])
                 for k in range(0, len(s.t), self.CHUNK):
                     x_hat, norms = ident.run(x_in[k:k + self.CHUNK], s.u[k:k + self.CHUNK])
                     error += np.abs(x_hat - x_in[k:k + self.CHUNK]).sum(axis=0)
@@ -145,18 +145,6 @@ class Trainer:
             if not np.allclose(spacing, self.config.identifier.dt, rtol=1e-3, atol=1e-9):
                 raise ValueError(f'{s.source}: samples must be {self.config.identifier.dt} s apart '
                                  f'(resample first); got {spacing.min():g}..{spacing.max():g} s')
-
-    def _lags_at_start(self, s: Series) -> np.ndarray | None:
-        """The lagged commands (`IdentifierParams.command_lags`) at the series' first sample, from the start of
-        the record it was cut from (where they start at rest); None without lags."""
-        taus = self.config.identifier.command_lags
-        if not taus:
-            return None
-        from softfd_identify.coverage import lags
-        record = next((r for r in self.recorded if r.source == s.source and r.t[0] <= s.t[0] + 1e-9 <= r.t[-1] + 2e-9),
-                      s)
-        k = int(np.searchsorted(record.t, s.t[0] - 1e-9))
-        return lags(record.u[:k + 1], self.config.identifier.dt, taus)[k]
 
     def nn_input(self, s: Series) -> np.ndarray:
         """x_r (state feedback) or x_check of eq. (17) along the series (output feedback)."""

@@ -62,30 +62,10 @@ def test_affine_rows_add_to_the_network_round_trip_and_a_version_1_file_has_none
     np.testing.assert_array_equal(ConstantModel.load(tmp_path / 'affine.npz').f_g(x)[0], f)
     # a version-1 file (written before the affine rows existed) loads as the paper's model
     arrays, meta, _ = npz_io.load(tmp_path / 'affine.npz', 'model', (3,))
-    old = {k: v for k, v in arrays.items() if k not in ('A1_bar', 'A2_bar', 'command_lags')}
+    old = {k: v for k, v in arrays.items() if k not in ('A1_bar', 'A2_bar')}
     npz_io.save(tmp_path / 'v1.npz', 'model', 1, old, meta, compress=True)
     v1 = ConstantModel.load(tmp_path / 'v1.npz')
     assert v1.A1_bar.shape == (0, 3) and v1.A2_bar.shape == (0, 3, 2)
     np.testing.assert_allclose(v1.f_g(x)[0], f0, rtol=1e-6)
-    with pytest.raises(ValueError, match=r'affine weights must be \(r \+ 1 \+ lags m, r\)'):
+    with pytest.raises(ValueError, match=r'affine weights must be \(r \+ 1, r\)'):
         ConstantModel.from_weights(SPEC, W1, W2, np.abs(W1).sum(1) > 0, BASIS, A1_bar=A1[:3], A2_bar=A2[:3])
-
-
-def test_lagged_commands_add_their_rows_and_the_model_asks_for_them(tmp_path):
-    model, W1, W2 = model_and_full_weights()
-    rng = np.random.default_rng(3)
-    taus = (0.5, 2.0)
-    k = 3 + 1 + len(taus) * 2                       # [z; 1; L], L (2 lags x 2 inputs)
-    A1, A2 = rng.normal(size=(k, 3)), rng.normal(size=(k, 3, 2))
-    lagged = ConstantModel.from_weights(SPEC, W1, W2, np.abs(W1).sum(1) > 0, BASIS, A1_bar=A1, A2_bar=A2,
-                                        command_lags=taus)
-    x, L = np.array([0.3, -0.2, 0.5]), np.array([[0.1, -0.4], [0.7, 0.2]])
-    phi = np.r_[(x - BASIS.x_center) / BASIS.x_scale, 1.0, L.reshape(-1)]
-    f0, _ = model.f_g(x)
-    np.testing.assert_allclose(lagged.f_g(x, L)[0] - f0, phi @ A1, rtol=1e-5)
-    with pytest.raises(ValueError, match='needs the lagged commands'):
-        lagged.f_g(x)
-    lagged.save(tmp_path / 'lagged.npz')
-    back = ConstantModel.load(tmp_path / 'lagged.npz')
-    assert back.command_lags == taus
-    np.testing.assert_array_equal(back.f_g(x, L)[0], lagged.f_g(x, L)[0])

@@ -8,6 +8,8 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
 
 import numpy as np
+
+from softfd_sim import npz_io
 import pytest
 
 from softfd_monitor.demo import Plan
@@ -104,9 +106,10 @@ def test_a_plan_with_a_reduced_model_steps_its_plant_and_its_scenarios_simulator
     argv = commands(sc, tmp_path)['fem_sim']
     assert argv[argv.index(f'reduced_model:={path}') - 1] == '-p' and 'element_order:=1' in argv
     assert 'reduced_model' not in replace(plan, reduced_model='').scenario(seed=1, duration=5.0, model=None)
-    assert plan.plant_model() == 'mesh default, linear tetrahedra, stepped by the reduced model trunk.reduced.npz'
-    assert replace(Plan(), reduced_model='').plant_model() == 'mesh default, quadratic tetrahedra'
+    digest = npz_io.stored_hash(path)[:12]
+    assert plan.plant_model() == f'prototype trunk, mesh default, linear tetrahedra, reduced model {digest}'
+    assert replace(Plan(), reduced_model='').plant_model() == 'prototype trunk, mesh default, quadratic tetrahedra, full FEM'
     # the demo's own plant: the packaged converged trunk, on the legacy plant the full linear FEM
     doc = Plan().scenario(seed=1, duration=5.0, model=None)
     assert (doc['element_order'], doc['reduced_model']) == (2, str(PROTOTYPE_REDUCED_MODEL))
-    assert Plan().on_legacy().plant_model() == 'mesh default, linear tetrahedra'
+    assert Plan().on_legacy().plant_model() == 'legacy trunk, mesh default, linear tetrahedra, full FEM'
