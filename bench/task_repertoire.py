@@ -20,9 +20,9 @@ fem_sim's simulator and mocap, mocap_state's estimator, the nodes' code):
    false alarms, the share of the monitored time judged, and the model's open-loop NRMSE (1 s) beside
    persistence.
 
-Runs are cached in ``--cache`` (one .npz per task and seed), so a re-run only re-trains and re-judges.
-Writes the JSON (`softfd_sim.sim_bench.write_results`) and a PNG per held-out task (FD signal / threshold
-against time, the judged stretches shaded).
+Runs are cached in ``--cache`` (one .npz per task and seed, and the model), so a re-run only re-judges.
+Writes the JSON (`softfd_sim.sim_bench.write_results`) and with ``--plot`` a PNG (per task the largest
+healthy FD signal / threshold and the largest after a fault's onset, with the share judged).
 """
 
 from __future__ import annotations
@@ -86,7 +86,7 @@ def main(argv=None) -> int:
     ap.add_argument('--max-command-distance', type=float, default=DetectorConfig().max_command_distance,
                     help="fd_monitor's max_command_distance (units of u; inf: judge on the state coverage alone)")
     ap.add_argument('--json', help='results JSON')
-    ap.add_argument('--plot', help='PNG of the held-out runs')
+    ap.add_argument('--plot', help='PNG: per task the largest healthy and faulty FD signal / threshold')
     args = ap.parse_args(argv)
 
     from softfd_identify import seeds
@@ -118,10 +118,37 @@ def main(argv=None) -> int:
     result = judge(envelope, training, held_out, outside, runs, faults, args)
     result['simulation_wall_time'] = sim_wall
     print(json.dumps(result['summary'], indent=1))
+    if args.plot:
+        figure(result['cases'], args.plot)
+        print(f'wrote {args.plot}')
     if args.json:
         from softfd_sim.sim_bench import write_results
         write_results(args.json, 'task_repertoire', result['cases'], **{k: v for k, v in result.items() if k != 'cases'})
     return 0
+
+
+def figure(cases: list, path) -> None:
+    """Per task: the largest healthy FD signal / threshold while monitored, and per fault mode the largest after
+    its onset (1: the threshold), with the share of the time judged."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    names = [c['task']['name'] for c in cases]
+    x = np.arange(len(cases))
+    fig, ax = plt.subplots(figsize=(10, 4.5))
+    ax.bar(x - 0.2, [c['max_ratio_all'] for c in cases], 0.35, label='healthy: largest FD signal / threshold')
+    ax.bar(x + 0.2, [max(f['max_ratio_after'] for f in c['faults']) for c in cases], 0.35,
+           label='faulty: largest after the onset (any mode)')
+    ax.axhline(1.0, color='k', lw=1, ls='--')
+    for k, c in enumerate(cases):
+        ax.text(k, 0.02, f'judged\n{c["judged_share"]:.0%}', ha='center', fontsize=7)
+    ax.set_xticks(x, [f'{n}\n({c["task"]["kind"]})' for n, c in zip(names, cases)], fontsize=7)
+    ax.set_ylabel('FD signal / threshold')
+    ax.set_title('one model over the repertoire, judged on tasks it never saw (bench/task_repertoire.py)')
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 def judge(envelope, training, held_out, outside, runs, faults, args) -> dict:
