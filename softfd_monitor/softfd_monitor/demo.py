@@ -2,9 +2,10 @@
 
     demo --output demo_output [--paper] [--quick]
 
-1. run the training repertoire (the task envelope's training tasks, `softfd_identify.tasks`) on the plant in
-   process (the nodes' code: simulator, mocap, mocap_state's estimator), each recorded as a bag, the full FEM
-   state kept for the POD;
+1. run the training repertoire on the plant in process (the nodes' code: simulator, mocap, mocap_state's
+   estimator), each run recorded as a bag, the full FEM state kept for the POD: by default the reference
+   task (`Plan.repertoire` 'reference'), or the task envelope's training tasks ('envelope',
+   `softfd_identify.tasks`);
 2. POD basis on the union of the snapshots, r = 3 + 3 (paper Section IV-A, Fig. 4);
 3. train the output-feedback identifier on every bag (eqs. 17-18, 16; Figs. 5-6), with the model's coverage,
    the plant and the envelope in the model file;
@@ -13,9 +14,10 @@
 5. run the repertoire again with calibration mocap seeds and calibrate the FD thresholds on it for a stated
    false-alarm rate;
 6. evaluate the model on a held-out task (Fig. 10) beside baselines fitted on the same repertoire;
-7. run the paper's three fault scenarios (Figs. 12-14) and healthy runs through the real nodes, each on a task
-   drawn from the envelope with a test seed (never trained or calibrated on), and one healthy run on a task
-   outside it; fd_monitor judging only where its model was trained and isolating each alarm with the bank;
+7. run the paper's three fault scenarios (Figs. 12-14) and healthy runs through the real nodes (the reference
+   task with test mocap seeds, or tasks drawn from the envelope with test seeds), and one healthy run on a task
+   the model was never trained on; fd_monitor judging only where its model was trained (UNTRAINED elsewhere)
+   and isolating each alarm with the bank;
 8. print the summary table (with the task and the share of time judged) and write ``report.md`` with the
    figures and ``demo.json``.
 
@@ -30,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import sys
 import time
 from dataclasses import dataclass, fields, replace
@@ -319,23 +322,20 @@ class Demo:
     def record_training(self) -> tuple[list[Path], list]:
         """The training repertoire's bags (``bags/<task>``: actuator_cmd and end_effector, as `record` writes
         them) and runs."""
-        from softfd_identify.training_data import write_bag
         tasks, runs = self.repertoire_runs('training', snapshots=True)
-        bags = []
-        for task, run in zip(tasks, runs):
-            bag = self.folder / 'bags' / task.name
-            if bag.exists():
-                import shutil
-                shutil.rmtree(bag)                    # a bag is written whole from its run, never appended to
-            bag.parent.mkdir(parents=True, exist_ok=True)
-            # u applied over the step that ended at t was commanded at the step's start (fem_sim's lockstep)
-            write_bag(bag, run['t'] - self._dt, run['u'], run['t_y'], run['y'])
-            bags.append(bag)
-        return bags, runs
+        return [self._write_bag(task.name, run) for task, run in zip(tasks, runs)], runs
 
-    @property
-    def _dt(self) -> float:
-        return self.plan.driver_config().dt
+    def _write_bag(self, name: str, run: dict) -> Path:
+        """``bags/<name>``: a run's actuator_cmd and end_effector, as `record` writes them (a bag is written
+        whole from its run: an older one of that name is replaced)."""
+        from softfd_identify.training_data import write_bag
+        bag = self.folder / 'bags' / name
+        if bag.exists():
+            shutil.rmtree(bag)
+        bag.parent.mkdir(parents=True, exist_ok=True)
+        # u applied over the step that ended at t was commanded at the step's start (fem_sim's lockstep)
+        write_bag(bag, run['t'] - self.plan.driver_config().dt, run['u'], run['t_y'], run['y'])
+        return bag
 
     def pod(self, runs: list) -> Path:
         from softfd_identify import figures
@@ -384,7 +384,7 @@ class Demo:
         p = self.plan
         tasks, runs = self.repertoire_runs('calibration', snapshots=False)
         config = DetectorConfig(warmup=p.warmup)
-        report = calibrate.calibrate(ConstantModel.load(model_path), [repertoire.samples(r, self._dt) for r in runs],
+        report = calibrate.calibrate(ConstantModel.load(model_path), [repertoire.samples(r, p.driver_config().dt) for r in runs],
                                      config, p.margin, 'rate', p.false_alarm_rate, p.block)
         report['bags'] = [f'{t.name} (in process)' for t in tasks]
         path = self.folder / 'thresholds.yaml'
@@ -399,18 +399,14 @@ class Demo:
         from softfd_identify import baselines, evaluate, figures, training_data
         from softfd_identify.fd_observer import FDObserver
         from softfd_identify.model import ConstantModel
-        from softfd_monitor import repertoire
         from softfd_identify import seeds
+        from softfd_monitor import repertoire
         p = self.plan
         task = p.held_out_tasks()[len(p.faults)]
         seed = seeds.take('test', 1, start=EVALUATION_SEED)[0]
         (run,) = repertoire.run_all(p, [repertoire.Job(task, seed, p.run_duration, self.runs / 'held_out' /
                                                        f'{task.name}_seed{seed}.npz')], log=_flushed)
-        bag = self.folder / 'bags' / 'held_out'
-        if bag.exists():
-            import shutil
-            shutil.rmtree(bag)
-        training_data.write_bag(bag, run['t'] - self._dt, run['u'], run['t_y'], run['y'])
+        bag = self._write_bag('held_out', run)
         model = ConstantModel.load(model_path)
         dt = model.metadata['training']['identifier']['dt']
         series = training_data.load([bag], dt=dt, use_state=False)
@@ -437,7 +433,6 @@ class Demo:
         path.write_text(yaml.safe_dump(doc, sort_keys=False))
         out = self.runs / name
         if (out / 'bag').exists():
-            import shutil
             shutil.rmtree(out / 'bag')
         print(f'scenario {name} ({doc["duration"]:g} s)', flush=True)
         result = run_scenario(Scenario.from_yaml(path), out)

@@ -26,15 +26,15 @@ model and the commands alone (eq. 19 without output injection) and feedback
 resumes with the next sample, with no restart and no new warm-up. A longer
 gap restarts the observer from the measurement with ``resume_warmup``.
 
-Where the model can judge (`softfd_identify.coverage`, a model file of version 3): beside the observer,
-the command-driven state predictor runs on the same commands, and a sample is judged only when the
-model's coverage at the predicted state has been at least ``min_coverage``, and the lagged commands within
-``max_command_distance`` of those the training saw (the reduced state hides the chambers' pressures, which
-follow the commands), for the last window T (the window then holds no residual from outside the trained
-region). The prediction comes from the commands
-alone, which no fault of the plant changes: a blocked tube or a stuck segment that drives the trunk out
-of its usual region is judged as long as the commands are those of a trained task, so a fault cannot
-hide behind UNTRAINED. A model without coverage judges everywhere.
+Where the model can judge (`softfd_identify.coverage`, a model file of version 3; docs/fault_detection.md
+section 9): beside the observer, the command-driven state predictor runs on the same commands, and a
+sample is judged only when, for the last window T (the window then holds no residual from outside the
+trained region), the model's coverage at the predicted state has been at least ``min_coverage`` and the
+lagged commands within ``max_command_distance`` of those the training saw (the reduced state hides the
+chambers' pressures, which follow the commands). The prediction comes from the commands alone, which no
+fault of the plant changes: a blocked tube or a stuck segment that drives the trunk out of its usual
+region is judged as long as the commands are those of a trained task, so a fault cannot hide behind
+UNTRAINED. A model without coverage judges everywhere.
 
 States (softfd_msgs/FaultStatus): WARMUP for ``warmup`` s after the start
 (``resume_warmup`` s after a restart or a re-arm): the observer converges and
@@ -82,7 +82,7 @@ class DetectorConfig:
     max_bridge: float = 0.5                # s: a longer gap restarts the observer, a shorter one is bridged
                                            # (why 0.5: docs/fault_detection.md)
     min_coverage: float = 0.5              # the model's coverage c at the commanded state needed to judge
-                                           # (softfd_identify.coverage; why 0.5: docs/fault_detection.md)
+                                           # (softfd_identify.coverage; docs/fault_detection.md section 9)
     max_command_distance: float = 0.1      # units of u: the lagged commands' distance to the training's, at most
 
     def validate(self, p: int = 6) -> None:
@@ -176,7 +176,7 @@ class FaultDetector:
         self._last_pressure = -np.inf          # stamp of the last chamber pressures accepted
         self.coverage = model.coverage if getattr(model, 'coverage', None) is not None else None
         self.predictor = self.coverage.predictor() if self.coverage is not None else None
-        self.covered = self.coverage is None   # the coverage at the commanded state is >= min_coverage
+        self.covered = self.coverage is None   # the commanded state and command history are in the coverage
         self._covered_since = -np.inf if self.coverage is None else None
         self._recent: deque = deque()          # (t, span, untrained) of the samples of the last RECENT s
 
