@@ -13,7 +13,8 @@ pressures, where reported, tell a stuck segment's segment), and ``/diagnostics``
 (also while the sim clock is paused): OK while warming up or monitoring,
 WARN while the commands drive the trunk where the model was not trained (UNTRAINED: no decision; its
 values give the share of the last minute not judged and of all the time since the warm-up judged) or
-when the model was trained on another plant than ``plant`` names, ERROR with a latched fault, STALE when
+when the model was trained on another plant than ``plant`` names (unset: the plant a simulator announces,
+fem_sim's ``plant_identity`` on /diagnostics), ERROR with a latched fault, STALE when
 no valid sample arrived within ``stale_timeout`` (on the node clock) or none yet; its values count the
 samples, gaps, samples lost, bridged gaps, restarts and late commands.
 Service ``fd_monitor/rearm`` (Rearm) releases the latch. A model that does
@@ -73,11 +74,10 @@ class FDMonitorNode(Node):
             self.get_logger().warn('no thresholds set: residuals are published, no fault can be detected '
                                    '(calibrate_thresholds writes them)')
         self.model_id, self.frame_id, self.thresholds_note = model.model_id, p['frame_id'], p['thresholds_note']
-        self.model_plant, self.plant = model.metadata.get('plant', ''), p['plant']
-        self.plant_mismatch = bool(self.plant and self.model_plant and self.plant != self.model_plant)
-        if self.plant_mismatch:
-            self.get_logger().warn(f'the model was trained on {self.model_plant!r}, not on the plant monitored '
-                                   f'({self.plant!r}): its residuals may not mean a fault')
+        self.model_plant, self.plant = model.metadata.get('plant', ''), ''
+        self.set_plant(p['plant'])
+        if not self.plant:                      # a simulated trunk announces itself: fem_sim's plant_identity
+            self.create_subscription(DiagnosticArray, '/diagnostics', self.on_diagnostics, STREAM)
         if model.coverage is None:
             self.get_logger().warn('the model records no coverage (a file before version 3): every sample is judged, '
                                    'also where the model was never trained')
@@ -98,6 +98,21 @@ class FDMonitorNode(Node):
         self.get_logger().info(f'model {model.model_id[:12]} ({len(model.nodes)} nodes), T = {config.window_length:g} s, '
                                f'warm-up {config.warmup:g} s, thresholds {list(config.thresholds)}'
                                + (f' ({self.thresholds_note})' if self.thresholds_note else ''))
+
+    def set_plant(self, plant: str) -> None:
+        """The plant monitored; a WARN (log and /diagnostics) if the model was trained on another."""
+        self.plant = plant
+        self.plant_mismatch = bool(self.plant and self.model_plant and self.plant != self.model_plant)
+        if self.plant_mismatch:
+            self.get_logger().warn(f'the model was trained on {self.model_plant!r}, not on the plant monitored '
+                                   f'({self.plant!r}): its residuals may not mean a fault')
+
+    def on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name.startswith('fem_sim') and not self.plant:
+                announced = next((kv.value for kv in status.values if kv.key == 'plant_identity'), '')
+                if announced:
+                    self.set_plant(announced)
 
     @staticmethod
     def make_isolator(p: dict, model, config: DetectorConfig) -> FaultIsolator:

@@ -321,3 +321,23 @@ def test_commands_outside_the_trained_region_are_untrained_and_warned_with_the_p
     assert float(values['untrained_share_last_minute']) == 1.0 and float(values['untrained_time']) > 0
     assert (values['model_plant'], values['plant'], values['plant_mismatch']) == ('trunk A', 'trunk B', 'True')
     assert 'trained on \'trunk A\', not on the plant monitored (\'trunk B\')' in processes.output(proc)
+
+
+def test_without_a_plant_parameter_it_checks_the_plant_a_simulator_announces(processes, ros_node, installed, tmp_path):
+    from diagnostic_msgs.msg import KeyValue
+    model = zero_model()
+    model.metadata['plant'] = 'trunk A'
+    proc = start(processes, installed, tmp_path, model=model)
+    node = ros_node.node
+    diags = []
+    node.create_subscription(DiagnosticArray, '/diagnostics',
+                             lambda m: diags.extend(s for s in m.status if s.name.startswith('fd_monitor')), STREAM)
+    pub = node.create_publisher(DiagnosticArray, '/diagnostics', STREAM)
+    announced = DiagnosticArray(status=[DiagnosticStatus(name='fem_sim: simulation', values=[
+        KeyValue(key='plant_identity', value='trunk B')])])
+    def mismatch():
+        pub.publish(announced)
+        return diags and {v.key: v.value for v in diags[-1].values}.get('plant_mismatch') == 'True'
+    assert ros_node.spin_until(mismatch, 30), processes.output(proc)
+    values = {v.key: v.value for v in diags[-1].values}
+    assert (values['model_plant'], values['plant']) == ('trunk A', 'trunk B')

@@ -51,7 +51,7 @@ from softfd_msgs.srv import ClearFault, InjectFault
 from softfd_sim.faults import Fault as SimFault
 from softfd_sim.faults import parse_faults
 from softfd_sim.ros_time import to_seconds, to_stamp
-from softfd_sim.sim_driver import MARKER_LABELS, DriverConfig, SimDriver
+from softfd_sim.sim_driver import MARKER_LABELS, DriverConfig, SimDriver, plant_identity
 from softfd_sim.ros_qos import CLOCK, LATCHED, STREAM, STREAM_DEPTH
 from softfd_sim.ros_spin import run
 from softfd_sim.threads import element_threads, single_threaded_blas
@@ -81,6 +81,7 @@ class FemSimNode(Node):
             raise ValueError('parameters real_time_factor must be > 0 and duration >= 0')
         self.frame_id, self.mocap_frame_id = get('frame_id'), get('mocap_frame_id')
         self.driver = SimDriver(config)
+        self.plant_identity = plant_identity(config)
         sim = self.driver.sim
         if get('fault_schedule'):
             try:
@@ -281,6 +282,7 @@ class FemSimNode(Node):
             'sim_time_s': f'{sim.time:.3f}', 'real_time_factor': f'{sim.time / max(wall, 1e-9):.2f}',
             'step_time_ms': f'{1e3 * np.mean(steps):.3f}' if steps else 'nan',
             'plant_model': self.driver.plant_model,
+            'plant_identity': self.plant_identity,
             'cg_iterations_per_step': f'{sim.solver.stats.total_iterations / max(sim.solver.stats.steps, 1):.2f}',
             'newton_iterations_per_step': f'{sim.solver.stats.total_newton / max(sim.solver.stats.steps, 1):.2f}',
             'active_faults': str(len(sim.faults.active)),

@@ -96,6 +96,7 @@ def test_invalid_commands_are_rejected_and_a_silent_command_stream_stops_the_pum
     status, values = diagnostics[-1].status[0], reported()
     assert (status.name, status.level, status.message) == ('fem_sim: simulation', DiagnosticStatus.OK, 'running')
     assert values['plant_model'] == 'full FEM: linear tetrahedra, 3510 cells'
+    assert values['plant_identity'] == 'prototype trunk, mesh default, linear tetrahedra, full FEM'
     assert int(values['commands']) >= 20 and int(values['rejected_commands']) == 1
     assert float(values['sim_time_s']) > 0 and float(values['cg_iterations_per_step']) > 0
     assert float(values['newton_iterations_per_step']) >= 0 and values['active_faults'] == '0'
