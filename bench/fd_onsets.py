@@ -10,7 +10,7 @@ mocap_state; `FaultDetector`: fd_monitor), one healthy run, and off it one run p
 onset, every ``--step`` s over one input period after the warm-up's end plus a period
 (`softfd_monitor.plant_runs.branches`: forked at each onset, the child injects the fault and runs
 ``--after`` s). For each observer gain, the demo's model gets
-thresholds calibrated as the demo does (rate rule, the demo's calibration bags), and each run gives
+thresholds calibrated as the demo does (rate rule, the demo's calibration runs), and each run gives
 
 - the detector's delay (the live node's code, replayed with the commands by stamp);
 - the exact model's delay: the first time the FD signal of the true outputs, ||y_fault - y_healthy||_1
@@ -38,11 +38,10 @@ from pathlib import Path
 
 import numpy as np
 
-from softfd_identify import training_data
 from softfd_identify.training_data import Samples
 from softfd_identify.model import ConstantModel
 from softfd_monitor.calibrate import calibrate
-from softfd_monitor.demo import PAPER_DELAY, Plan
+from softfd_monitor.demo import PAPER_DELAY, Plan, calibration_samples
 from softfd_monitor.fault_detector import FAULT, DetectorConfig, FaultDetector
 from softfd_monitor.l1_window import SlidingL1Norm
 from softfd_monitor.plant_runs import branches, joined
@@ -118,7 +117,7 @@ def plot(path: Path, modes: list, onsets: np.ndarray, results: dict, healthy: di
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog='fd_onsets', description=__doc__.splitlines()[0])
-    ap.add_argument('--demo', required=True, help='a demo output folder (demo.json, model.npz, runs/calibration_*/bag)')
+    ap.add_argument('--demo', required=True, help='a demo output folder (demo.json, model.npz, runs/calibration/)')
     ap.add_argument('--seed', type=int, default=1, help='mocap noise seed of the runs')
     ap.add_argument('--step', type=float, default=0.5, help='s between onsets')
     ap.add_argument('--after', type=float, default=4.0, help='s simulated after each onset')
@@ -128,11 +127,10 @@ def main(argv=None) -> int:
     folder = Path(args.demo).resolve()
     plan = Plan.from_dict(json.loads((folder / 'demo.json').read_text())['plan'])
     model = ConstantModel.load(folder / 'model.npz')
-    bags = sorted((folder / 'runs').glob('calibration_*/bag'))
-    if not bags:
-        print(f'fd_onsets: no calibration bags in {folder / "runs"}', file=sys.stderr)
+    calibration = calibration_samples(folder)
+    if not calibration:
+        print(f'fd_onsets: no calibration runs in {folder / "runs" / "calibration"}', file=sys.stderr)
         return 2
-    calibration = [(s['u'], s['y']) for s in map(training_data.read_bag, bags)]
     first = plan.warmup + plan.period
     onsets = np.round(np.arange(first, first + plan.period + 1e-9, args.step), 3)
     dt = DriverConfig().dt

@@ -227,6 +227,15 @@ def outputs(folder: Path):
     return plan, ConstantModel.load(folder / 'model.npz'), config
 
 
+def calibration_samples(folder: Path) -> list:
+    """The (u, y) `Samples` of a finished demo's calibration runs (``runs/calibration/*.npz``, what its
+    thresholds were calibrated on)."""
+    from softfd_monitor import repertoire
+    plan = Plan.from_dict(json.loads((folder / 'demo.json').read_text())['plan'])
+    return [repertoire.samples(dict(np.load(path)), plan.driver_config().dt)
+            for path in sorted((folder / 'runs' / 'calibration').glob('*.npz')) if '.partial' not in path.name]
+
+
 def _share(value) -> str:
     return '-' if value is None else f'{value:.0%}'
 
