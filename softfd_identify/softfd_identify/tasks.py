@@ -158,8 +158,9 @@ class TaskEnvelope:
     # --- the tasks --------------------------------------------------------------------------------------------
     def training(self) -> list[Task]:
         """The training repertoire: orbits at the four corners of (period, amplitude) and one in the middle (at
-        the middle offset and circle share), a sequence of four steps through the level range (each segment at
-        10 %, 20 %, 50 % and 90 % of it, holds at both ends of the hold range), every pose of a 3 x 3 x 3 grid
+        the middle offset and circle share), a sequence of four steps through the level range (the segments at 90,
+        20 and 50 % of it, the two rotations of that, then all at 10 %; held for times at both ends and the middle
+        of the hold range), every pose of a 3 x 3 x 3 grid
         of levels held in turn (the middle of the hold range each) and two holds (at a third and two thirds of
         the level range): nine tasks spanning the envelope."""
         (p0, p1), (a0, a1) = self.period, self.amplitude
