@@ -609,7 +609,9 @@ class Demo:
                       'the model bank: none in this plan')
         bank = self.train_bank(basis, model)
         self.timing['bank'] = time.monotonic() - t
-        t = self.step(5, total, f'calibrating thresholds on the repertoire with calibration seeds ({len(tasks)} runs)')
+        runs_n = len(p.calibration) if p.repertoire == 'reference' else len(tasks)
+        t = self.step(5, total, f'calibrating thresholds on {runs_n} healthy run(s) of the repertoire with calibration '
+                                'seeds')
         thresholds, calibration = self.calibrate(model)
         self.timing['calibrate'] = time.monotonic() - t
         t = self.step(6, total, 'evaluating the model on a held-out task')
