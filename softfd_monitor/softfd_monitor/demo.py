@@ -617,8 +617,8 @@ class Demo:
         t = self.step(6, total, 'evaluating the model on a held-out task')
         evaluation = self.evaluate(model, bags)
         self.timing['evaluate'] = time.monotonic() - t
-        t = self.step(7, total, f'{len(p.faults)} fault scenarios and {p.healthy_runs} healthy runs on held-out tasks, '
-                                'one healthy run outside the envelope')
+        t = self.step(7, total, f'{len(p.faults)} fault scenarios and {p.healthy_runs} healthy runs through the nodes '
+                                '(test seeds), one healthy run on a task the model was not trained on')
         results = self.scenarios_run(model, thresholds, bank)
         self.timing['scenarios'] = time.monotonic() - t
         self.step(8, total, 'summary')
