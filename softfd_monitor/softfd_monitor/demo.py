@@ -159,8 +159,8 @@ class Plan:
 
     def held_out_tasks(self) -> list:
         """The tasks the scenarios monitor: one per fault, then one per healthy run, and last one the model was
-        not trained on. 'reference': the reference task (run with test mocap seeds), then excitation's shipped
-        program (the paper's three sines, 0.6 at 8 s: what a newcomer runs by hand); 'envelope': each drawn from
+        not trained on. 'reference': the reference task (run with test mocap seeds), then
+        the paper's three sines (0.6 at 8 s), which it never saw; 'envelope': each drawn from
         the envelope with its own test seed (`softfd_identify.seeds`), then the envelope's first task outside
         it."""
         from softfd_identify import seeds

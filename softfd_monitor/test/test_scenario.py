@@ -45,7 +45,7 @@ def test_the_scenario_plant_reaches_fem_sim(tmp_path):
     sc = Scenario.from_mapping({**GOOD, 'plant': 'prototype'}, tmp_path)
     argv = commands(sc, tmp_path)['fem_sim']
     assert argv[argv.index('plant:=prototype') - 1] == '-p' and 'element_order:=1' in argv
-    assert not any(a.startswith('reduced_model') for a in argv)
+    assert argv[argv.index("reduced_model:=''") - 1] == '-p'       # the full FEM, whatever fem_sim's own default
     (tmp_path / 'trunk.npz').write_bytes(b'')          # its content is fem_sim's to check (test_sim_driver)
     sc = Scenario.from_mapping({**GOOD, 'model': None, 'element_order': 2, 'reduced_model': 'trunk.npz'}, tmp_path)
     argv = commands(sc, tmp_path)['fem_sim']

@@ -4,7 +4,8 @@ fem_sim:
     mesh: default            # default (1k nodes) | medium | fine | paper (9.3k nodes)
     element_order: 1         # 1: linear tetrahedra (real time) | 2: quadratic (converged, ~1 step/s)
     reduced_model: ""        # a reduced_model .npz (bench/reduced_plant.py): step the hyper-reduced plant; the
-                             # demo's (converged) trunk: element_order 2 and softfd_sim.PROTOTYPE_REDUCED_MODEL
+                             # demo's (converged) trunk: element_order 2 and reduced_model packaged (the one
+                             # shipped with softfd_sim, softfd_sim.PROTOTYPE_REDUCED_MODEL)
     plant: prototype         # prototype (Yeoh silicone, ringed chambers, 60 mm) | legacy (the 7 mm plant)
     dt: 0.01                 # s, implicit Euler step
     real_time: false         # false: as fast as the machine allows (/clock drives everyone)

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from softfd_sim import basis_file, npz_io, reduced_model
+from softfd_sim import PROTOTYPE_REDUCED_MODEL, basis_file, npz_io, reduced_model
 from softfd_sim.faults import Fault, FaultType
 from softfd_sim.mesh import RESOLUTIONS, build_trunk_mesh
 from softfd_sim.mocap_model import MocapModel
@@ -27,6 +27,13 @@ from softfd_sim.rigid import matrix_to_quaternion
 from softfd_sim.trunk import TrunkSimulator, plant
 
 MARKER_LABELS = tuple(f'cap_{i}' for i in range(5))
+PACKAGED = 'packaged'         # reduced_model: the converged trunk shipped with softfd_sim (PROTOTYPE_REDUCED_MODEL)
+
+
+def reduced_model_file(value: str) -> str:
+    """The reduced-model file a ``reduced_model`` parameter names: '' none (the full FEM), 'packaged' the one
+    shipped with softfd_sim, else the path itself."""
+    return str(PROTOTYPE_REDUCED_MODEL) if value == PACKAGED else value
 
 
 @dataclass(frozen=True)
@@ -35,7 +42,8 @@ class DriverConfig:
 
     mesh: str = 'default'
     element_order: int = 1            # 1: linear tetrahedra, 2: quadratic (softfd_sim.elements)
-    reduced_model: str = ''           # a reduced_model file: step the hyper-reduced plant (softfd_sim.reduced_model)
+    reduced_model: str = ''           # a reduced_model file: step the hyper-reduced plant (softfd_sim.reduced_model);
+                                      # 'packaged': the converged trunk shipped with softfd_sim
     plant: str = 'prototype'          # softfd_sim.trunk.PLANTS: 'prototype' or 'legacy'
     dt: float = 0.01
     command_timeout: float = 0.25
@@ -92,7 +100,7 @@ def plant_identity(config: DriverConfig) -> str:
     stepped = 'full FEM'
     if config.reduced_model:
         try:
-            stepped = f'reduced model {npz_io.stored_hash(config.reduced_model)[:12]}'
+            stepped = f'reduced model {npz_io.stored_hash(reduced_model_file(config.reduced_model))[:12]}'
         except (OSError, ValueError) as exc:
             raise ValueError(f'parameter reduced_model: {exc}') from None
     return f'{config.plant} trunk, mesh {config.mesh}, {elements} tetrahedra, {stepped}'
@@ -107,7 +115,7 @@ def simulator(config: DriverConfig) -> TrunkSimulator:
         return TrunkSimulator(mesh, *plant(config.plant), dt=config.dt)
     try:
         return TrunkSimulator(mesh, *plant(config.plant), dt=config.dt,
-                              reduced_model=reduced_model.load(config.reduced_model))
+                              reduced_model=reduced_model.load(reduced_model_file(config.reduced_model)))
     except (OSError, ValueError) as exc:
         raise ValueError(f'parameter reduced_model: {exc}') from None
 

@@ -147,6 +147,7 @@ def test_the_plant_identity_names_the_plant_and_its_reduced_model_by_content(tmp
     _, _, digest = npz_io.load(PROTOTYPE_REDUCED_MODEL, 'reduced_model', (reduced_model.VERSION,))
     identity = plant_identity(DriverConfig(element_order=2, reduced_model=str(PROTOTYPE_REDUCED_MODEL)))
     assert identity == f'prototype trunk, mesh default, quadratic tetrahedra, reduced model {digest[:12]}'
+    assert plant_identity(DriverConfig(element_order=2, reduced_model='packaged')) == identity    # the shipped one
     (tmp_path / 'copy.npz').write_bytes(PROTOTYPE_REDUCED_MODEL.read_bytes())     # the same model under another name
     assert plant_identity(DriverConfig(element_order=2, reduced_model=str(tmp_path / 'copy.npz'))) == identity
     (tmp_path / 'bad.npz').write_bytes(b'not a zip')
