@@ -23,9 +23,8 @@
 
 Every scenario file it runs is written to ``<output>/scenarios`` (re-run one
 with ``scenario``). ``--paper`` uses the paper-size mesh (9273 nodes, about
-15x slower); ``--quick`` a shortened plan (a small envelope of 4-6 s orbits,
-shorter runs, one fault) for CI. The choices (onsets, noise, margins) and why:
-docs/demo.md.
+15x slower); ``--quick`` a shortened plan (a 4 s reference task, shorter runs,
+one fault) for CI. The choices (onsets, noise, margins) and why: docs/demo.md.
 """
 
 from __future__ import annotations
