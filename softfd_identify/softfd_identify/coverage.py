@@ -15,7 +15,7 @@ carries its coverage, learned from the training run:
   normalised by the training's own: c_train is the 5th percentile of that share along the training, at the
   states the command-driven predictor (below) gives, as the monitor evaluates it. A 1-D orbit in the 6-D
   lattice leaves most of a point's Gaussian mass on nodes beside the orbit, so the raw share on a trained
-  orbit is 0.3-0.5 for one task and near 1 for a repertoire; c = 1 means "as well covered as the training
+  orbit is only 0.3-0.5 for one task (`test_train_cli.py`); c = 1 means "as well covered as the training
   itself", 0.5 "half as well";
 
 - **a command-driven state predictor**, so that a fault cannot hide behind "untrained": the monitor judges
