@@ -85,6 +85,9 @@ def main(argv=None) -> int:
     ap.add_argument('--after', type=float, default=6.0, help='s simulated after each fault onset')
     ap.add_argument('--max-command-distance', type=float, default=DetectorConfig().max_command_distance,
                     help="fd_monitor's max_command_distance (units of u; inf: judge on the state coverage alone)")
+    ap.add_argument('--per-task-thresholds', action='store_true',
+                    help='also judge with the thresholds of the training task whose lagged commands are nearest '
+                         '(each calibrated by the margin rule on its own calibration run): an experiment')
     ap.add_argument('--json', help='results JSON')
     ap.add_argument('--plot', help='PNG: per task the largest healthy and faulty FD signal / threshold')
     args = ap.parse_args(argv)
@@ -149,6 +152,55 @@ def figure(cases: list, path) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def per_task(model, det, training, runs, tasks, faults, cases, margin, samples) -> None:
+    """The experiment of ``--per-task-thresholds``: thresholds that depend on the kind of motion. Each training
+    task's thresholds are margin x its calibration run's largest FD signal; at every sample the thresholds used
+    are those of the training task whose lagged commands (`coverage.lags`, at the sample's stamp) are nearest,
+    so they follow the commands, never the measurement. Adds ``per_task`` to each case: the first alarm of
+    the healthy run, and per fault the detection time and delay."""
+    from dataclasses import replace
+    from scipy.spatial import cKDTree
+    from softfd_identify.coverage import TAUS, lags
+    from softfd_monitor.calibrate import healthy_signals, thresholds_by
+    from softfd_monitor.fault_detector import FaultDetector, MONITORING
+    dt = 0.01
+    points, labels, table = [], [], []
+    for k, task in enumerate(training):
+        run = runs[f'cal_{task.name}']
+        table.append(thresholds_by('margin', healthy_signals(model, [samples(run)], det), margin, 0.0, 8.0))
+        L = lags(run['u'], dt, TAUS)[int(3 * max(TAUS) / dt)::10]
+        points.append(L.reshape(len(L), -1))
+        labels += [k] * len(L)
+    tree, labels, table = cKDTree(np.vstack(points)), np.array(labels), np.array(table)
+    unlimited = replace(det, thresholds=(np.inf,) * 6)
+
+    def first_alarm(run):
+        statuses = [x for x in FaultDetector(model, unlimited).run(*samples(run)) if x.state == MONITORING]
+        t_grid, L = run['t'] - dt, lags(run['u'], dt, TAUS)
+        for x in statuses:
+            k = max(int(np.searchsorted(t_grid, x.t, side='right')) - 1, 0)
+            nearest = labels[tree.query(L[k].reshape(-1))[1]]
+            if np.any(x.residual > table[nearest]):
+                return float(x.t)
+        return None
+
+    for task, case in zip(tasks, cases):
+        detections = []
+        for mode, onset, run in faults[task.name]:
+            alarm = first_alarm(run)
+            detections.append({'mode': list(mode), 'onset': onset, 'detected_at': alarm,
+                               'delay': None if alarm is None or alarm < onset else alarm - onset})
+        case['per_task'] = {'first_alarm': first_alarm(runs[f'test_{task.name}']), 'faults': detections}
+        print(f'[task_repertoire] per-task thresholds, {task.name}: healthy alarm {case["per_task"]["first_alarm"]}; '
+              'delays ' + ', '.join(_delay_cell(x) for x in detections), flush=True)
+
+
+def _delay_cell(x: dict) -> str:
+    if x['detected_at'] is None:
+        return '-'
+    return 'before onset' if x['delay'] is None else f'{x["delay"]:.2f}'
 
 
 def judge(envelope, training, held_out, outside, runs, faults, args) -> dict:
@@ -235,6 +287,8 @@ def judge(envelope, training, held_out, outside, runs, faults, args) -> dict:
                   f'max ratio judged {cases[-1]["max_ratio_judged"]}, all {cases[-1]["max_ratio_all"]:.2f}, '
                   f'alarm {cases[-1]["first_alarm"]}; delays '
                   + ', '.join('-' if x['delay'] is None else f'{x["delay"]:.2f}' for x in detections), flush=True)
+    if args.per_task_thresholds:
+        per_task(model, det, training, runs, held_out + outside, faults, cases, plan.margin, samples)
     inside = [c for c in cases if c['group'] == 'held_out']
     delays = {}
     for c in inside:
