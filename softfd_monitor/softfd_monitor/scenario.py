@@ -32,7 +32,8 @@ ARCHITECTURE.md: ``faults`` (type, segment, onset, detected_at, delay, and with 
 {type, segment, at} of the alarm's diagnosis, type and segment null when it answered unknown, segment
 null when it told the type but not the segment; null when there was no diagnosis),
 ``false_alarms``, ``alarm_count``, ``duration``, ``wall_time`` (the runner
-adds ``gaps`` and ``samples_lost``). `first_alarm` re-decides a recorded
+adds ``gaps`` and ``samples_lost``, and with a model `judged`'s ``judged_time``, ``untrained_time``,
+``judged_share``, ``model_plant`` and ``plant_mismatch``). `first_alarm` re-decides a recorded
 run's FD signals under other thresholds (what another rule would have done).
 """
 
