@@ -88,6 +88,8 @@ def main(argv=None) -> int:
     ap.add_argument('--per-task-thresholds', action='store_true',
                     help='also judge with the thresholds of the training task whose lagged commands are nearest '
                          '(each calibrated by the margin rule on its own calibration run): an experiment')
+    ap.add_argument('--baselines', help='instead of judging: the model against the baselines (linear, SINDy, '
+                    'persistence) fitted on the same training runs, open loop on every held-out task; JSON path')
     ap.add_argument('--json', help='results JSON')
     ap.add_argument('--plot', help='PNG: per task the largest healthy and faulty FD signal / threshold')
     args = ap.parse_args(argv)
@@ -118,6 +120,8 @@ def main(argv=None) -> int:
     plan_warmup, window = 10.0, 1.5
     faults = fault_runs(held_out + outside, cache, args.after, test_seed, plan_warmup + window)
     sim_wall = time.monotonic() - start
+    if args.baselines:
+        return compare_baselines(training, held_out, runs, args)
     result = judge(envelope, training, held_out, outside, runs, faults, args)
     result['simulation_wall_time'] = sim_wall
     print(json.dumps(result['summary'], indent=1))
@@ -152,6 +156,35 @@ def figure(cases: list, path) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def compare_baselines(training, held_out, runs, args) -> int:
+    """The cached model (`judge` trains it) and the baselines fitted on the same training runs (after SETTLE),
+    open loop over 1 s windows and observer-driven (gain 2) on each held-out task after the warm-up
+    (`evaluate.evaluate`); writes --baselines."""
+    from softfd_identify import baselines, evaluate
+    from softfd_identify.model import ConstantModel
+    from softfd_identify.training_data import resample, skip_start
+    from softfd_monitor.repertoire import SETTLE, samples
+    from softfd_sim.sim_bench import write_results
+    model = ConstantModel.load(Path(args.cache) / 'model.npz')
+    dt = 0.01
+    train = []
+    for task in training:
+        train += skip_start(resample(*samples(runs[f'train_{task.name}'], dt), None, dt, 0.1, task.name), SETTLE)
+    fitted = baselines.fit(train, baselines.NAMES)
+    cases = []
+    for task in held_out:
+        series = resample(*samples(runs[f'test_{task.name}'], dt), None, dt, 0.1, task.name)
+        result = evaluate.evaluate(model, series, skip=10.0, baselines=fitted)
+        cases.append({'task': task.as_dict(), 'open_loop_nrmse': result['open_loop']['nrmse'],
+                      'observer_nrmse': result['observer']['nrmse'],
+                      'baselines': {name: {'open_loop_nrmse': r['open_loop']['nrmse'],
+                                           'observer_nrmse': r['observer']['nrmse']}
+                                    for name, r in result['baselines'].items()}})
+        print(f'[task_repertoire] {task.name}:\n' + evaluate.table(result), flush=True)
+    write_results(args.baselines, 'task_repertoire_baselines', cases, model_id=model.model_id)
+    return 0
 
 
 def per_task(model, det, training, runs, tasks, faults, cases, margin, samples) -> None:
