@@ -20,6 +20,10 @@ fem_sim's simulator and mocap, mocap_state's estimator, the nodes' code):
    false alarms, the share of the monitored time judged, and the model's open-loop NRMSE (1 s) beside
    persistence.
 
+Options for what was tried beside: ``--per-task-thresholds`` (the thresholds of the training task whose
+command history is nearest), ``--baselines FILE`` (instead of judging: the model against the linear, SINDy
+and persistence baselines fitted on the same training runs, on every held-out task).
+
 Runs are cached in ``--cache`` (one .npz per task and seed, and the model), so a re-run only re-judges.
 Writes the JSON (`softfd_sim.sim_bench.write_results`) and with ``--plot`` a PNG (per task the largest
 healthy FD signal / threshold and the largest after a fault's onset, with the share judged).
