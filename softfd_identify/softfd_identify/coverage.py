@@ -100,13 +100,16 @@ class CommandState:
 
 
 def fit_predictor(U: list, X: list, dt: float, taus=TAUS) -> np.ndarray:
-    """The predictor's regression B (features, r): states X[j] (k_j, r) on the lagged commands U[j] (k_j, m)
+    """The predictor's regression B (features, r): states X[j] (k_j, r) on the lagged commands of U[j] (k_j, m)
     (grids of step dt, each from rest on its first command), by ridge least squares over the samples at
     least 3 max(taus) into each run (before that the lags have not forgotten their start)."""
-    taus = np.asarray(taus, float)
-    Phi = np.vstack([lag_features(lags(np.asarray(u, float), dt, taus)) for u in U])
-    settled = np.concatenate([np.arange(len(u)) * dt >= 3 * taus.max() for u in U])
-    X, Phi = np.vstack(X)[settled], Phi[settled]
+    return _regress([lags(np.asarray(u, float), dt, taus) for u in U], X, int(np.ceil(3 * max(taus) / dt)))
+
+
+def _regress(Ls: list, X: list, settle: int) -> np.ndarray:
+    """`fit_predictor` on the lagged commands Ls[j] (k_j, len(taus), m), from sample ``settle`` of each run."""
+    Phi = np.vstack([lag_features(L[settle:]) for L in Ls])
+    X = np.vstack([x[settle:] for x in X])
     if len(X) < Phi.shape[1]:
         raise ValueError(f'coverage: {len(X)} settled samples for {Phi.shape[1]} features; train on longer runs')
     scale = np.maximum(np.abs(Phi).max(axis=0), 1e-12)
@@ -164,18 +167,17 @@ class Coverage:
         lattice, dt = RBFLattice(spec), trainer.config.identifier.dt
         rate = trainer.config.identifier.gamma * trainer.config.passes * dt       # Gamma passes dt
         excitation = np.zeros(spec.n_nodes)
-        for s in trainer.series:
-            for zk in basis.to_lattice(trainer.nn_input(s)):
+        for x in trainer.inputs:                          # the NN input along the series trained on
+            for zk in basis.to_lattice(x):
                 idx, sk = lattice.active(zk)
                 excitation[idx] += rate * sk * sk
-        U = [s.u for s in trainer.recorded]
-        B = fit_predictor(U, [trainer.nn_input(s) for s in trainer.recorded], dt, taus)
         settle = int(np.ceil(3 * max(taus) / dt))
-        kept = np.vstack([lags(u, dt, taus)[settle::LAG_EVERY].reshape(-1, len(taus) * u.shape[1]) for u in U])
+        Ls = [lags(s.u, dt, taus) for s in trainer.recorded]
+        B = _regress(Ls, [trainer.nn_input(s) for s in trainer.recorded], settle)
+        kept = np.vstack([L[settle::LAG_EVERY].reshape(-1, L[0].size) for L in Ls])
         nodes = np.flatnonzero(excitation)
         coverage = cls(spec, nodes, excitation[nodes], taus, B, basis.x_center, basis.x_scale, e_min, kept)
-        predictor = coverage.predictor()
-        raw = [coverage.share(x) for u in U for x in predictor.run(u, dt)[settle::LAG_EVERY]]
+        raw = [coverage.share(x) for L in Ls for x in lag_features(L[settle::LAG_EVERY]) @ B]
         coverage.c_train = float(np.clip(np.percentile(raw, 5), 1e-6, 1.0)) if raw else 1.0
         return coverage
 

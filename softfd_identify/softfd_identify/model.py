@@ -9,8 +9,8 @@ weights of only the nodes training reached (the rest are zero), in single
 precision (the weights are known to far fewer digits than that), compressed;
 the lattice specification; and what is needed to use it on the robot: the
 POD basis's C_r, y_ref, x_center, x_scale and basis id; and, from version 3, the model's coverage
-(`softfd_identify.coverage`: the excitation of the nodes training reached and the command-driven state
-predictor), so that a monitor knows where the model can judge. Its metadata names the plant it was trained
+(`softfd_identify.coverage`: the learning exponents of the nodes training reached, the command-driven state
+predictor and the commands' history the training saw), so that a monitor knows where the model can judge. Its metadata names the plant it was trained
 on (``plant``) and the input envelope of its training tasks (``input_envelope``) when the trainer was told
 them. Its content hash is the ``model_id`` the monitor reports.
 """

@@ -94,7 +94,7 @@ class Trainer:
             raise ValueError(f'lattice dimension {config.lattice.dim} != basis r = {basis.r}')
         self.basis, self.config, self.threads = basis, config, threads
         self.identifier = None
-        self.series, self.recorded = [], []
+        self.series, self.recorded, self.inputs = [], [], []
         self.history = TrainHistory()
 
     def total_steps(self, series: list[Series]) -> int:
@@ -111,7 +111,7 @@ class Trainer:
         m = series[0].u.shape[1]
         ident = RBFIdentifier(RBFLattice(cfg.lattice), m, cfg.identifier, basis.to_lattice, self.threads)
         self.identifier, self.history = ident, TrainHistory()
-        inputs = [self.nn_input(s) for s in series]
+        self.inputs = inputs = [self.nn_input(s) for s in series]      # the NN input along each series
         dt, done, next_norm = cfg.identifier.dt, 0, 0.0
         for p in range(cfg.passes):
             if p == cfg.passes - cfg.average_passes:

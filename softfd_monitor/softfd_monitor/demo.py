@@ -337,12 +337,13 @@ class Demo:
         """``bags/<name>``: a run's actuator_cmd and end_effector, as `record` writes them (a bag is written
         whole from its run: an older one of that name is replaced)."""
         from softfd_identify.training_data import write_bag
+        from softfd_monitor.repertoire import samples
         bag = self.folder / 'bags' / name
         if bag.exists():
             shutil.rmtree(bag)
         bag.parent.mkdir(parents=True, exist_ok=True)
-        # u applied over the step that ended at t was commanded at the step's start (fem_sim's lockstep)
-        write_bag(bag, run['t'] - self.plan.driver_config().dt, run['u'], run['t_y'], run['y'])
+        u, y = samples(run, self.plan.driver_config().dt)
+        write_bag(bag, u.t, u.values, y.t, y.values)
         return bag
 
     def pod(self, runs: list) -> Path:

@@ -298,7 +298,7 @@ class FaultDetector:
         if self.predictor.L is None:
             self.predictor.reset(self.commands.at(t0))
         if u is None:
-            n = max(1, int(np.ceil((t - t0) / 0.01 - 1e-9)))
+            n = self.observer.substeps(t - t0)
             u = self.commands.means(t0 + (t - t0) * np.arange(n + 1) / n)
         h = (t - t0) / len(u)
         for uj in u:

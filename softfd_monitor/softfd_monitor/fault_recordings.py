@@ -32,6 +32,7 @@ from softfd_identify.model_bank import mode_name
 from softfd_identify.training_data import write_bag
 from softfd_monitor.demo import Plan
 from softfd_monitor.plant_runs import branches
+from softfd_monitor.repertoire import samples
 from softfd_sim.faults import DEFAULT_MAGNITUDE, SEGMENT_ALL, Fault, FaultType
 from softfd_sim.sim_driver import DriverConfig
 
@@ -62,8 +63,8 @@ def record(plan: Plan, output: Path, onsets, after: float, seed: int, magnitudes
     dt = DriverConfig().dt
     labels = {}
     for (m, onset), name, fault, run in zip(keys, names, faults, runs):
-        # u applied over the step that ended at t was commanded at the step's start (fem_sim's lockstep)
-        write_bag(output / name, run['t'] - dt, run['u'], run['t_y'], run['y'])
+        u, y = samples(run, dt)                 # each command stamped at the start of the step it acted over
+        write_bag(output / name, u.t, u.values, y.t, y.values)
         labels[name] = {'type': m[0], **({} if m[1] is None else {'segment': m[1]})}
         log(f'[fault_recordings] wrote {name} (magnitude {fault.magnitude:g})')
     path = output / 'labels.yaml'

@@ -76,8 +76,10 @@ class FDMonitorNode(Node):
         self.model_id, self.frame_id, self.thresholds_note = model.model_id, p['frame_id'], p['thresholds_note']
         self.model_plant, self.plant = model.metadata.get('plant', ''), ''
         self.set_plant(p['plant'])
+        self._diagnostics_sub = None
         if not self.plant:                      # a simulated trunk announces itself: fem_sim's plant_identity
-            self.create_subscription(DiagnosticArray, '/diagnostics', self.on_diagnostics, STREAM)
+            self._diagnostics_sub = self.create_subscription(DiagnosticArray, '/diagnostics', self.on_diagnostics,
+                                                             STREAM)
         if model.coverage is None:
             self.get_logger().warn('the model records no coverage (a file before version 3): every sample is judged, '
                                    'also where the model was never trained')
@@ -109,10 +111,11 @@ class FDMonitorNode(Node):
 
     def on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
-            if status.name.startswith('fem_sim') and not self.plant:
-                announced = next((kv.value for kv in status.values if kv.key == 'plant_identity'), '')
-                if announced:
-                    self.set_plant(announced)
+            announced = next((kv.value for kv in status.values if kv.key == 'plant_identity'), '')
+            if status.name.startswith('fem_sim') and announced and self._diagnostics_sub is not None:
+                self.set_plant(announced)
+                self.destroy_subscription(self._diagnostics_sub)    # once known, /diagnostics is not read
+                self._diagnostics_sub = None
 
     @staticmethod
     def make_isolator(p: dict, model, config: DetectorConfig) -> FaultIsolator:
