@@ -43,7 +43,10 @@ import numpy as np
 from softfd_identify.rbf_lattice import LatticeSpec, RBFLattice
 
 TAUS = (0.3, 1.0, 3.0)        # s: the predictor's command lags
-LAG_EVERY = 10                # training samples between the kept lagged commands
+LAG_EVERY = 2                 # training samples between the kept lagged commands: on the fastest orbit of the
+                              # envelope (4 s, full amplitude) the 0.3 s lag moves 0.03 in 2 samples, a third of
+                              # max_command_distance (every 10th: a trained task's own run was beyond 0.1 2.5 %
+                              # of the time, and never judged for a whole window)
 E_MIN = 3.0                   # learning exponent at which a node counts as trained (exp(-3): 5 % error left)
 RIDGE = 1e-6                  # of the predictor's regression, relative to the features' scale
 ARRAYS = ('coverage_nodes', 'coverage_excitation', 'coverage_taus', 'coverage_B', 'coverage_settings',

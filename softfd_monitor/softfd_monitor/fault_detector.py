@@ -36,6 +36,13 @@ fault of the plant changes: a blocked tube or a stuck segment that drives the tr
 region is judged as long as the commands are those of a trained task, so a fault cannot hide behind
 UNTRAINED. A model without coverage judges everywhere.
 
+Task patterns (`softfd_identify.task_patterns`: one model per task of a lab's repertoire, on one POD basis):
+the pattern in force is recalled from the same lagged commands (the nearest training within
+``max_command_distance``, kept while within it), and its model, coverage and thresholds judge. The observer
+runs on the pattern in force; at a change of pattern it keeps its state (one basis) and runs on the new
+model, and the new pattern judges from ``resume_warmup`` s later (its model's transient and a window of its own
+residuals; the time between is not judged). No pattern within reach: UNTRAINED, as outside a model's coverage.
+
 States (softfd_msgs/FaultStatus): WARMUP for ``warmup`` s after the start
 (``resume_warmup`` s after a restart or a re-arm): the observer converges and
 the window fills, residuals computed, no decision; MONITORING; UNTRAINED: the
@@ -55,7 +62,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from softfd_identify.coverage import lag_features
 from softfd_identify.fd_observer import FDObserver
+from softfd_identify.task_patterns import TaskPatterns, recall
 from softfd_monitor.command_history import CommandHistory
 from softfd_monitor.l1_window import SlidingL1Norm
 from softfd_monitor.stream_gaps import StreamGaps
@@ -72,7 +81,7 @@ STATE_NAMES = {WARMUP: 'warm-up', MONITORING: 'monitoring', FAULT: 'fault', STAL
 class DetectorConfig:
     """The decision's parameters (SI units); `validate` names any that is wrong."""
 
-    thresholds: tuple = (np.inf,) * 6      # rho_bar_i, m and m/s
+    thresholds: tuple = (np.inf,) * 6      # rho_bar_i, m and m/s (task patterns: 6 per pattern, in their order)
     window_length: float = 1.5             # T, s (the paper: 1.5 s)
     observer_gain: float = 8.0             # K_y = -gain C_r^-1, 1/s (the paper: 2; why 8: docs/fault_detection.md)
     warmup: float = 10.0                   # s after start: observer transient + window fill + robot start-up
@@ -85,10 +94,12 @@ class DetectorConfig:
                                            # (softfd_identify.coverage; docs/fault_detection.md section 9)
     max_command_distance: float = 0.1      # units of u: the lagged commands' distance to the training's, at most
 
-    def validate(self, p: int = 6) -> None:
+    def validate(self, p: int = 6, patterns: int = 1) -> None:
         th = np.asarray(self.thresholds, float)
-        if th.shape != (p,) or np.any(np.isnan(th)) or np.any(th <= 0):
-            raise ValueError(f'thresholds: need {p} numbers > 0 (inf: channel not used), got {list(self.thresholds)}')
+        if th.shape != (p * patterns,) or np.any(np.isnan(th)) or np.any(th <= 0):
+            each = f' ({p} per task pattern, {patterns} patterns)' if patterns > 1 else ''
+            raise ValueError(f'thresholds: need {p * patterns} numbers > 0{each} (inf: channel not used), got '
+                             f'{list(self.thresholds)}')
         for name in ('window_length', 'observer_gain', 'stale_timeout'):
             if not (np.isfinite(getattr(self, name)) and getattr(self, name) > 0):
                 raise ValueError(f'{name}: must be > 0, got {getattr(self, name)}')
@@ -122,12 +133,14 @@ class Alarm:
     channels: list
     residual: np.ndarray
     threshold: np.ndarray
+    pattern: str = ''          # the task pattern that judged ('' for one model)
 
     @property
     def message(self) -> str:
         ratios = ', '.join(f'{self.residual[i] / self.threshold[i]:.2f}' for i in self.channels)
         names = ', '.join(f'y{i + 1}' for i in self.channels)
-        return f'fault detected at t = {self.t_d:.3f} s on {names} (residual/threshold {ratios})'
+        task = f', task {self.pattern}' if self.pattern else ''
+        return f'fault detected at t = {self.t_d:.3f} s on {names} (residual/threshold {ratios}{task})'
 
 
 @dataclass
@@ -140,6 +153,7 @@ class Counters:
     restarts: int = 0         # gaps longer than max_bridge: observer restarted
     judged_time: float = 0.0  # s after the warm-up in which decisions were made (MONITORING or FAULT)
     untrained_time: float = 0.0   # s after the warm-up not judged: the commands outside the model's coverage
+    pattern_changes: int = 0      # task patterns: changes of the pattern in force
 
     @property
     def judged_share(self) -> float | None:
@@ -154,17 +168,26 @@ class FaultDetector:
     RECENT = 60.0                              # s of judged / untrained spans kept for `untrained_share`
 
     def __init__(self, model, config: DetectorConfig = DetectorConfig(), isolator=None):
-        """``isolator``: a `softfd_monitor.fault_isolator.FaultIsolator` whose bank observers this steps beside
-        its own (the same arguments) and which isolates each alarm; None: detection only."""
-        p = model.C_r.shape[0]
-        config.validate(p)
-        self.model, self.config = model, config
-        self.thresholds = np.asarray(config.thresholds, float)
-        self.observer = FDObserver(model, config.observer_gain)
+        """``model``: a `ConstantModel`, or `TaskPatterns` (module docstring; ``config.thresholds`` then holds p per
+        pattern). ``isolator``: a `softfd_monitor.fault_isolator.FaultIsolator` whose bank observers this steps
+        beside its own (the same arguments) and which isolates each alarm; None: detection only."""
+        self.patterns = model if isinstance(model, TaskPatterns) else None
+        models = model.models if self.patterns is not None else [model]
+        if self.patterns is not None and isolator is not None:
+            raise ValueError('a bank isolates the alarms of one model, not of task patterns')
+        p = models[0].C_r.shape[0]
+        config.validate(p, len(models))
+        self.config = config
+        self._thresholds = np.asarray(config.thresholds, float).reshape(len(models), p)
+        self._observers = [FDObserver(m, config.observer_gain) for m in models]
+        self._coverages = [getattr(m, 'coverage', None) for m in models]
+        self.active = 0                        # the pattern whose model the observer runs (0: the one model)
+        self.recalled = None if self.patterns is not None else 0   # the pattern in force (None: none)
+        self.model, self.observer, self.thresholds = models[0], self._observers[0], self._thresholds[0]
         self.window = SlidingL1Norm(config.window_length, p)
         self.counters = Counters()
         self.gaps = StreamGaps()               # gaps and samples lost, from the stamps
-        self.commands = CommandHistory(model.m)
+        self.commands = CommandHistory(models[0].m)
         self.alarms: list[Alarm] = []
         self.isolator = isolator
         self.state = WARMUP
@@ -174,11 +197,24 @@ class FaultDetector:
         self._warmup_next = config.warmup
         self._pending: deque = deque()         # (t, y, arrival) submitted, waiting for their commands
         self._last_pressure = -np.inf          # stamp of the last chamber pressures accepted
-        self.coverage = model.coverage if getattr(model, 'coverage', None) is not None else None
-        self.predictor = self.coverage.predictor() if self.coverage is not None else None
-        self.covered = self.coverage is None   # the commanded state and command history are in the coverage
-        self._covered_since = -np.inf if self.coverage is None else None
+        self.predictor = self._coverages[0].predictor() if self._coverages[0] is not None else None
+        self.covered = self.predictor is None  # the commanded state and command history are in the coverage
+        self._covered_since = -np.inf if self.predictor is None else None
+        self._pattern_from = -np.inf           # the pattern in force judges a window after this stamp
+        self._first_recall = None              # stamp of the first pattern recalled
         self._recent: deque = deque()          # (t, span, untrained) of the samples of the last RECENT s
+
+    @property
+    def coverage(self):
+        """The coverage of the pattern in force (of the one model; None: it judges everywhere)."""
+        return self._coverages[self.active]
+
+    @property
+    def pattern(self) -> str:
+        """The name of the task pattern in force ('' for one model, or when none is)."""
+        if self.patterns is None or self.recalled is None:
+            return ''
+        return self.patterns.names[self.recalled]
 
     def command(self, t: float, u) -> str | None:
         """Actuator command u (m,) stamped t (s), in force from t; None, or why it was rejected (counted)."""
@@ -191,7 +227,7 @@ class FaultDetector:
         """Chamber gauge pressures p (3,) Pa stamped t (s), where the actuators report them: to the isolator (the
         segment of a stuck segment, `fault_isolator`); None, or why they were rejected (counted)."""
         p = np.asarray(p, float)
-        if p.shape != (self.model.m,) or not np.all(np.isfinite(p)) or not np.isfinite(t):
+        if p.shape != (self.commands.m,) or not np.all(np.isfinite(p)) or not np.isfinite(t):
             self.counters.rejected_pressures += 1
             return f'pressures must be {self.model.m} finite values with a finite stamp'
         if t <= self._last_pressure:
@@ -257,7 +293,7 @@ class FaultDetector:
         if self.state == MONITORING and exceeded.any():
             self.state = FAULT
             self.alarms.append(Alarm(len(self.alarms) + 1, t, np.flatnonzero(exceeded).tolist(), residual.copy(),
-                                     self.thresholds.copy()))
+                                     self.thresholds.copy(), self.pattern))
             if self.isolator is not None:
                 self.isolator.start(self.alarms[-1].alarm_id, t)
         return Status(t, self.state, y, y_bar, residual, exceeded)
@@ -303,11 +339,34 @@ class FaultDetector:
         h = (t - t0) / len(u)
         for uj in u:
             self.predictor.step(uj, h)
-        covered = (self.coverage.judge(self.predictor.x) >= self.config.min_coverage
-                   and self.coverage.command_distance(self.predictor.L) <= self.config.max_command_distance)
+        L = self.predictor.L
+        if self.patterns is not None:
+            k = recall([c.command_distance(L) for c in self._coverages], self.config.max_command_distance,
+                       self.recalled)
+            if k is not None and k != self.active:
+                self._change_pattern(k)
+                self._pattern_from = t + max(self.config.resume_warmup - self.config.window_length, 0.0)
+            if k is not None and self._first_recall is None:
+                self._first_recall = t
+            self.recalled = k
+            covered = k is not None and self.coverage.judge(lag_features(L) @ self.coverage.B) >= self.config.min_coverage
+        else:
+            covered = (self.coverage.judge(self.predictor.x) >= self.config.min_coverage
+                       and self.coverage.command_distance(L) <= self.config.max_command_distance)
         if covered and not self.covered:
             self._covered_since = t
+        if covered:                            # a window of the new pattern's own residuals after its transient
+            self._covered_since = max(self._covered_since, self._pattern_from)
         self.covered = covered
+
+    def _change_pattern(self, k: int) -> None:
+        """The observer on pattern k's model from the present state (one POD basis: the state carries over)."""
+        x_bar = self.observer.x_bar
+        self.active = k
+        self.model, self.observer, self.thresholds = self.patterns.models[k], self._observers[k], self._thresholds[k]
+        self.observer.x_bar = None if x_bar is None else x_bar.copy()
+        if self._first_recall is not None:     # the first pattern recalled is no change
+            self.counters.pattern_changes += 1
 
     def _restart(self, t: float, y: np.ndarray) -> None:
         """Observer from the measurement, window emptied, warm-up; a latched fault stays latched."""

@@ -243,3 +243,67 @@ def test_a_command_history_the_training_never_saw_is_not_judged_even_at_a_traine
         det.sample(t, np.zeros(6))
     assert det.coverage.judge(det.predictor.x) > 0.5 and det.state == UNTRAINED
     assert det.coverage.command_distance(det.predictor.L) == pytest.approx(np.sqrt(3) * 0.1, rel=0.02)  # 3 s lag: 96 %
+
+
+def pattern_model(u_held, drift=0.0):
+    """The zero model (f = drift on x_1, through its affine constant) whose coverage is the training of u held at
+    ``u_held``: every lattice node trained, the lagged commands those of the hold."""
+    from softfd_identify.coverage import Coverage
+    model = zero_model()
+    model.basis_id = 'one-basis'
+    A1 = np.zeros((7, 6), np.float32)
+    A1[6, 0] = drift                                      # [z; 1] -> f: the constant row
+    model.A1_bar, model.A2_bar = A1, np.zeros((7, 6, 3), np.float32)
+    spec = model.spec
+    model.coverage = Coverage(spec, np.arange(spec.n_nodes), np.full(spec.n_nodes, 10.0), (0.3, 1.0, 3.0),
+                              np.zeros((19, 6)), np.zeros(6), np.ones(6), lags=np.tile(np.asarray(u_held, float), (4, 3)))
+    return model
+
+
+def test_task_patterns_judge_with_the_model_and_thresholds_the_commands_recall():
+    from softfd_identify.task_patterns import TaskPatterns
+    # 'push' predicts x_1' = 0.01 m/s: against a still trunk its steady residual is drift / gain = 5 mm
+    patterns = TaskPatterns([('rest', pattern_model([0, 0, 0])), ('push', pattern_model([0.5, 0, 0], 0.01))])
+    th_push, th_rest = (8e-3,) + (np.inf,) * 5, (1e-3,) + (np.inf,) * 5
+    det = FaultDetector(patterns, DetectorConfig(thresholds=th_push + th_rest, window_length=1.0, observer_gain=GAIN,
+                                                 warmup=2.0, resume_warmup=3.0, max_command_distance=0.1))
+    def run(t0, t1, u, y=np.zeros(6)):
+        out = []
+        for t in np.arange(t0, t1 - 1e-9, DT):
+            det.command(t, u)
+            out.append(det.sample(t, y))
+        return out
+    run(0.0, 10.0, [0, 0, 0])
+    assert det.state == MONITORING and det.pattern == 'rest' and det.thresholds[0] == 1e-3
+    statuses = run(10.0, 30.0, [0.5, 0, 0])                # the task changes: untrained until 'push' is recalled
+    assert det.pattern == 'push' and det.counters.pattern_changes == 1 and not det.alarms
+    left = next(s.t for s in statuses if s.state == UNTRAINED)
+    assert left < 10.1                                     # the 0.3 s lag leaves the rest's lags at once
+    # 'push' is recalled when the lags come within 0.1 of the hold's, 0.5 sqrt(sum_tau exp(-2 t / tau)) = 0.1, and
+    # judges resume_warmup (3 s) later
+    from scipy.optimize import brentq
+    t_recall = 10.0 + brentq(lambda t: 0.5 * np.sqrt(sum(np.exp(-2 * t / tau) for tau in (0.3, 1.0, 3.0))) - 0.1,
+                             0.1, 20.0)
+    first = next(s.t for s in statuses if s.t > left and s.state == MONITORING)
+    assert t_recall + 3.0 - DT <= first <= t_recall + 3.0 + 2 * DT
+    # judged by 'push' (its 5 mm steady residual under its 8 mm threshold, where 'rest' would have alarmed)
+    assert statuses[-1].residual[0] == pytest.approx(0.01 / GAIN, rel=0.02) and statuses[-1].state == MONITORING
+    for t in np.arange(30.0, 34.0 - 1e-9, DT):          # a fault: the trunk drifts at 1 cm/s against the model's
+        det.command(t, [0.5, 0, 0])                        # prediction, a steady residual of (0.01 + 0.01) / gain
+        det.sample(t, np.array([-0.01 * (t - 30.0), 0, 0, 0, 0, 0]))
+    (alarm,) = det.alarms
+    assert 30.0 < alarm.t_d < 33.0 and alarm.threshold[0] == 8e-3 and alarm.message.endswith('task push)')
+
+
+def test_commands_no_pattern_saw_are_not_judged_and_the_thresholds_count_per_pattern():
+    from softfd_identify.task_patterns import TaskPatterns
+    patterns = TaskPatterns([('rest', pattern_model([0, 0, 0])), ('push', pattern_model([0.5, 0, 0]))])
+    with pytest.raises(ValueError, match=r'need 12 numbers > 0 \(6 per task pattern, 2 patterns\)'):
+        FaultDetector(patterns, DetectorConfig(thresholds=(1e-3,) * 6))
+    det = FaultDetector(patterns, DetectorConfig(thresholds=(1e-3,) * 12, window_length=1.0, observer_gain=GAIN,
+                                                 warmup=2.0))
+    for t in np.arange(0.0, 20.0 - 1e-9, DT):
+        det.command(t, [0.25, 0, 0])                         # half-way between the two tasks: 0.43 from each
+        det.sample(t, np.array([0.05, 0, 0, 0, 0, 0]))       # and residuals far above every threshold
+    assert det.state == UNTRAINED and det.pattern == '' and not det.alarms
+    assert det.counters.judged_time == 0 and det.counters.untrained_time == pytest.approx(18.0 - DT, abs=1e-6)
