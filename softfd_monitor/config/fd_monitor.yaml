@@ -3,7 +3,10 @@
 # from healthy runs (a second --params-file after this one overrides these).
 fd_monitor:
   ros__parameters:
-    model_file: ""              # model .npz written by train (required)
+    model_file: ""              # model .npz written by train (this, or patterns_folder)
+    patterns_folder: ""         # task patterns: a folder of one model per task (train --task), recalled by the
+                                # commands; thresholds then 6 per pattern in their names' order, and
+                                # task_patterns (calibrate_thresholds writes it) names them
     thresholds: [.inf, .inf, .inf, .inf, .inf, .inf]   # rho_bar_i; inf: channel not used
     window_length: 1.5          # s, T of the L1 norm (paper: 1.5 s)
     observer_gain: 8.0          # K_y = -gain C_r^-1, 1/s (paper: 2; docs/fault_detection.md section 6)

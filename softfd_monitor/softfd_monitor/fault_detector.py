@@ -39,9 +39,10 @@ UNTRAINED. A model without coverage judges everywhere.
 Task patterns (`softfd_identify.task_patterns`: one model per task of a lab's repertoire, on one POD basis):
 the pattern in force is recalled from the same lagged commands (the nearest training within
 ``max_command_distance``, kept while within it), and its model, coverage and thresholds judge. The observer
-runs on the pattern in force; at a change of pattern it keeps its state (one basis) and runs on the new
-model, and the new pattern judges from ``resume_warmup`` s later (its model's transient and a window of its own
-residuals; the time between is not judged). No pattern within reach: UNTRAINED, as outside a model's coverage.
+runs on the pattern in force (on the first pattern's until one is recalled); at a change of model, the first
+recall included, it keeps its state (one basis) and runs on the new model, and the new pattern judges from
+``resume_warmup`` s later (its model's transient and a window of its own residuals; the time between is not
+judged). No pattern within reach: UNTRAINED, as outside a model's coverage.
 
 States (softfd_msgs/FaultStatus): WARMUP for ``warmup`` s after the start
 (``resume_warmup`` s after a restart or a re-arm): the observer converges and
@@ -122,6 +123,7 @@ class Status:
     y_bar: np.ndarray
     residual: np.ndarray
     exceeded: np.ndarray
+    pattern: str = ''          # the task pattern in force ('' for one model, or when none is)
 
 
 @dataclass
@@ -296,7 +298,7 @@ class FaultDetector:
                                      self.thresholds.copy(), self.pattern))
             if self.isolator is not None:
                 self.isolator.start(self.alarms[-1].alarm_id, t)
-        return Status(t, self.state, y, y_bar, residual, exceeded)
+        return Status(t, self.state, y, y_bar, residual, exceeded, self.pattern)
 
     def submit(self, t: float, y, arrival: float | None = None) -> list[Status]:
         """Live: hold the sample until its commands are known; the statuses of the samples this releases

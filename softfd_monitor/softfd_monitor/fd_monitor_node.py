@@ -1,6 +1,11 @@
 """``fd_monitor``: the fault detector of paper Section V on live topics (a thin wrapper of `FaultDetector`).
 
     fd_monitor --ros-args -p model_file:=model.npz --params-file thresholds.yaml
+    fd_monitor --ros-args -p patterns_folder:=patterns/ --params-file thresholds.yaml
+
+One model (``model_file``), or task patterns (``patterns_folder``: one model per task of a repertoire, the
+pattern in force recalled by the commands, `softfd_identify.task_patterns`; the thresholds then hold 6 per
+pattern, in the order of their task names, which ``task_patterns`` names when calibrate_thresholds wrote them).
 
 Subscribes ``actuator_cmd`` (each command in force from its stamp; an
 unstamped one from its arrival on the node clock) and ``end_effector``;
@@ -35,8 +40,11 @@ from softfd_msgs.msg import (ActuatorCommand, ActuatorState, EndEffectorState, F
                              FaultStatus)
 from softfd_msgs.srv import Rearm
 
+from rclpy.parameter import Parameter
+
 from softfd_identify.model import ConstantModel
 from softfd_identify.model_bank import SEGMENTED, ModelBank, mode_name
+from softfd_identify.task_patterns import TaskPatterns
 from softfd_monitor.fault_detector import FAULT, STALE, STATE_NAMES, UNTRAINED, DetectorConfig, FaultDetector
 from softfd_monitor.fault_isolator import FaultIsolator, IsolatorConfig
 from softfd_monitor.stream_gaps import StreamGaps
@@ -51,21 +59,20 @@ class FDMonitorNode(Node):
         super().__init__('fd_monitor')
         d = DetectorConfig()
         detector_fields = [f.name for f in fields(DetectorConfig)]
-        declared = {'model_file': '', **{name: getattr(d, name) for name in detector_fields},
+        declared = {'model_file': '', 'patterns_folder': '', **{name: getattr(d, name) for name in detector_fields},
                     'thresholds': [float('inf')] * 6, 'frame_id': 'softfd_base', 'plant': '',
                     'thresholds_note': '', 'thresholds_block_length': float('nan'),
                     'thresholds_predicted_rate': float('nan'), 'bank_folder': '',
+                    'task_patterns': Parameter.Type.STRING_ARRAY,
                     **{f'isolation_{name}': value for name, value in vars(IsolatorConfig()).items()}}
         p = {name: self.declare_parameter(name, value).value for name, value in declared.items()}
-        if not p['model_file']:
-            raise ValueError('parameter model_file: the model .npz (train) is required')
-        model = ConstantModel.load(p['model_file'])
-        if model.C_r.shape[0] != 6 or model.m != 3:
-            raise ValueError(f'model {p["model_file"]} has {model.C_r.shape[0]} outputs and {model.m} inputs; '
-                             'end_effector carries 6 and actuator_cmd 3')
+        model, models = self.load_model(p)
         try:
+            thresholds = p['thresholds']
+            if list(thresholds) == [float('inf')] * 6:      # none set: none for any pattern
+                thresholds = [float('inf')] * (6 * len(models))
             config = DetectorConfig(**{name: p[name] for name in detector_fields if name != 'thresholds'},
-                                    thresholds=tuple(p['thresholds']))
+                                    thresholds=tuple(thresholds))
             isolator = self.make_isolator(p, model, config) if p['bank_folder'] else None
             self.detector = FaultDetector(model, config, isolator)
         except ValueError as exc:
@@ -73,14 +80,14 @@ class FDMonitorNode(Node):
         if np.all(np.isinf(config.thresholds)):
             self.get_logger().warn('no thresholds set: residuals are published, no fault can be detected '
                                    '(calibrate_thresholds writes them)')
-        self.model_id, self.frame_id, self.thresholds_note = model.model_id, p['frame_id'], p['thresholds_note']
-        self.model_plant, self.plant = model.metadata.get('plant', ''), ''
+        self.frame_id, self.thresholds_note = p['frame_id'], p['thresholds_note']
+        self.model_plant, self.plant = models[0].metadata.get('plant', ''), ''
         self.set_plant(p['plant'])
         self._diagnostics_sub = None
         if not self.plant:                      # a simulated trunk announces itself: fem_sim's plant_identity
             self._diagnostics_sub = self.create_subscription(DiagnosticArray, '/diagnostics', self.on_diagnostics,
                                                              STREAM)
-        if model.coverage is None:
+        if models[0].coverage is None:
             self.get_logger().warn('the model records no coverage (a file before version 3): every sample is judged, '
                                    'also where the model was never trained')
         self.predicted_rate = p['thresholds_predicted_rate']
@@ -97,9 +104,33 @@ class FDMonitorNode(Node):
         self.create_timer(1.0, self.publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.invalid = 0
         self.received = StreamGaps()    # every end_effector stamp received, usable or not: what transport lost
-        self.get_logger().info(f'model {model.model_id[:12]} ({len(model.nodes)} nodes), T = {config.window_length:g} s, '
-                               f'warm-up {config.warmup:g} s, thresholds {list(config.thresholds)}'
-                               + (f' ({self.thresholds_note})' if self.thresholds_note else ''))
+        what = (f'model {model.model_id[:12]} ({len(model.nodes)} nodes)' if isinstance(model, ConstantModel) else
+                f'{len(models)} task patterns ({", ".join(model.names)})')
+        self.get_logger().info(f'{what}, T = {config.window_length:g} s, warm-up {config.warmup:g} s, thresholds '
+                               f'{list(config.thresholds)}' + (f' ({self.thresholds_note})' if self.thresholds_note else ''))
+
+    @staticmethod
+    def load_model(p: dict) -> tuple:
+        """(what the detector judges with: the ConstantModel or the TaskPatterns; its models)."""
+        if bool(p['model_file']) == bool(p['patterns_folder']):
+            raise ValueError('parameter model_file or patterns_folder: give one (a model .npz written by train, or a '
+                             'folder of task models written by train --task)')
+        if p['model_file']:
+            model = ConstantModel.load(p['model_file'])
+            models = [model]
+        else:
+            model = TaskPatterns.load(p['patterns_folder'])
+            models = model.models
+            if p['task_patterns'] is not None and list(p['task_patterns']) != model.names:
+                raise ValueError(f'parameter task_patterns: the thresholds are for the tasks {list(p["task_patterns"])}, '
+                                 f'{p["patterns_folder"]} holds {model.names}')
+            if len({m.metadata.get('plant', '') for m in models}) > 1:
+                raise ValueError(f'patterns_folder: its models were trained on different plants: '
+                                 f'{sorted({m.metadata.get("plant", "") for m in models})}')
+        if models[0].C_r.shape[0] != 6 or models[0].m != 3:
+            raise ValueError(f'the model has {models[0].C_r.shape[0]} outputs and {models[0].m} inputs; '
+                             'end_effector carries 6 and actuator_cmd 3')
+        return model, models
 
     def set_plant(self, plant: str) -> None:
         """The plant monitored; a WARN (log and /diagnostics) if the model was trained on another."""
@@ -167,7 +198,8 @@ class FDMonitorNode(Node):
         out = FaultStatus(state=status.state, y_bar=status.y_bar.tolist(), y=status.y.tolist(),
                           residual=status.residual.tolist(), threshold=self.detector.thresholds.tolist(),
                           exceeded=status.exceeded.tolist(), fault=status.state == FAULT,
-                          window_length=self.detector.config.window_length, model_id=self.model_id)
+                          window_length=self.detector.config.window_length,
+                          model_id=self.detector.model.model_id, task=status.pattern)
         out.header.stamp, out.header.frame_id = to_stamp(status.t), self.frame_id
         alarm = self.detector.latest_alarm
         if alarm is not None and alarm.t_d == status.t and status.state == FAULT:
@@ -181,7 +213,7 @@ class FDMonitorNode(Node):
     def publish_alarm(self, alarm) -> None:
         msg = FaultAlarm(detection_time=to_stamp(alarm.t_d), alarm_id=alarm.alarm_id, channels=alarm.channels,
                          residual=alarm.residual.tolist(), threshold=alarm.threshold.tolist(),
-                         model_id=self.model_id, message=alarm.message)
+                         model_id=self.detector.model.model_id, message=alarm.message)
         msg.header.stamp, msg.header.frame_id = self.get_clock().now().to_msg(), self.frame_id
         self.alarm_pub.publish(msg)
         self.get_logger().error(alarm.message)
@@ -233,7 +265,8 @@ class FDMonitorNode(Node):
                   **self.received.as_dict(), 'bridged_gaps': c.bridged, 'restarts': c.restarts,
                   'rejected_commands': c.rejected_commands, 'rejected_pressures': c.rejected_pressures,
                   'late_commands': det.commands.late,
-                  'alarms': len(det.alarms), 'model_id': self.model_id, 'thresholds': self.thresholds_note,
+                  'alarms': len(det.alarms), 'model_id': det.model.model_id, 'thresholds': self.thresholds_note,
+                  **({'task_pattern': det.pattern, 'pattern_changes': c.pattern_changes} if det.patterns else {}),
                   'judged_time': round(c.judged_time, 3), 'untrained_time': round(c.untrained_time, 3),
                   'untrained_share_last_minute': det.untrained_share(60.0), 'model_plant': self.model_plant,
                   'plant': self.plant, 'plant_mismatch': self.plant_mismatch,

@@ -341,3 +341,32 @@ def test_without_a_plant_parameter_it_checks_the_plant_a_simulator_announces(pro
     assert ros_node.spin_until(mismatch, 30), processes.output(proc)
     values = {v.key: v.value for v in diags[-1].values}
     assert (values['model_plant'], values['plant']) == ('trunk A', 'trunk B')
+
+
+def test_task_patterns_judge_with_the_task_the_commands_recall(processes, ros_node, installed, tmp_path):
+    from softfd_identify.task_patterns import TaskPatterns
+    from test_fault_detector import pattern_model
+    ids = TaskPatterns([('rest', pattern_model([0, 0, 0])), ('push', pattern_model([0.5, 0, 0]))]).save(tmp_path / 'p')
+    exe = str(installed('softfd_monitor', 'fd_monitor'))
+    common = ['--ros-args', '-p', f'patterns_folder:={tmp_path / "p"}', '-p', 'warmup:=1.0']
+    result = subprocess.run([exe, *common, '-p', 'task_patterns:=[rest, push]'], capture_output=True, text=True,
+                            timeout=60)
+    assert result.returncode == 2 and "the thresholds are for the tasks ['rest', 'push']" in result.stderr
+    result = subprocess.run([exe, *common, '-p', 'thresholds:=[1.0, 1.0, 1.0, 1.0, 1.0, 1.0]'], capture_output=True,
+                            text=True, timeout=60)
+    assert result.returncode == 2 and 'need 12 numbers > 0 (6 per task pattern, 2 patterns)' in result.stderr
+    proc = processes.start([exe, *common, '-p', 'task_patterns:=[push, rest]',
+                            '-p', f'thresholds:={[1.0] * 6 + [2.0] * 6}'])
+    ee, cmd, status = connect(ros_node, processes, proc)
+    diags = []
+    ros_node.node.create_subscription(DiagnosticArray, '/diagnostics',
+                                      lambda m: diags.extend(s for s in m.status if s.name.startswith('fd_monitor')),
+                                      STREAM)
+    cmd.publish(ActuatorCommand(u=[0.0, 0.0, 0.0]))
+    publish_samples(ros_node, ee, 4.0, (0.0, 0.0, 0.1))          # 'rest' recalled, judged resume_warmup (3 s) later
+    judged = lambda: [s for s in status if s.state == FaultStatus.STATE_MONITORING]    # noqa: E731
+    assert ros_node.spin_until(judged, 10), processes.output(proc)
+    last = judged()[-1]
+    assert last.task == 'rest' and last.model_id == ids['rest.npz'] and list(last.threshold) == [2.0] * 6
+    assert ros_node.spin_until(lambda: diags and {v.key: v.value for v in diags[-1].values}.get('task_pattern') == 'rest',
+                               10)

@@ -37,5 +37,9 @@ bool fault
 # Window length T of the L1 norm, s.
 float64 window_length
 
-# Identifier of the model in use (its content hash).
+# Identifier of the model in use (its content hash): with task patterns, the model of the pattern in force.
 string model_id
+
+# With task patterns (fd_monitor's patterns_folder): the task whose model judges, or "" when the commands are
+# those of no trained task (state STATE_UNTRAINED); "" with one model.
+string task
