@@ -1,6 +1,7 @@
 """``train``: recorded runs -> constant RBF model file (deterministic learning, paper Section IV).
 
     train bags/training --basis basis.npz --output model.npz --passes 20 --plots plots/
+    train bags/orbit_a --basis basis.npz --task orbit_a --output patterns/orbit_a.npz     (a task pattern)
 
 Reads bags (``actuator_cmd``, ``end_effector``, and ``reduced_state`` for
 state feedback) or snapshot files, runs the identifier over them for
@@ -87,13 +88,16 @@ def parse_args(argv=None):
     p.add_argument('--plant', default='', help="the plant the bags were recorded on, as fd_monitor's plant parameter "
                                                'will name it (fem_sim: its /diagnostics plant_identity)')
     p.add_argument('--envelope', help='the task envelope YAML the bags\' tasks were drawn from (recorded in the model)')
+    p.add_argument('--task', default='', help='the task the bags recorded, for a model that is one of a repertoire\'s '
+                                              'task patterns (softfd_identify.task_patterns; write it into the '
+                                              'patterns folder, on the repertoire\'s one --basis)')
     return p.parse_args(argv)
 
 
 def provenance(args) -> dict:
-    """The model's metadata on what it was trained for: ``plant`` and ``input_envelope`` (if given)."""
+    """The model's metadata on what it was trained for: ``plant``, ``input_envelope`` and ``task`` (if given)."""
     from softfd_identify.tasks import TaskEnvelope
-    out = {'plant': args.plant}
+    out = {'plant': args.plant, **({'task': args.task} if args.task else {})}
     if args.envelope:
         out['input_envelope'] = TaskEnvelope.from_yaml(args.envelope).as_dict()
     return out

@@ -39,9 +39,10 @@ def test_pipeline_writes_a_model_that_tracks_its_data(sim_files, capsys):
     model_path, plots = folder / 'model.npz', folder / 'plots'
     assert train.main([str(snaps), '--basis', str(folder / 'basis.npz'), '--output', str(model_path),
                        '--passes', '15', '--skip', '4', '--plots', str(plots), '--threads', '1', '--plant', 'trunk A',
-                       '--envelope', default_envelope_path()]) == 0
+                       '--envelope', default_envelope_path(), '--task', 'orbit_a']) == 0
     model, basis = ConstantModel.load(model_path), PODBasis.load(folder / 'basis.npz')
     assert model.metadata['plant'] == 'trunk A' and model.metadata['input_envelope']['period'] == [4.0, 16.0]
+    assert model.metadata['task'] == 'orbit_a'            # one of a repertoire's task patterns
     # the coverage: the training's own states are covered, and the commands predict them
     x = np.array([model.coverage.judge(xk) for xk in basis.project(*_states(snaps))[-400::20]])
     assert x.min() > 0.5

@@ -40,12 +40,14 @@ import argparse
 import json
 import sys
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
 from scipy import stats
 
 from softfd_identify import training_data
 from softfd_identify.model import ConstantModel
+from softfd_identify.task_patterns import TaskPatterns
 from softfd_monitor.fault_detector import MONITORING, DetectorConfig, FaultDetector
 from softfd_monitor.parameter_file import read_parameters, write_parameters
 from softfd_sim.npz_io import FileFormatError
@@ -120,16 +122,66 @@ def thresholds_by(rule: str, signals: list, margin: float, rate: float, block: f
     return np.where(peak > 0, th, np.inf)
 
 
+def pattern_signals(patterns: TaskPatterns, runs: list, config: DetectorConfig) -> dict[str, list]:
+    """Per task pattern, the stretches of healthy monitoring (stamps (k,), FD signals (k, p)) it judged in the runs
+    ((u, y) Samples): the detector recalls the pattern from the commands, as live."""
+    p = patterns.models[0].C_r.shape[0]
+    unlimited = replace(config, thresholds=(np.inf,) * (p * len(patterns.names)))
+    out: dict[str, list] = {}
+    for u, y in runs:
+        stretch, task = [], None
+        for s in list(FaultDetector(patterns, unlimited).run(u, y)) + [None]:
+            judged = s is not None and s.state == MONITORING
+            if stretch and (not judged or s.pattern != task):
+                out.setdefault(task, []).append((np.array([x.t for x in stretch]),
+                                                 np.array([x.residual for x in stretch])))
+                stretch = []
+            if judged:
+                stretch.append(s)
+                task = s.pattern
+    return out
+
+
 def calibrate(model, runs: list, config: DetectorConfig, margin: float = 1.5, rule: str = 'rate',
               rate: float = 0.01, block: float = 10.0) -> dict:
-    """Thresholds by ``rule`` (see the module docstring), both rules' predicted rates and leave-one-out margins."""
+    """Thresholds by ``rule`` (see the module docstring), both rules' predicted rates and leave-one-out margins.
+
+    ``model``: a ConstantModel, or TaskPatterns: then each pattern's thresholds from what it judged of the runs
+    (`pattern_signals`), its report under ``patterns`` (by task name), the thresholds p per pattern in their
+    order, the predicted rate the largest of the patterns' (the rate while the worst of them is in force)."""
     if rule not in RULES:
         raise ValueError(f'rule must be one of {", ".join(RULES)}, got {rule!r}')
     if not margin > 1:
         raise ValueError(f'margin must be > 1, got {margin}')
     if not (np.isfinite(rate) and rate > 0 and np.isfinite(block) and block > 0):
         raise ValueError(f'false-alarm rate and block must be > 0, got {rate} per hour and {block} s')
-    signals = healthy_signals(model, runs, config)
+    if isinstance(model, TaskPatterns):
+        signals = pattern_signals(model, runs, config)
+        missing = [name for name in model.names if name not in signals]
+        if missing:
+            raise ValueError(f'task pattern(s) {", ".join(missing)}: no healthy run judged by them (record runs of '
+                             'their tasks, longer than the warm-up)')
+        reports = {}
+        for name, m in zip(model.names, model.models):
+            try:
+                reports[name] = _report(signals[name], m, config, margin, rule, rate, block)
+            except ValueError as exc:
+                raise ValueError(f'task pattern {name}: {exc}') from None
+        rates = [r['predicted_rate_per_hour'] for r in reports.values()]
+        return {'rule': rule, 'thresholds': [x for r in reports.values() for x in r['thresholds']],
+                'task_patterns': model.names, 'patterns': reports, 'runs': len(runs),
+                'predicted_rate_per_hour': None if None in rates else max(rates),
+                'target_rate_per_hour': rate if rule == 'rate' else None, 'margin': margin, 'block_length': block,
+                'blocks': sum(r['blocks'] for r in reports.values()),
+                'monitored_time': sum(r['monitored_time'] for r in reports.values()),
+                'window_length': config.window_length, 'warmup': config.warmup, 'observer_gain': config.observer_gain}
+    result = _report(healthy_signals(model, runs, config), model, config, margin, rule, rate, block)
+    result['runs'] = len(runs)
+    return result
+
+
+def _report(signals: list, model, config: DetectorConfig, margin: float, rule: str, rate: float, block: float) -> dict:
+    """`calibrate`'s report of one model's healthy FD signals (stretches of stamps and signals)."""
     peak = np.max([r.max(axis=0) for _, r in signals], axis=0)
     maxima = block_maxima(signals, block)
     # one fit for both the rate rule's thresholds and every rule's predicted rate (the rate rule
@@ -143,14 +195,14 @@ def calibrate(model, runs: list, config: DetectorConfig, margin: float = 1.5, ru
     result = {'rule': rule, 'thresholds': thresholds.tolist(), 'healthy_peak': peak.tolist(),
               'predicted_rate_per_hour': tail.rate(thresholds) if tail else None,
               'target_rate_per_hour': rate if rule == 'rate' else None, 'margin': margin, 'block_length': block,
-              'blocks': len(maxima), 'runs': len(runs),
+              'blocks': len(maxima), 'stretches': len(signals),
               'monitored_time': float(sum(t[-1] - t[0] for t, _ in signals)),
               'gumbel': {'loc': tail.loc.tolist(), 'scale': tail.scale.tolist()} if tail else None,
               'rules': rules, 'model_id': model.model_id, 'window_length': config.window_length,
               'warmup': config.warmup, 'observer_gain': config.observer_gain}
-    if len(runs) >= 2:
+    if len(signals) >= 2:
         held_out = []
-        for k in range(len(runs)):
+        for k in range(len(signals)):
             try:
                 th = thresholds_by(rule, signals[:k] + signals[k + 1:], margin, rate, block)
             except ValueError:                  # too few blocks without run k
@@ -168,10 +220,12 @@ def note(report: dict) -> str:
     rate = report['predicted_rate_per_hour']
     rule = (f'{report["target_rate_per_hour"]:g} false alarms/h targeted' if report['rule'] == 'rate'
             else f'{report["margin"]:g} x the largest healthy FD signal')
+    which = (f'; {len(report["task_patterns"])} task patterns, each on what it judged' if 'task_patterns' in report
+             else f'; model {report["model_id"][:12]}')
     return (f'{report["rule"]} rule ({rule}) on {report["runs"]} healthy run(s), {report["monitored_time"]:.0f} s '
             f'monitored, {report["blocks"]} blocks of {report["block_length"]:g} s; predicted '
-            + ('rate not estimated (too few blocks)' if rate is None else f'{rate:.3g} false alarms/h')
-            + f'; model {report["model_id"][:12]}')
+            + ('rate not estimated (too few blocks)' if rate is None else
+               f'{"at most " if "task_patterns" in report else ""}{rate:.3g} false alarms/h') + which)
 
 
 def write_thresholds(path, report: dict, config: DetectorConfig) -> None:
@@ -183,7 +237,8 @@ def write_thresholds(path, report: dict, config: DetectorConfig) -> None:
         'thresholds': [float(x) for x in report['thresholds']], 'window_length': config.window_length,
         'observer_gain': config.observer_gain, 'warmup': config.warmup,
         'thresholds_block_length': float(report['block_length']),
-        'thresholds_predicted_rate': float('nan') if rate is None else float(rate), 'thresholds_note': line},
+        'thresholds_predicted_rate': float('nan') if rate is None else float(rate), 'thresholds_note': line,
+        **({'task_patterns': list(report['task_patterns'])} if 'task_patterns' in report else {})},
         header=f'fd_monitor thresholds, written by calibrate_thresholds: {line}\n'
                f'bags: {", ".join(report["bags"])}')
 
@@ -197,6 +252,7 @@ class ThresholdsInfo:
     note: str
     block_length: float | None
     predicted_rate_per_hour: float | None
+    task_patterns: tuple = ()      # the tasks whose thresholds these are, in order (() for one model)
 
 
 def read_thresholds(path) -> tuple[DetectorConfig, ThresholdsInfo]:
@@ -212,13 +268,30 @@ def read_thresholds(path) -> tuple[DetectorConfig, ThresholdsInfo]:
                             warmup=float(p['warmup']))
     known = lambda key: float(p[key]) if key in p and np.isfinite(float(p[key])) else None   # noqa: E731
     return config, ThresholdsInfo(str(p.get('thresholds_note', '')), known('thresholds_block_length'),
-                                  known('thresholds_predicted_rate'))
+                                  known('thresholds_predicted_rate'), tuple(p.get('task_patterns', ())))
+
+
+def table(report: dict) -> str:
+    """One model's report as a table: healthy peak, threshold and leave-one-out margin per channel, each rule's
+    predicted rate, the channels not used."""
+    lines = ['channel   healthy peak     threshold    leave-one-out margin']
+    loo = report.get('leave_one_out_margin')
+    for i, name in enumerate(('x', 'y', 'z', 'vx', 'vy', 'vz')[:len(report['thresholds'])]):
+        lines.append(f'{name:7s} {report["healthy_peak"][i]:13.4g} {report["thresholds"][i]:13.4g}'
+                     + (f' {loo[i]:12.2f}' if loo else '            -'))
+    for name, r in report['rules'].items():
+        rate = r['predicted_rate_per_hour']
+        lines.append(f'{name} rule: predicted {"-" if rate is None else f"{rate:.3g}"} false alarms per hour')
+    unused = [i for i, x in enumerate(report['thresholds']) if np.isinf(x)]
+    if unused:
+        lines.append(f'warning: channel(s) {unused} had no healthy residual at all: not used for detection')
+    return '\n'.join(lines)
 
 
 def main(argv=None) -> int:
     d = DetectorConfig()
     ap = argparse.ArgumentParser(prog='calibrate_thresholds', description=__doc__.splitlines()[0])
-    ap.add_argument('model')
+    ap.add_argument('model', help='model .npz (train), or a folder of task patterns (train --task)')
     ap.add_argument('bags', nargs='+', help='healthy-run bags (actuator_cmd, end_effector)')
     ap.add_argument('--rule', choices=RULES, default='rate', help='rate: Gumbel tail of block maxima (default); '
                     'margin: margin x the largest healthy FD signal')
@@ -233,7 +306,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     config = DetectorConfig(window_length=args.window_length, observer_gain=args.observer_gain, warmup=args.warmup)
     try:
-        model = ConstantModel.load(args.model)
+        model = TaskPatterns.load(args.model) if Path(args.model).is_dir() else ConstantModel.load(args.model)
         runs = []
         for bag in args.bags:
             samples = training_data.read_bag(bag)
@@ -247,17 +320,11 @@ def main(argv=None) -> int:
     if args.json:
         with open(args.json, 'w') as f:
             json.dump(report, f, indent=1)
-    print('channel   healthy peak     threshold    leave-one-out margin')
-    for i, name in enumerate(('x', 'y', 'z', 'vx', 'vy', 'vz')[:len(report['thresholds'])]):
-        loo = report.get('leave_one_out_margin')
-        print(f'{name:7s} {report["healthy_peak"][i]:13.4g} {report["thresholds"][i]:13.4g}'
-              + (f' {loo[i]:12.2f}' if loo else '            -'))
-    for name, r in report['rules'].items():
-        rate = r['predicted_rate_per_hour']
-        print(f'{name} rule: predicted {"-" if rate is None else f"{rate:.3g}"} false alarms per hour')
-    unused = [i for i, x in enumerate(report['thresholds']) if np.isinf(x)]
-    if unused:
-        print(f'warning: channel(s) {unused} had no healthy residual at all: not used for detection')
+    for name, r in (report['patterns'].items() if 'patterns' in report else [('', report)]):
+        print((f'task pattern {name}:\n' if name else '') + table(r))
+    if 'patterns' in report:
+        rate = report['predicted_rate_per_hour']
+        print(f'predicted: at most {"-" if rate is None else f"{rate:.3g}"} false alarms per hour (the worst pattern)')
     print(f'wrote {args.output}')
     return 0
 

@@ -122,3 +122,32 @@ def test_a_file_that_is_not_a_thresholds_file_is_refused_by_name(tmp_path):
     path.write_text('- a list\n')
     with pytest.raises(ValueError, match='not a ROS parameter file'):
         calibrate.read_thresholds(path)
+
+
+def test_task_patterns_get_thresholds_each_from_what_it_judged(tmp_path, capsys):
+    from softfd_identify.task_patterns import TaskPatterns
+    from test_fault_detector import pattern_model
+    TaskPatterns([('rest', pattern_model([0, 0, 0])), ('push', pattern_model([0.5, 0, 0]))]).save(tmp_path / 'p')
+    for name, u, amplitude in (('a', 0.0, 1e-3), ('b', 0.5, 2e-3)):
+        t = np.arange(0.0, 12.0, 0.01)
+        y = np.zeros((len(t), 6))
+        y[:, 0] = amplitude * np.sin(t)
+        training_data.write_bag(tmp_path / name, [0.0], [[u, 0.0, 0.0]], t, y)
+    out = tmp_path / 'thresholds.yaml'
+    args = ['--rule', 'margin', '--margin', '2', '--warmup', '4', '--observer-gain', '2', '--output', str(out),
+            '--json', str(tmp_path / 'r.json')]
+    assert calibrate.main([str(tmp_path / 'p'), str(tmp_path / 'a'), str(tmp_path / 'b'), *args]) == 0
+    params = yaml.safe_load(out.read_text())['fd_monitor']['ros__parameters']
+    report = json.loads((tmp_path / 'r.json').read_text())
+    assert params['task_patterns'] == ['push', 'rest']
+    # each bag judged by the pattern its commands recall: the peak of its own amplitude (the margin test's law)
+    law = 2 * np.sin(0.75) / 1.5 / np.sqrt(5)
+    assert report['patterns']['push']['healthy_peak'][0] == pytest.approx(2e-3 * law, rel=0.01)
+    assert report['patterns']['rest']['healthy_peak'][0] == pytest.approx(1e-3 * law, rel=0.01)
+    assert params['thresholds'] == pytest.approx([4e-3 * law] + [float('inf')] * 5 + [2e-3 * law] + [float('inf')] * 5,
+                                                 rel=0.01)
+    config, info = calibrate.read_thresholds(out)
+    assert info.task_patterns == ('push', 'rest') and len(config.thresholds) == 12
+    # a pattern no run recalls cannot be calibrated
+    assert calibrate.main([str(tmp_path / 'p'), str(tmp_path / 'a'), *args]) == 2
+    assert 'task pattern(s) push: no healthy run judged by them' in capsys.readouterr().err
