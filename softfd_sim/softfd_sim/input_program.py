@@ -5,7 +5,7 @@ files. Deterministic learning needs a recurrent NN input trajectory (paper
 Section IV-B); periodic programs (sine) give one.
 
     input:
-      type: sine               # sine | constant | steps | chirp | sines
+      type: sine               # sine | constant | steps | chirp | sines | sequence
       amplitude: [0.6, 0.6, 0.6]   # per segment, in units of u (|u| <= 1); or one number for all
       offset:    [0.0, 0.0, 0.0]
       period:    [8.0, 8.0, 8.0]   # s
@@ -18,6 +18,9 @@ Section IV-B); periodic programs (sine) give one.
       # amplitude and phase; a term common to the three segments moves the chamber volume, so z
       terms: [{amplitude: [0.4, 0.4, 0.4], period: 4.0, phase: [0.0, 2.0944, 4.1888]},
               {amplitude: 0.4, period: 8.0}]
+      # sequence only: programs one after another, each for its duration (s) and on its own clock (it starts
+      # at its own t = 0, as a task a lab's scheduler starts); the last one goes on
+      parts: [{duration: 40.0, input: {type: sine, ...}}, {duration: 30.0, input: {type: constant, ...}}]
 
     sine:     u_i = offset_i + amplitude_i sin(2 pi t / period_i + phase_i)
     constant: u_i = offset_i
@@ -25,8 +28,9 @@ Section IV-B); periodic programs (sine) give one.
     chirp:    u_i = offset_i + amplitude_i sin(phase_i + 2 pi (f0 t + (f1 - f0) t^2 / (2 T))),
               f0 = 1 / period_i, f1 = 1 / period_end_i, T = sweep_time (then f1 held)
     sines:    u_i = offset_i + sum_k amplitude_ki sin(2 pi t / period_k + phase_ki)
+    sequence: u = part_j(t - t_j), part j the one in force at t, t_j its start (the sum of the durations before it)
 
-``sines`` extends the shared schema of ../shared/ARCHITECTURE.md (docs/file_formats.md): three sines
+``sines`` and ``sequence`` extend the shared schema of ../shared/ARCHITECTURE.md (docs/file_formats.md): three sines
 120 deg apart sum to a constant volume, so the trunk circles but hardly rises; the prototype-scale
 training input adds a term common to the three chambers.
 
@@ -41,13 +45,14 @@ from dataclasses import dataclass, field
 import numpy as np
 import yaml
 
-TYPES = ('sine', 'constant', 'steps', 'chirp', 'sines')
+TYPES = ('sine', 'constant', 'steps', 'chirp', 'sines', 'sequence')
 _KEYS = {
     'sine': {'type', 'amplitude', 'offset', 'period', 'phase'},
     'constant': {'type', 'offset'},
     'steps': {'type', 'offset', 'steps'},
     'chirp': {'type', 'amplitude', 'offset', 'period', 'phase', 'period_end', 'sweep_time'},
     'sines': {'type', 'offset', 'terms'},
+    'sequence': {'type', 'parts'},
 }
 _TERM_KEYS = {'amplitude', 'period', 'phase'}
 
@@ -84,6 +89,7 @@ class InputProgram:
     step_times: np.ndarray = field(default_factory=lambda: np.zeros(0))
     step_values: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     terms: tuple = ()               # sines: ((amplitude (3,), period s, phase (3,)), ...)
+    parts: tuple = ()               # sequence: ((start s, InputProgram), ...)
     source: dict = field(default_factory=dict)
 
     @classmethod
@@ -125,6 +131,25 @@ class InputProgram:
                     raise ValueError(f'input.{name}.amplitude must lie in [-1, 1] (units of u)')
                 parsed.append((amplitude, float(period[0]), _term_vector(term, name, 'phase', 0.0)))
             kw['terms'] = tuple(parsed)
+        if kind == 'sequence':
+            parts = spec.get('parts')
+            if not isinstance(parts, list) or not parts:
+                raise ValueError('a sequence input needs input.parts, a list of {duration, input}')
+            parsed, start = [], 0.0
+            for k, part in enumerate(parts):
+                if not isinstance(part, dict) or set(part) != {'duration', 'input'}:
+                    raise ValueError(f'input.parts[{k}] must be a mapping with exactly the keys duration and input')
+                duration = part['duration']
+                if not isinstance(duration, (int, float)) or not (np.isfinite(duration) and duration > 0):
+                    raise ValueError(f'input.parts[{k}].duration must be a time > 0 (s), got {duration!r}')
+                if isinstance(part['input'], dict) and part['input'].get('type') == 'sequence':
+                    raise ValueError(f'input.parts[{k}].input: a sequence cannot hold a sequence')
+                try:
+                    parsed.append((start, cls.from_mapping(part['input'])))
+                except ValueError as exc:
+                    raise ValueError(f'input.parts[{k}]: {exc}') from None
+                start += float(duration)
+            kw['parts'] = tuple(parsed)
         if kind == 'steps':
             steps = spec.get('steps')
             if not isinstance(steps, list) or not steps:
@@ -161,6 +186,9 @@ class InputProgram:
 
     def __call__(self, t: float) -> np.ndarray:
         """u(t) (3,), clipped to [-1, 1]."""
+        if self.type == 'sequence':
+            start, part = next((p for p in reversed(self.parts) if p[0] <= t), self.parts[0])
+            return part(t - start)
         if self.type == 'constant':
             u = self.offset
         elif self.type == 'sine':

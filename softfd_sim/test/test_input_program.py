@@ -48,6 +48,16 @@ def test_sines_sum_their_terms_and_a_common_term_moves_the_total():
     assert np.ptp([alone(x).sum() for x in t]) < 1e-12
 
 
+def test_a_sequence_runs_each_part_on_its_own_clock_and_the_last_goes_on():
+    sine = {'type': 'sine', 'amplitude': 0.5, 'period': 4.0}
+    seq = InputProgram.from_mapping({'type': 'sequence', 'parts': [
+        {'duration': 10.0, 'input': {'type': 'constant', 'offset': [0.3, 0, 0]}}, {'duration': 5.0, 'input': sine}]})
+    part = InputProgram.from_mapping(sine)
+    np.testing.assert_allclose(seq(9.99), [0.3, 0, 0])
+    for t in (10.0, 11.0, 14.9, 30.0):                    # the sine from its own t = 0 at 10 s, on past its duration
+        np.testing.assert_allclose(seq(t), part(t - 10.0), atol=1e-15)
+
+
 def test_chirp_sweeps_frequency():
     p = InputProgram.from_mapping({'type': 'chirp', 'amplitude': 1.0, 'period': 10.0, 'period_end': 1.0,
                                    'sweep_time': 20.0})
@@ -82,6 +92,13 @@ def test_yaml_file_round_trip(tmp_path):
     ({'type': 'sines', 'terms': [{'period': -4}]}, r'input.terms\[0\].period must be > 0'),
     ({'type': 'sines', 'terms': [{'period': 4, 'amplitude': [0, 2, 0]}]}, r'input.terms\[0\].amplitude must lie'),
     ({'type': 'sines', 'terms': [{'period': 4, 'phase': [0, 1]}]}, r'input.terms\[0\].phase must be a number or'),
+    ({'type': 'sequence'}, 'needs input.parts'),
+    ({'type': 'sequence', 'parts': [{'duration': 0, 'input': PAPER_LIKE}]}, r'input.parts\[0\].duration must be'),
+    ({'type': 'sequence', 'parts': [{'input': PAPER_LIKE}]}, r'input.parts\[0\] must be a mapping with exactly'),
+    ({'type': 'sequence', 'parts': [{'duration': 1, 'input': {'type': 'sine', 'period': 0}}]},
+     r'input.parts\[0\]: input.period must be > 0'),
+    ({'type': 'sequence', 'parts': [{'duration': 1, 'input': {'type': 'sequence', 'parts': []}}]},
+     'a sequence cannot hold a sequence'),
 ])
 def test_invalid_programs_are_rejected_naming_the_key(spec, message):
     with pytest.raises(ValueError, match=message):
