@@ -50,34 +50,6 @@ from softfd_monitor.fault_detector import DetectorConfig
 POD_EVERY = 5                 # of the cached snapshots (every 10th step) kept for the POD: about 1100
 
 
-def fault_runs(tasks: list, cache: Path, after: float, seed: int, first_onset: float) -> dict:
-    """Per task, every bank mode (tube blocked and segment stuck on each segment, supply overvoltage) at its full
-    magnitude, each at an onset drawn uniformly over one input period (16 s at most) from ``first_onset`` on
-    (rng of ``seed`` and the task's index), forked off the task's healthy run (`plant_runs.branches`, mocap seed
-    ``seed``): {task name: [(mode, onset, joined series), ...]}, cached."""
-    from softfd_monitor.demo import Plan
-    from softfd_monitor.fault_recordings import BANK_MODES, fault_of
-    from softfd_monitor.plant_runs import branches, joined
-    out = {}
-    for k, task in enumerate(tasks):
-        rng = np.random.default_rng([seed, k])
-        span = min(task.period, 16.0) if np.isfinite(task.period) else 16.0
-        onsets = [float(first_onset + rng.uniform(0, span)) for _ in BANK_MODES]
-        path = cache / f'faults_{task.name}_{seed}.npz'
-        if not path.exists():
-            faults = [fault_of(mode, onset) for mode, onset in zip(BANK_MODES, onsets)]
-            healthy, runs = branches(Plan(), seed, faults, after, cache, program=task.program)
-            arrays = {}
-            for j, (branch, onset) in enumerate(zip(runs, onsets)):
-                arrays.update({f'{j}_{key}': v for key, v in joined(healthy, branch, onset).items()})
-            np.savez(path, onsets=np.array(onsets), **arrays)
-        data = dict(np.load(path))
-        out[task.name] = [(mode, float(data['onsets'][j]), {key: data[f'{j}_{key}'] for key in ('t', 'u', 't_y', 'y')})
-                          for j, mode in enumerate(BANK_MODES)]
-        print(f'[task_repertoire] {task.name}: {len(BANK_MODES)} fault runs ready', flush=True)
-    return out
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--envelope', help='task envelope YAML (default: softfd_identify/config/task_envelope.yaml)')
@@ -122,7 +94,7 @@ def main(argv=None) -> int:
     sim_wall = time.monotonic() - start
     print(f'[task_repertoire] {len(jobs)} runs ready ({time.monotonic() - start:.0f} s)', flush=True)
     plan_warmup, window = 10.0, 1.5
-    faults = fault_runs(held_out + outside, cache, args.after, test_seed, plan_warmup + window)
+    faults = repertoire.fault_runs(Plan(), held_out + outside, cache, args.after, test_seed, plan_warmup + window)
     sim_wall = time.monotonic() - start
     if args.baselines:
         return compare_baselines(training, held_out, runs, args)
