@@ -82,22 +82,39 @@ def train_patterns(training: list, runs: dict, folder: Path, passes: int, dt: fl
     return TaskPatterns.load(folder)        # with the model ids of the files
 
 
-def replay(patterns, config, run, dt):
-    """The detector's statuses and itself over a run's (u, y)."""
-    from softfd_monitor.fault_detector import FaultDetector
+def replay(patterns, config, run, dt, rearm: bool = False):
+    """The detector's statuses over a run's (u, y), the detector, and the stamps of its alarms; with ``rearm`` the
+    latch is released after each alarm (as a lab re-arms after a false alarm), so a long healthy run counts them
+    all."""
+    from softfd_monitor.fault_detector import FAULT, FaultDetector
     from softfd_monitor.repertoire import samples
     detector = FaultDetector(patterns, config)
-    return detector.run(*samples(run, dt)), detector
+    if not rearm:
+        statuses = detector.run(*samples(run, dt))
+        return statuses, detector, [a.t_d for a in detector.alarms]
+    u, y = samples(run, dt)
+    events = sorted([(t, 0, k) for k, t in enumerate(u.t)] + [(t, 1, k) for k, t in enumerate(y.t)])
+    statuses = []
+    for t, kind, k in events:
+        if kind == 0:
+            detector.command(t, u.values[k])
+            continue
+        status = detector.sample(t, y.values[k])
+        if status is not None:
+            statuses.append(status)
+            if status.state == FAULT:
+                detector.rearm()
+    return statuses, detector, [a.t_d for a in detector.alarms]
 
 
 def judge_session(patterns, config, run, parts, dt, warmup) -> dict:
     """A healthy session: false alarms, the share judged, the time judged by another pattern than the task running,
     the largest FD signal / threshold per pattern while it judged."""
     from softfd_monitor.fault_detector import FAULT, MONITORING
-    statuses, detector = replay(patterns, config, run, dt)
+    statuses, detector, alarms = replay(patterns, config, run, dt, rearm=True)
     starts = np.array([start for start, _ in parts])
     running = [parts[int(np.searchsorted(starts, s.t - 1e-9, side='right')) - 1][1].name for s in statuses]
-    judged = [s.state in (MONITORING, FAULT) for s in statuses]
+    judged = [s.state in (MONITORING, FAULT) and bool(s.pattern) for s in statuses]
     monitored = [s.t >= warmup for s in statuses]
     wrong = sum(j and s.pattern != task for s, j, task in zip(statuses, judged, running))
     th = {name: np.asarray(config.thresholds).reshape(len(patterns.names), -1)[k]
@@ -108,7 +125,8 @@ def judge_session(patterns, config, run, parts, dt, warmup) -> dict:
             peak[s.pattern] = max(peak.get(s.pattern, 0.0), float(np.max(s.residual / th[s.pattern])))
     share = {name: float(np.mean([j for j, task, m in zip(judged, running, monitored) if task == name and m]))
              for name in patterns.names}
-    return {'duration': float(statuses[-1].t), 'false_alarms': [a.t_d for a in detector.alarms],
+    return {'duration': float(statuses[-1].t), 'false_alarms': alarms,
+            'false_alarm_tasks': [running[int(np.searchsorted([x.t for x in statuses], a))] for a in alarms],
             'judged_share': float(np.mean([j for j, m in zip(judged, monitored) if m])),
             'judged_share_per_task': share, 'judged_by_another_pattern': int(wrong),
             'pattern_changes': detector.counters.pattern_changes, 'max_ratio_per_pattern': peak,
@@ -120,7 +138,11 @@ def main(argv=None) -> int:
     ap.add_argument('--envelope', help='task envelope YAML (default: softfd_identify/config/task_envelope.yaml)')
     ap.add_argument('--cache', required=True, help='folder for the simulated runs and the patterns (reused)')
     ap.add_argument('--sessions', type=int, default=4, help='healthy sessions through every training task')
-    ap.add_argument('--calibration', type=float, default=130.0, help='s each task runs for the thresholds')
+    ap.add_argument('--sweep', action='store_true',
+                    help='instead: sessions with validation seeds, judged for a grid of max_command_distance and '
+                         'pattern_settle (the choice of fd_monitor\'s defaults; nothing reported rests on it)')
+    ap.add_argument('--calibration', type=float, default=130.0,
+                    help='s each task runs for the thresholds (at least its duration in a session)')
     ap.add_argument('--held-out', type=int, default=8, help='tasks drawn from the envelope, no pattern of them')
     ap.add_argument('--periods', type=float, default=3.0, help='input periods per task after the first')
     ap.add_argument('--after', type=float, default=6.0, help='s simulated after each fault onset')
@@ -142,12 +164,17 @@ def main(argv=None) -> int:
     held_out = [envelope.draw(np.random.default_rng(s), f'test_{s}') for s in seeds.take('test', args.held_out)]
     untrained = held_out + envelope.outside()
     train_seed, cal_seed = seeds.take('training', 1)[0], seeds.take('calibration', 2)[1]
-    test_seed, session_seeds = seeds.take('test', 1)[0], seeds.take('test', args.sessions, 10)
-    seeds.check_reported([test_seed, *session_seeds])
+    test_seed = seeds.take('test', 1)[0]
+    if args.sweep:
+        session_seeds = seeds.take('validation', args.sessions)
+    else:                   # test seeds 1010 and 1011 were looked at while the recall's rule was chosen: not reported
+        session_seeds = seeds.take('test', args.sessions, 12)
+        seeds.check_reported([test_seed, *session_seeds])
     start = time.monotonic()
     jobs = [repertoire.Job(t, train_seed, repertoire.duration(t, args.periods), cache / f'train_{t.name}.npz', 10)
             for t in training]
-    jobs += [repertoire.Job(t, cal_seed, args.calibration, cache / f'patcal_{t.name}_{cal_seed}.npz') for t in training]
+    jobs += [repertoire.Job(t, cal_seed, max(args.calibration, repertoire.duration(t, args.periods)),
+                            cache / f'patcal_{t.name}_{cal_seed}.npz') for t in training]
     jobs += [repertoire.Job(t, test_seed, repertoire.duration(t, args.periods), cache / f'test_{t.name}.npz')
              for t in untrained]
     sessions = []
@@ -161,7 +188,7 @@ def main(argv=None) -> int:
     keys = ([f'train_{t.name}' for t in training] + [f'patcal_{t.name}' for t in training]
             + [f'test_{t.name}' for t in untrained] + [f'session_{s}' for s, _ in sessions])
     runs = dict(zip(keys, runs))
-    faults = repertoire.fault_runs(plan, training, cache, args.after, test_seed, plan.warmup + 1.5)
+    faults = {} if args.sweep else repertoire.fault_runs(plan, training, cache, args.after, test_seed, plan.warmup + 1.5)
     sim_wall = time.monotonic() - start
     print(f'[task_patterns] runs ready in {sim_wall:.0f} s', flush=True)
 
@@ -175,18 +202,20 @@ def main(argv=None) -> int:
         print(f'[task_patterns] {name}: thresholds x, y, z {np.round(np.array(r["thresholds"][:3]) * 1e3, 3)} mm, '
               f'{r["monitored_time"]:.0f} s judged in calibration', flush=True)
 
+    if args.sweep:
+        return sweep(patterns, config, sessions, runs, dt, plan.warmup, args.json)
     session_results = []
     for s, parts in sessions:
         result = judge_session(patterns, config, runs[f'session_{s}'], parts, dt, plan.warmup)
         result['seed'] = s
         session_results.append(result)
         print(f'[task_patterns] session {s}: {result["duration"]:.0f} s, judged {result["judged_share"]:.0%}, '
-              f'false alarms {result["false_alarms"]}, pattern changes {result["pattern_changes"]}, '
+              f'false alarms {result["false_alarms"]} (tasks {result["false_alarm_tasks"]}), pattern changes {result["pattern_changes"]}, '
               f'judged by another pattern {result["judged_by_another_pattern"]} samples', flush=True)
     detections = []
     for task in training:
         for mode, onset, run in faults[task.name]:
-            statuses, detector = replay(patterns, config, run, dt)
+            statuses, detector, _ = replay(patterns, config, run, dt)
             at_onset = next((x for x in statuses if x.t >= onset), None)
             alarm = detector.alarms[0] if detector.alarms else None
             detections.append({'task': task.name, 'mode': list(mode), 'onset': onset,
@@ -199,11 +228,11 @@ def main(argv=None) -> int:
             '-' if d['delay'] is None else f'{d["delay"]:.2f}' for d in detections[-len(faults[task.name]):]), flush=True)
     unknown = []
     for task in untrained:
-        statuses, detector = replay(patterns, config, runs[f'test_{task.name}'], dt)
+        statuses, detector, alarms = replay(patterns, config, runs[f'test_{task.name}'], dt, rearm=True)
         monitored = [x for x in statuses if x.t >= plan.warmup]
         unknown.append({'task': task.as_dict(), 'inside_envelope': bool(envelope.contains(task)),
                         'judged_share': float(np.mean([x.state == MONITORING for x in monitored])),
-                        'false_alarms': [a.t_d for a in detector.alarms], 'duration': float(statuses[-1].t)})
+                        'false_alarms': alarms, 'duration': float(statuses[-1].t)})
         print(f'[task_patterns] {task.name} (no pattern): judged {unknown[-1]["judged_share"]:.0%}, '
               f'false alarms {unknown[-1]["false_alarms"]}', flush=True)
 
@@ -235,6 +264,26 @@ def main(argv=None) -> int:
                       untrained_tasks=unknown, calibration=report, simulation_wall_time=sim_wall,
                       seeds={'training': train_seed, 'calibration': cal_seed, 'test': test_seed,
                              'sessions': session_seeds})
+    return 0
+
+
+def sweep(patterns, config, sessions, runs, dt, warmup, path) -> int:
+    """False alarms and the share judged in the validation sessions for a grid of the recall's parameters."""
+    rows = []
+    for distance in (0.02, 0.04, 0.06, 0.1):
+        for settle in (3.0, 6.0, 10.0, 15.0):
+            c = replace(config, max_command_distance=distance, pattern_settle=settle)
+            results = [judge_session(patterns, c, runs[f'session_{s}'], parts, dt, warmup) for s, parts in sessions]
+            rows.append({'max_command_distance': distance, 'pattern_settle': settle,
+                         'false_alarms': sum(len(r['false_alarms']) for r in results),
+                         'judged_share': float(np.mean([r['judged_share'] for r in results])),
+                         'healthy_time': sum(r['duration'] for r in results)})
+            print(f'[task_patterns] sweep: max_command_distance {distance:g}, pattern_settle {settle:g} s: '
+                  f'{rows[-1]["false_alarms"]} false alarms in {rows[-1]["healthy_time"]:.0f} s, judged '
+                  f'{rows[-1]["judged_share"]:.0%}', flush=True)
+    if path:
+        from softfd_sim.sim_bench import write_results
+        write_results(path, 'task_patterns_sweep', rows, seeds=[s for s, _ in sessions])
     return 0
 
 

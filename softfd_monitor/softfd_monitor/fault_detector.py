@@ -39,10 +39,11 @@ UNTRAINED. A model without coverage judges everywhere.
 Task patterns (`softfd_identify.task_patterns`: one model per task of a lab's repertoire, on one POD basis):
 the pattern in force is recalled from the same lagged commands (the nearest training within
 ``max_command_distance``, kept while within it), and its model, coverage and thresholds judge. The observer
-runs on the pattern in force (on the first pattern's until one is recalled); at a change of model, the first
-recall included, it keeps its state (one basis) and runs on the new model, and the new pattern judges from
-``resume_warmup`` s later (its model's transient and a window of its own residuals; the time between is not
-judged). No pattern within reach: UNTRAINED, as outside a model's coverage.
+runs on the pattern in force (on the first pattern's until one is recalled) and at a change of pattern keeps its
+state (one basis) and runs on the new model. After a change the new pattern judges from ``pattern_settle`` s
+later (the time between is not judged): the commands are the new task's at once, but the chambers' air still
+holds the previous task's and the trunk reaches the task's orbit only as it drains (docs/fault_detection.md
+section 10). The first pattern recalled judges at once (the warm-up covers its start). No pattern within reach: UNTRAINED, as outside a model's coverage.
 
 States (softfd_msgs/FaultStatus): WARMUP for ``warmup`` s after the start
 (``resume_warmup`` s after a restart or a re-arm): the observer converges and
@@ -94,6 +95,7 @@ class DetectorConfig:
     min_coverage: float = 0.5              # the model's coverage c at the commanded state needed to judge
                                            # (softfd_identify.coverage; docs/fault_detection.md section 9)
     max_command_distance: float = 0.1      # units of u: the lagged commands' distance to the training's, at most
+    pattern_settle: float = 10.0           # s after a change of task pattern before it judges
 
     def validate(self, p: int = 6, patterns: int = 1) -> None:
         th = np.asarray(self.thresholds, float)
@@ -104,7 +106,7 @@ class DetectorConfig:
         for name in ('window_length', 'observer_gain', 'stale_timeout'):
             if not (np.isfinite(getattr(self, name)) and getattr(self, name) > 0):
                 raise ValueError(f'{name}: must be > 0, got {getattr(self, name)}')
-        for name in ('warmup', 'resume_warmup', 'max_bridge', 'command_wait'):
+        for name in ('warmup', 'resume_warmup', 'max_bridge', 'command_wait', 'pattern_settle'):
             if not (np.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 raise ValueError(f'{name}: must be >= 0 s, got {getattr(self, name)}')
         if not 0 <= self.min_coverage <= 1:
@@ -343,11 +345,11 @@ class FaultDetector:
             self.predictor.step(uj, h)
         L = self.predictor.L
         if self.patterns is not None:
-            k = recall([c.command_distance(L) for c in self._coverages], self.config.max_command_distance,
-                       self.recalled)
+            k = self._recall(L)
             if k is not None and k != self.active:
+                if self._first_recall is not None:     # a window of the new pattern's residuals, settled
+                    self._pattern_from = t + max(self.config.pattern_settle - self.config.window_length, 0.0)
                 self._change_pattern(k)
-                self._pattern_from = t + max(self.config.resume_warmup - self.config.window_length, 0.0)
             if k is not None and self._first_recall is None:
                 self._first_recall = t
             self.recalled = k
@@ -357,9 +359,17 @@ class FaultDetector:
                        and self.coverage.command_distance(L) <= self.config.max_command_distance)
         if covered and not self.covered:
             self._covered_since = t
-        if covered:                            # a window of the new pattern's own residuals after its transient
+        if covered:
             self._covered_since = max(self._covered_since, self._pattern_from)
         self.covered = covered
+
+    def _recall(self, L) -> int | None:
+        """`task_patterns.recall` at the lagged commands L, the other patterns' distances taken only when the one in
+        force is out of reach (the same answer for a ninth of the queries on a 9-task repertoire)."""
+        limit = self.config.max_command_distance
+        if self.recalled is not None and self._coverages[self.recalled].command_distance(L) <= limit:
+            return self.recalled
+        return recall([c.command_distance(L) for c in self._coverages], limit)
 
     def _change_pattern(self, k: int) -> None:
         """The observer on pattern k's model from the present state (one POD basis: the state carries over)."""

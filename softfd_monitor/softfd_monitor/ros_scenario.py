@@ -232,7 +232,8 @@ def commands(sc: Scenario, folder: Path) -> dict[str, list[str]]:
                                  f'thresholds in {sc.thresholds} were calibrated with')
         given = {'thresholds': [float(x) for x in sc.thresholds]} if isinstance(sc.thresholds, list) else {}
         params = node_parameters(folder, 'fd_monitor', calibrated, given,
-                                 {'use_sim_time': True, 'model_file': str(sc.model), 'plant': plant_identity(sc.driver_config()),
+                                 {'use_sim_time': True, ('patterns_folder' if sc.model.is_dir() else 'model_file'): str(sc.model),
+                                  'plant': plant_identity(sc.driver_config()),
                                   **({'bank_folder': str(sc.bank)} if sc.bank else {})},
                                  {k: float(v) for k, v in sc.monitor.items()})
         out['fd_monitor'] = [executable('softfd_monitor', 'fd_monitor'), '--ros-args', '--params-file', str(params)]

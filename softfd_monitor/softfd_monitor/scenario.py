@@ -6,13 +6,13 @@ A scenario file (YAML) describes one run of the simulated robot:
     duration: 30.0               # s of sim time
     input: {type: sine, ...}     # the input-program schema (softfd_sim.input_program)
     mocap: {noise_std: 2.0e-5, dropout_rate: 0.0, latency: 0.0}    # m, probability per marker, s
-    model: models/model.npz      # or null: no fd_monitor (e.g. to record a training run)
+    model: models/model.npz      # or a folder of task patterns (train --task); null: no fd_monitor (to record)
     faults:                      # softfd_sim.faults.parse_faults
       - {type: tube_blocked, segment: 0, magnitude: 1.0, at: 18.0}
 
 and optionally
 
-    thresholds: thresholds.yaml  # calibrate_thresholds output, or a list of 6 numbers
+    thresholds: thresholds.yaml  # calibrate_thresholds output, or a list of 6 numbers (one model)
     bank: bank                   # a model bank folder (train_bank): fd_monitor isolates each alarm
     monitor: {warmup: 10.0, window_length: 1.5, observer_gain: 2.0}   # fd_monitor parameters
     mocap_state: {velocity_window: 0.2}                                 # mocap_state parameters

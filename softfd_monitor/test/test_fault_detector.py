@@ -266,7 +266,7 @@ def test_task_patterns_judge_with_the_model_and_thresholds_the_commands_recall()
     patterns = TaskPatterns([('rest', pattern_model([0, 0, 0])), ('push', pattern_model([0.5, 0, 0], 0.01))])
     th_push, th_rest = (8e-3,) + (np.inf,) * 5, (1e-3,) + (np.inf,) * 5
     det = FaultDetector(patterns, DetectorConfig(thresholds=th_push + th_rest, window_length=1.0, observer_gain=GAIN,
-                                                 warmup=2.0, resume_warmup=3.0, max_command_distance=0.1))
+                                                 warmup=2.0, pattern_settle=3.0, max_command_distance=0.1))
     def run(t0, t1, u, y=np.zeros(6)):
         out = []
         for t in np.arange(t0, t1 - 1e-9, DT):
@@ -280,7 +280,7 @@ def test_task_patterns_judge_with_the_model_and_thresholds_the_commands_recall()
     left = next(s.t for s in statuses if s.state == UNTRAINED)
     assert left < 10.1                                     # the 0.3 s lag leaves the rest's lags at once
     # 'push' is recalled when the lags come within 0.1 of the hold's, 0.5 sqrt(sum_tau exp(-2 t / tau)) = 0.1, and
-    # judges resume_warmup (3 s) later
+    # judges pattern_settle (3 s) later
     from scipy.optimize import brentq
     t_recall = 10.0 + brentq(lambda t: 0.5 * np.sqrt(sum(np.exp(-2 * t / tau) for tau in (0.3, 1.0, 3.0))) - 0.1,
                              0.1, 20.0)

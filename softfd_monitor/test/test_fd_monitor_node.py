@@ -363,7 +363,7 @@ def test_task_patterns_judge_with_the_task_the_commands_recall(processes, ros_no
                                       lambda m: diags.extend(s for s in m.status if s.name.startswith('fd_monitor')),
                                       STREAM)
     cmd.publish(ActuatorCommand(u=[0.0, 0.0, 0.0]))
-    publish_samples(ros_node, ee, 4.0, (0.0, 0.0, 0.1))          # 'rest' recalled, judged resume_warmup (3 s) later
+    publish_samples(ros_node, ee, 3.0, (0.0, 0.0, 0.1))          # 'rest' recalled at once: judged after a window
     judged = lambda: [s for s in status if s.state == FaultStatus.STATE_MONITORING]    # noqa: E731
     assert ros_node.spin_until(judged, 10), processes.output(proc)
     last = judged()[-1]
