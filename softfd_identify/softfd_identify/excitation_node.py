@@ -2,7 +2,7 @@
 
 The program is an input-program YAML file (the shared schema,
 `softfd_sim.input_program`; default: softfd_sim's
-``config/training_program.yaml``, three 8 s sines 120 deg apart). u(t) is
+``config/training_program.yaml``, the demo's reference task). u(t) is
 evaluated at t = node clock - start (sim time under ``use_sim_time``, so it
 follows ``fem_sim``'s /clock) at ``rate`` Hz, each command stamped with its
 tick's time. Under sim time a tick the clock jumped over (the node was

@@ -52,7 +52,8 @@ def test_default_program_is_the_training_program(processes, ros_node, installed)
     ros_node.node.create_subscription(ActuatorCommand, 'actuator_cmd', got.append, STREAM)
     assert ros_node.spin_until(lambda: len(got) >= 20, 30), processes.output(proc)
     u = np.array([m.u for m in got])
-    assert np.all(np.abs(u) <= 0.6 + 1e-12) and np.abs(u).max() > 0.3     # three sines, amplitude 0.6
+    # the demo's reference task: 0.2 + 0.4 sin (circle) + 0.4 sin (common) lies in [-0.6, 1.0]
+    assert np.all((u >= -0.6 - 1e-12) & (u <= 1.0 + 1e-12)) and np.ptp(u) > 0.05
 
 
 def test_bad_program_stops_the_node_with_a_clear_message(installed, tmp_path):

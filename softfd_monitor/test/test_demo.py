@@ -52,6 +52,20 @@ def test_the_prototype_plan_extends_the_trunk_with_a_common_term():
         np.testing.assert_allclose(program(3.1 + plan.period), program(3.1), atol=1e-12)
 
 
+def test_fem_sim_and_excitation_by_hand_run_the_demos_plant_and_reference_task():
+    """A newcomer's `ros2 run softfd_sim fem_sim` and `excitation` with their defaults: the plant and the task the
+    demo's model is trained on (issue #37), not another that would alarm at once."""
+    from ament_index_python.packages import get_package_share_directory
+    from softfd_sim.input_program import InputProgram
+    from softfd_sim.sim_driver import SHIPPED, plant_identity
+    plan = Plan()
+    assert plant_identity(SHIPPED) == plant_identity(plan.driver_config())
+    shipped = InputProgram.from_yaml(f'{get_package_share_directory("softfd_sim")}/config/training_program.yaml')
+    reference = InputProgram.from_mapping(plan.program())
+    for t in np.linspace(0.0, 16.0, 161):
+        np.testing.assert_allclose(shipped(t), reference(t), atol=1e-12)
+
+
 def test_table_marks_misses_and_paper_delays(tmp_path):
     demo = Demo(Plan.quick(), tmp_path)
     lost = {'samples_lost': {'mocap_state': 0, 'fd_monitor': 2}, 'gaps': {'mocap_state': 0, 'fd_monitor': 1}}

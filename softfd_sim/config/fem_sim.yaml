@@ -2,10 +2,10 @@
 fem_sim:
   ros__parameters:
     mesh: default            # default (1k nodes) | medium | fine | paper (9.3k nodes)
-    element_order: 1         # 1: linear tetrahedra (real time) | 2: quadratic (converged, ~1 step/s)
-    reduced_model: ""        # a reduced_model .npz (bench/reduced_plant.py): step the hyper-reduced plant; the
-                             # demo's (converged) trunk: element_order 2 and reduced_model packaged (the one
-                             # shipped with softfd_sim, softfd_sim.PROTOTYPE_REDUCED_MODEL)
+    element_order: 2         # 1: linear tetrahedra | 2: quadratic (converged; the full FEM ~1 step/s)
+    reduced_model: packaged  # the hyper-reduced plant stepped: packaged (the converged trunk shipped with
+                             # softfd_sim, softfd_sim.PROTOTYPE_REDUCED_MODEL: the demo's plant, with
+                             # element_order 2), a reduced_model .npz (bench/reduced_plant.py), or "": the full FEM
     plant: prototype         # prototype (Yeoh silicone, ringed chambers, 60 mm) | legacy (the 7 mm plant)
     dt: 0.01                 # s, implicit Euler step
     real_time: false         # false: as fast as the machine allows (/clock drives everyone)

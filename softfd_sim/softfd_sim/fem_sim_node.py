@@ -7,8 +7,8 @@ step unless noted: ``/clock`` (sim time: this node is the clock), ``mocap/marker
 (on change, latched) and ``/diagnostics`` (1 Hz, wall clock). Services
 ``sim/inject_fault`` and ``sim/clear_fault``. QoS: docs/topics.md.
 
-Parameters (config/fem_sim.yaml): mesh, element_order, reduced_model (a file: the hyper-reduced plant,
-softfd_sim/README.md), plant, dt, real_time, real_time_factor,
+Parameters (config/fem_sim.yaml; their defaults `sim_driver.SHIPPED`, the demo's plant): mesh, element_order,
+reduced_model (a file, or ``packaged``: the hyper-reduced plant, softfd_sim/README.md), plant, dt, real_time, real_time_factor,
 duration, command_timeout, mocap_noise_std, mocap_dropout_rate, mocap_latency,
 seed, basis_file, frame_id, mocap_frame_id, threads (of the element loops: 1 by
 default, 0 every core; softfd_sim.threads says why); fault_schedule (a YAML file with a
@@ -51,7 +51,7 @@ from softfd_msgs.srv import ClearFault, InjectFault
 from softfd_sim.faults import Fault as SimFault
 from softfd_sim.faults import parse_faults
 from softfd_sim.ros_time import to_seconds, to_stamp
-from softfd_sim.sim_driver import MARKER_LABELS, DriverConfig, SimDriver, plant_identity
+from softfd_sim.sim_driver import DriverConfig, MARKER_LABELS, SHIPPED, SimDriver, plant_identity
 from softfd_sim.ros_qos import CLOCK, LATCHED, STREAM, STREAM_DEPTH
 from softfd_sim.ros_spin import run
 from softfd_sim.threads import element_threads, single_threaded_blas
@@ -60,7 +60,7 @@ from softfd_sim.threads import element_threads, single_threaded_blas
 class FemSimNode(Node):
     def __init__(self):
         super().__init__('fem_sim')
-        defaults = DriverConfig()
+        defaults = SHIPPED
         params = {
             'mesh': defaults.mesh, 'element_order': defaults.element_order, 'reduced_model': defaults.reduced_model,
             'plant': defaults.plant, 'dt': defaults.dt, 'command_timeout': defaults.command_timeout,

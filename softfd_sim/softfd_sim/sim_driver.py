@@ -92,6 +92,12 @@ class Counters:
     watchdog_trips: int = 0
 
 
+#: what ``ros2 run softfd_sim fem_sim`` simulates without parameters: the demo's plant (the converged trunk, its
+#: hyper-reduced model shipped with softfd_sim), so that a newcomer's first run by hand is the plant the demo's
+#: model was trained on (issue #37). DriverConfig's own defaults stay the plain linear FEM, the library's.
+SHIPPED = DriverConfig(element_order=2, reduced_model='packaged')
+
+
 def plant_identity(config: DriverConfig) -> str:
     """The simulated plant in one line, as a model file records the plant it was trained on and fd_monitor's
     ``plant`` parameter names the plant it monitors: the plant, its mesh, its elements and what steps it (the

@@ -19,6 +19,11 @@ def last(store):
     return lambda msg: store.append(msg)
 
 
+# the 7 mm plant of the first sessions on the full linear FEM (its own start-up, no reduced model): what the tests
+# of the node's timing rules ran on since they were written (fem_sim's shipped plant is the demo's, SHIPPED)
+LEGACY = ('-p', 'plant:=legacy', '-p', 'element_order:=1', '-p', "reduced_model:=''")
+
+
 def test_fem_sim_runs_bends_and_takes_faults(processes, ros_node, installed):
     # The simulator runs as fast as it can while this test's commands come on the wall clock: on a busy
     # machine they can arrive more than the default 0.25 sim s apart and the watchdog would zero u. This test
@@ -95,10 +100,13 @@ def test_invalid_commands_are_rejected_and_a_silent_command_stream_stops_the_pum
     assert ros_node.spin_until(lambda: reported() and int(reported()['watchdog_trips']) >= 1, 10)
     status, values = diagnostics[-1].status[0], reported()
     assert (status.name, status.level, status.message) == ('fem_sim: simulation', DiagnosticStatus.OK, 'running')
-    assert values['plant_model'] == 'full FEM: linear tetrahedra, 3510 cells'
-    assert values['plant_identity'] == 'prototype trunk, mesh default, linear tetrahedra, full FEM'
+    # the shipped plant: the demo's (the converged trunk, its reduced model)
+    from softfd_sim.sim_driver import SHIPPED, plant_identity
+    assert values['plant_model'] == 'reduced: r = 30, 136 of 14040 cells, from packaged'
+    assert values['plant_identity'] == plant_identity(SHIPPED) and 'quadratic tetrahedra, reduced model' in \
+        values['plant_identity']
     assert int(values['commands']) >= 20 and int(values['rejected_commands']) == 1
-    assert float(values['sim_time_s']) > 0 and float(values['cg_iterations_per_step']) > 0
+    assert float(values['sim_time_s']) > 0 and float(values['newton_iterations_per_step']) > 0
     assert float(values['newton_iterations_per_step']) >= 0 and values['active_faults'] == '0'
 
 
@@ -170,7 +178,7 @@ def test_in_lockstep_the_first_command_is_awaited_however_long_and_a_later_one_f
     """Before any command a slow peer is starting up: fem_sim waits (the first step, t = 0 to 0.01 s, needs
     none). Once commands came, a missing one is awaited lockstep_timeout of wall time, then fem_sim steps on
     with the held command (an excitation that ended must not stall it)."""
-    sim = processes.start([str(installed('softfd_sim', 'fem_sim')), '--ros-args', '-p', 'plant:=legacy',
+    sim = processes.start([str(installed('softfd_sim', 'fem_sim')), '--ros-args', *LEGACY,
                            '-p', 'lockstep:=true', '-p', 'lockstep_timeout:=0.5', '-p', 'start_when_connected:=true',
                            '-p', 'mocap_dropout_rate:=0.0'])
     node = ros_node.node
@@ -194,7 +202,7 @@ def test_with_a_pace_topic_the_sim_never_runs_more_than_max_lead_ahead_of_the_mo
     it; when it moves on, so does the sim; a monitor that stops is waited for lockstep_timeout of wall time,
     then the sim steps on and counts it."""
     from softfd_msgs.msg import FaultStatus
-    sim = processes.start([str(installed('softfd_sim', 'fem_sim')), '--ros-args', '-p', 'plant:=legacy',
+    sim = processes.start([str(installed('softfd_sim', 'fem_sim')), '--ros-args', *LEGACY,
                            '-p', 'pace_topic:=fd_status', '-p', 'max_lead:=0.2', '-p', 'lockstep_timeout:=1.0',
                            '-p', 'mocap_dropout_rate:=0.0', '-p', 'start_when_connected:=true'])
     node = ros_node.node
@@ -239,7 +247,7 @@ def test_in_lockstep_the_plant_takes_each_command_a_fixed_step_after_its_stamp_w
                        '  period: [1.0, 1.0, 1.0]\n  phase: [0.0, 2.0944, 4.1888]\n')
     busy = processes.start([sys.executable, '-c', 'while True: pass'])
     common = ['-p', 'use_sim_time:=true']
-    sim = processes.start([str(installed('softfd_sim', 'fem_sim')), '--ros-args', '-p', 'plant:=legacy',
+    sim = processes.start([str(installed('softfd_sim', 'fem_sim')), '--ros-args', *LEGACY,
                            '-p', 'lockstep:=true', '-p', 'start_when_connected:=true', '-p', 'duration:=1.5',
                            '-p', 'mocap_dropout_rate:=0.0'])
     exc = processes.start([str(installed('softfd_identify', 'excitation')), '--ros-args', *common,
