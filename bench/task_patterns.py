@@ -1,6 +1,6 @@
 """The monitor on a lab's repertoire by task patterns: one model per task, recalled by the commands.
 
-    ./softfd exec python bench/task_patterns.py --cache /tmp/repertoire --sessions 4 \
+    ./softfd exec python bench/task_patterns.py --cache /tmp/repertoire --sessions 4 --calibration-sessions 3 \
         --json bench/results/task_patterns.json --plot bench/results/task_patterns.png
 
 What a lab that trains each task of its repertoire meets (`softfd_identify.task_patterns`). On the demo's plant
@@ -11,7 +11,9 @@ What a lab that trains each task of its repertoire meets (`softfd_identify.task_
 2. one POD basis of their union (the lab's one `pod` basis), and one model per task, trained on its own run
    (`Trainer`, the demo's passes; the task's first SETTLE s skipped): the task patterns;
 3. thresholds per pattern (`calibrate.calibrate` on the patterns: each from the healthy stretches it judged), by
-   the demo's rate rule, on each task run ``--calibration`` s with a calibration seed;
+   the demo's rate rule, on each task run ``--calibration`` s with a calibration seed, and on
+   ``--calibration-sessions`` healthy sessions (below) with calibration seeds: what a pattern judges after a change
+   of task, as a lab calibrates on its normal operation;
 4. **sessions**: ``--sessions`` healthy runs with test seeds, each the training tasks one after another in an order
    its seed draws, each for its `repertoire.duration` from its own start (input type ``sequence``), as a lab's
    trunk works through its tasks: false alarms, the share of the time judged, and whether the pattern judging
@@ -143,6 +145,9 @@ def main(argv=None) -> int:
                          'pattern_settle (the choice of fd_monitor\'s defaults; nothing reported rests on it)')
     ap.add_argument('--calibration', type=float, default=130.0,
                     help='s each task runs for the thresholds (at least its duration in a session)')
+    ap.add_argument('--calibration-sessions', type=int, default=0,
+                    help='healthy sessions (calibration seeds) the thresholds are also set on: what each pattern '
+                         'judges after a change of task, as a lab calibrates on its normal operation')
     ap.add_argument('--held-out', type=int, default=8, help='tasks drawn from the envelope, no pattern of them')
     ap.add_argument('--periods', type=float, default=3.0, help='input periods per task after the first')
     ap.add_argument('--after', type=float, default=6.0, help='s simulated after each fault onset')
@@ -177,16 +182,17 @@ def main(argv=None) -> int:
                             cache / f'patcal_{t.name}_{cal_seed}.npz') for t in training]
     jobs += [repertoire.Job(t, test_seed, repertoire.duration(t, args.periods), cache / f'test_{t.name}.npz')
              for t in untrained]
-    sessions = []
-    for s in session_seeds:
+    sessions, cal_sessions = [], seeds.take('calibration', args.calibration_sessions, 10)
+    for s in cal_sessions + session_seeds:
         program, parts = session(training, np.random.default_rng(s), args.periods)
-        sessions.append((s, parts))
+        if s in session_seeds:
+            sessions.append((s, parts))
         total = parts[-1][0] + repertoire.duration(parts[-1][1], args.periods)
         task = Task(f'session_{s}', 'sequence', {}, program, np.inf)
         jobs.append(repertoire.Job(task, s, total, cache / f'session_{s}.npz'))
     runs = repertoire.run_all(plan, jobs, args.workers)
     keys = ([f'train_{t.name}' for t in training] + [f'patcal_{t.name}' for t in training]
-            + [f'test_{t.name}' for t in untrained] + [f'session_{s}' for s, _ in sessions])
+            + [f'test_{t.name}' for t in untrained] + [f'session_{s}' for s in cal_sessions + session_seeds])
     runs = dict(zip(keys, runs))
     faults = {} if args.sweep else repertoire.fault_runs(plan, training, cache, args.after, test_seed, plan.warmup + 1.5)
     sim_wall = time.monotonic() - start
@@ -194,7 +200,8 @@ def main(argv=None) -> int:
 
     patterns = train_patterns(training, runs, cache / 'patterns', plan.passes, dt)
     det = DetectorConfig(warmup=plan.warmup)
-    cal = [repertoire.samples(runs[f'patcal_{t.name}'], dt) for t in training]
+    cal = [repertoire.samples(runs[f'patcal_{t.name}'], dt) for t in training] + \
+        [repertoire.samples(runs[f'session_{s}'], dt) for s in cal_sessions]
     report = calibrate(patterns, cal, replace(det, thresholds=(np.inf,) * (6 * len(training))), margin=plan.margin,
                        rule='rate', rate=plan.false_alarm_rate, block=8.0)
     config = replace(det, thresholds=tuple(report['thresholds']))
@@ -262,7 +269,7 @@ def main(argv=None) -> int:
         from softfd_sim.sim_bench import write_results
         write_results(args.json, 'task_patterns', detections, summary=summary, sessions=session_results,
                       untrained_tasks=unknown, calibration=report, simulation_wall_time=sim_wall,
-                      seeds={'training': train_seed, 'calibration': cal_seed, 'test': test_seed,
+                      seeds={'training': train_seed, 'calibration': [cal_seed, *cal_sessions], 'test': test_seed,
                              'sessions': session_seeds})
     return 0
 
@@ -270,8 +277,8 @@ def main(argv=None) -> int:
 def sweep(patterns, config, sessions, runs, dt, warmup, path) -> int:
     """False alarms and the share judged in the validation sessions for a grid of the recall's parameters."""
     rows = []
-    for distance in (0.02, 0.04, 0.06, 0.1):
-        for settle in (3.0, 6.0, 10.0, 15.0):
+    for distance in (0.04, 0.1):              # (0.02 judged 61-64 % of the sessions with 3 and 6 s: too strict)
+        for settle in (6.0, 10.0, 15.0):
             c = replace(config, max_command_distance=distance, pattern_settle=settle)
             results = [judge_session(patterns, c, runs[f'session_{s}'], parts, dt, warmup) for s, parts in sessions]
             rows.append({'max_command_distance': distance, 'pattern_settle': settle,

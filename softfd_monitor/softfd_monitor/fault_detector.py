@@ -43,7 +43,8 @@ runs on the pattern in force (on the first pattern's until one is recalled) and 
 state (one basis) and runs on the new model. After a change the new pattern judges from ``pattern_settle`` s
 later (the time between is not judged): the commands are the new task's at once, but the chambers' air still
 holds the previous task's and the trunk reaches the task's orbit only as it drains (docs/fault_detection.md
-section 10). The first pattern recalled judges at once (the warm-up covers its start). No pattern within reach: UNTRAINED, as outside a model's coverage.
+section 10). The first pattern recalled judges at once (the warm-up covers its start). No pattern within reach:
+UNTRAINED, as outside a model's coverage.
 
 States (softfd_msgs/FaultStatus): WARMUP for ``warmup`` s after the start
 (``resume_warmup`` s after a restart or a re-arm): the observer converges and
@@ -353,7 +354,8 @@ class FaultDetector:
             if k is not None and self._first_recall is None:
                 self._first_recall = t
             self.recalled = k
-            covered = k is not None and self.coverage.judge(lag_features(L) @ self.coverage.B) >= self.config.min_coverage
+            covered = (k is not None
+                       and self.coverage.judge(lag_features(L) @ self.coverage.B) >= self.config.min_coverage)
         else:
             covered = (self.coverage.judge(self.predictor.x) >= self.config.min_coverage
                        and self.coverage.command_distance(L) <= self.config.max_command_distance)

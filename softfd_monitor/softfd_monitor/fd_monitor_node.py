@@ -107,7 +107,8 @@ class FDMonitorNode(Node):
         what = (f'model {model.model_id[:12]} ({len(model.nodes)} nodes)' if isinstance(model, ConstantModel) else
                 f'{len(models)} task patterns ({", ".join(model.names)})')
         self.get_logger().info(f'{what}, T = {config.window_length:g} s, warm-up {config.warmup:g} s, thresholds '
-                               f'{list(config.thresholds)}' + (f' ({self.thresholds_note})' if self.thresholds_note else ''))
+                               f'{list(config.thresholds)}'
+                               + (f' ({self.thresholds_note})' if self.thresholds_note else ''))
 
     @staticmethod
     def load_model(p: dict) -> tuple:
@@ -122,8 +123,8 @@ class FDMonitorNode(Node):
             model = TaskPatterns.load(p['patterns_folder'])
             models = model.models
             if p['task_patterns'] is not None and list(p['task_patterns']) != model.names:
-                raise ValueError(f'parameter task_patterns: the thresholds are for the tasks {list(p["task_patterns"])}, '
-                                 f'{p["patterns_folder"]} holds {model.names}')
+                raise ValueError(f'parameter task_patterns: the thresholds are for the tasks '
+                                 f'{list(p["task_patterns"])}, {p["patterns_folder"]} holds {model.names}')
             if len({m.metadata.get('plant', '') for m in models}) > 1:
                 raise ValueError(f'patterns_folder: its models were trained on different plants: '
                                  f'{sorted({m.metadata.get("plant", "") for m in models})}')
