@@ -22,6 +22,15 @@ def start(processes, installed, tmp_path, *extra, model=None):
                             '-p', 'resume_warmup:=0.5', *extra])
 
 
+def fd_diagnostics(ros_node) -> list:
+    """The fd_monitor statuses of /diagnostics, as they come."""
+    diags = []
+    ros_node.node.create_subscription(DiagnosticArray, '/diagnostics',
+                                      lambda m: diags.extend(s for s in m.status if s.name.startswith('fd_monitor')),
+                                      STREAM)
+    return diags
+
+
 def connect(ros_node, processes, proc):
     """Publishers of end_effector and actuator_cmd matched by the node, and the fd_status it publishes."""
     node = ros_node.node
@@ -86,10 +95,7 @@ def test_no_data_is_stale_in_diagnostics(processes, ros_node, installed, tmp_pat
     proc = processes.start([str(exe), '--ros-args', '--params-file',
                             str(exe.parents[2] / 'share' / 'softfd_monitor' / 'config' / 'fd_monitor.yaml'),
                             '-p', f'model_file:={tmp_path / "model.npz"}', '-p', 'thresholds_predicted_rate:=0.01'])
-    diags = []
-    ros_node.node.create_subscription(DiagnosticArray, '/diagnostics',
-                                      lambda m: diags.extend(s for s in m.status if s.name.startswith('fd_monitor')),
-                                      STREAM)
+    diags = fd_diagnostics(ros_node)
     assert ros_node.spin_until(lambda: diags, 30), processes.output(proc)
     assert diags[-1].level == DiagnosticStatus.STALE
     values = {v.key: v.value for v in diags[-1].values}
@@ -265,10 +271,7 @@ def test_an_invalid_sample_is_counted_as_invalid_and_a_missing_one_as_lost(proce
     a sample received but unusable (an invalid pose: too few markers seen) is `invalid_samples`, not lost."""
     proc = start(processes, installed, tmp_path)
     ee, cmd, _ = connect(ros_node, processes, proc)
-    diags = []
-    ros_node.node.create_subscription(DiagnosticArray, '/diagnostics',
-                                      lambda m: diags.extend(s for s in m.status if s.name.startswith('fd_monitor')),
-                                      STREAM)
+    diags = fd_diagnostics(ros_node)
     cmd.publish(ActuatorCommand(u=[0.1, 0.0, 0.0]))
     base = ros_node.node.get_clock().now().nanoseconds
     for k in range(200):
@@ -296,10 +299,7 @@ def test_commands_outside_the_trained_region_are_untrained_and_warned_with_the_p
     model = covered_model()
     model.metadata['plant'] = 'trunk A'
     proc = start(processes, installed, tmp_path, '-p', 'plant:=trunk B', model=model)
-    diags = []
-    ros_node.node.create_subscription(DiagnosticArray, '/diagnostics',
-                                      lambda m: diags.extend(s for s in m.status if s.name.startswith('fd_monitor')),
-                                      STREAM)
+    diags = fd_diagnostics(ros_node)
     ee, cmd, status = connect(ros_node, processes, proc)
     end = time.monotonic() + 3.0
     while time.monotonic() < end:                     # a command the model never saw, a measurement far off
@@ -329,9 +329,7 @@ def test_without_a_plant_parameter_it_checks_the_plant_a_simulator_announces(pro
     model.metadata['plant'] = 'trunk A'
     proc = start(processes, installed, tmp_path, model=model)
     node = ros_node.node
-    diags = []
-    node.create_subscription(DiagnosticArray, '/diagnostics',
-                             lambda m: diags.extend(s for s in m.status if s.name.startswith('fd_monitor')), STREAM)
+    diags = fd_diagnostics(ros_node)
     pub = node.create_publisher(DiagnosticArray, '/diagnostics', STREAM)
     announced = DiagnosticArray(status=[DiagnosticStatus(name='fem_sim: simulation', values=[
         KeyValue(key='plant_identity', value='trunk B')])])
@@ -358,10 +356,7 @@ def test_task_patterns_judge_with_the_task_the_commands_recall(processes, ros_no
     proc = processes.start([exe, *common, '-p', 'task_patterns:=[push, rest]',
                             '-p', f'thresholds:={[1.0] * 6 + [2.0] * 6}'])
     ee, cmd, status = connect(ros_node, processes, proc)
-    diags = []
-    ros_node.node.create_subscription(DiagnosticArray, '/diagnostics',
-                                      lambda m: diags.extend(s for s in m.status if s.name.startswith('fd_monitor')),
-                                      STREAM)
+    diags = fd_diagnostics(ros_node)
     cmd.publish(ActuatorCommand(u=[0.0, 0.0, 0.0]))
     publish_samples(ros_node, ee, 3.0, (0.0, 0.0, 0.1))          # 'rest' recalled at once: judged after a window
     judged = lambda: [s for s in status if s.state == FaultStatus.STATE_MONITORING]    # noqa: E731
