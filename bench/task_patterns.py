@@ -19,7 +19,7 @@ What a lab that trains each task of its repertoire meets (`softfd_identify.task_
    trunk works through its tasks: false alarms, the share of the time judged, and whether the pattern judging
    is the task running;
 5. **faults**: every bank mode on every training task (onsets over one input period after the warm-up, a test
-   seed, `repertoire.fault_runs`): detected or not, and the delay;
+   seed, `fault_recordings.fault_runs`): detected or not, and the delay;
 6. **tasks no pattern knows**: the held-out tasks drawn from the envelope and the two outside it (the test runs
    `bench/task_repertoire.py` caches): the share judged and false alarms.
 
@@ -159,6 +159,7 @@ def main(argv=None) -> int:
     from softfd_identify import seeds
     from softfd_identify.tasks import Task, TaskEnvelope, default_envelope_path
     from softfd_monitor import repertoire
+    from softfd_monitor.fault_recordings import fault_runs
     from softfd_monitor.calibrate import calibrate
     from softfd_monitor.demo import Plan
     from softfd_monitor.fault_detector import DetectorConfig, MONITORING
@@ -194,7 +195,7 @@ def main(argv=None) -> int:
     keys = ([f'train_{t.name}' for t in training] + [f'patcal_{t.name}' for t in training]
             + [f'test_{t.name}' for t in untrained] + [f'session_{s}' for s in cal_sessions + session_seeds])
     runs = dict(zip(keys, runs))
-    faults = {} if args.sweep else repertoire.fault_runs(plan, training, cache, args.after, test_seed, plan.warmup + 1.5)
+    faults = {} if args.sweep else fault_runs(plan, training, cache, args.after, test_seed, plan.warmup + 1.5)
     sim_wall = time.monotonic() - start
     print(f'[task_patterns] runs ready in {sim_wall:.0f} s', flush=True)
 

@@ -80,6 +80,7 @@ def main(argv=None) -> int:
     train_seed, cal_seed, test_seed = seeds.take('training', 1)[0], seeds.take('calibration', 1)[0], \
         seeds.take('test', 1)[0]
     from softfd_monitor import repertoire
+    from softfd_monitor.fault_recordings import fault_runs
     from softfd_monitor.demo import Plan
     keys = [f'train_{t.name}' for t in training] + [f'cal_{t.name}' for t in training] + \
         [f'test_{t.name}' for t in held_out + outside]
@@ -94,7 +95,7 @@ def main(argv=None) -> int:
     sim_wall = time.monotonic() - start
     print(f'[task_repertoire] {len(jobs)} runs ready ({time.monotonic() - start:.0f} s)', flush=True)
     plan_warmup, window = 10.0, 1.5
-    faults = repertoire.fault_runs(Plan(), held_out + outside, cache, args.after, test_seed, plan_warmup + window)
+    faults = fault_runs(Plan(), held_out + outside, cache, args.after, test_seed, plan_warmup + window)
     sim_wall = time.monotonic() - start
     if args.baselines:
         return compare_baselines(training, held_out, runs, args)

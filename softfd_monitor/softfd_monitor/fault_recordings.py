@@ -26,12 +26,13 @@ import sys
 import tempfile
 from pathlib import Path
 
+import numpy as np
 import yaml
 
 from softfd_identify.model_bank import mode_name
 from softfd_identify.training_data import write_bag
 from softfd_monitor.demo import Plan
-from softfd_monitor.plant_runs import branches
+from softfd_monitor.plant_runs import branches, joined
 from softfd_monitor.repertoire import samples
 from softfd_sim.faults import DEFAULT_MAGNITUDE, SEGMENT_ALL, Fault, FaultType
 from softfd_sim.sim_driver import DriverConfig
@@ -43,6 +44,32 @@ BANK_MODES = [('tube_blocked', s) for s in range(3)] + [('segment_stuck', s) for
 def fault_of(mode: tuple, onset: float, magnitude: float = 0.0) -> Fault:
     kind, segment = mode
     return Fault(FaultType.parse(kind), SEGMENT_ALL if segment is None else segment, magnitude, onset).validated()
+
+
+def fault_runs(plan, tasks: list, cache: Path, after: float, seed: int, first_onset: float, log=print) -> dict:
+    """Per task, every bank mode (tube blocked and segment stuck on each segment, supply overvoltage) at its full
+    magnitude, each at an onset drawn uniformly over one input period (16 s at most) from ``first_onset`` on
+    (rng of ``seed`` and the task's index), forked off the task's healthy run on the plan's plant
+    (`plant_runs.branches`, mocap seed ``seed``), ``after`` s each: {task name: [(mode, onset, joined series
+    (t, u, t_y, y)), ...]}, cached in ``cache`` (one file per task and seed)."""
+    out = {}
+    for k, task in enumerate(tasks):
+        rng = np.random.default_rng([seed, k])
+        span = min(task.period, 16.0) if np.isfinite(task.period) else 16.0
+        onsets = [float(first_onset + rng.uniform(0, span)) for _ in BANK_MODES]
+        path = Path(cache) / f'faults_{task.name}_{seed}.npz'
+        if not path.exists():
+            faults = [fault_of(mode, onset) for mode, onset in zip(BANK_MODES, onsets)]
+            healthy, runs = branches(plan, seed, faults, after, Path(cache), program=task.program)
+            arrays = {}
+            for j, (branch, onset) in enumerate(zip(runs, onsets)):
+                arrays.update({f'{j}_{key}': v for key, v in joined(healthy, branch, onset).items()})
+            np.savez(path, onsets=np.array(onsets), **arrays)
+        data = dict(np.load(path))
+        out[task.name] = [(mode, float(data['onsets'][j]), {key: data[f'{j}_{key}'] for key in ('t', 'u', 't_y', 'y')})
+                          for j, mode in enumerate(BANK_MODES)]
+        log(f'[fault_recordings] {task.name}: {len(BANK_MODES)} fault runs ready')
+    return out
 
 
 def record(plan: Plan, output: Path, onsets, after: float, seed: int, magnitudes: dict | None = None,

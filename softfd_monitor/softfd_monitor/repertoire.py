@@ -1,4 +1,4 @@
-"""A repertoire of tasks run on a demo's plant in one process: training bags, POD snapshots, healthy and fault runs.
+"""A repertoire of tasks run on a demo's plant in one process: training bags, POD snapshots, healthy runs.
 
 Each run is `plant_runs.PlantRun` (fem_sim's simulator and mocap, mocap_state's estimator: the nodes' code)
 on one task's input program (`softfd_identify.tasks`) from rest, in a worker process of its own (spawned:
@@ -88,34 +88,6 @@ def run_all(plan, jobs: list[Job], workers: int = 2, log=print) -> list[dict]:
             for f in futures:
                 log(f.result())
     return [dict(np.load(j.path)) for j in jobs]
-
-
-def fault_runs(plan, tasks: list, cache: Path, after: float, seed: int, first_onset: float, log=print) -> dict:
-    """Per task, every bank mode (tube blocked and segment stuck on each segment, supply overvoltage) at its full
-    magnitude, each at an onset drawn uniformly over one input period (16 s at most) from ``first_onset`` on
-    (rng of ``seed`` and the task's index), forked off the task's healthy run on the plan's plant
-    (`plant_runs.branches`, mocap seed ``seed``), ``after`` s each: {task name: [(mode, onset, joined series
-    (t, u, t_y, y)), ...]}, cached in ``cache`` (one file per task and seed)."""
-    from softfd_monitor.fault_recordings import BANK_MODES, fault_of
-    from softfd_monitor.plant_runs import branches, joined
-    out = {}
-    for k, task in enumerate(tasks):
-        rng = np.random.default_rng([seed, k])
-        span = min(task.period, 16.0) if np.isfinite(task.period) else 16.0
-        onsets = [float(first_onset + rng.uniform(0, span)) for _ in BANK_MODES]
-        path = Path(cache) / f'faults_{task.name}_{seed}.npz'
-        if not path.exists():
-            faults = [fault_of(mode, onset) for mode, onset in zip(BANK_MODES, onsets)]
-            healthy, runs = branches(plan, seed, faults, after, Path(cache), program=task.program)
-            arrays = {}
-            for j, (branch, onset) in enumerate(zip(runs, onsets)):
-                arrays.update({f'{j}_{key}': v for key, v in joined(healthy, branch, onset).items()})
-            np.savez(path, onsets=np.array(onsets), **arrays)
-        data = dict(np.load(path))
-        out[task.name] = [(mode, float(data['onsets'][j]), {key: data[f'{j}_{key}'] for key in ('t', 'u', 't_y', 'y')})
-                          for j, mode in enumerate(BANK_MODES)]
-        log(f'[repertoire] {task.name}: {len(BANK_MODES)} fault runs ready')
-    return out
 
 
 def samples(run: dict, dt: float):
