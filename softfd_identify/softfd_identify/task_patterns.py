@@ -92,8 +92,12 @@ class TaskPatterns:
         return np.array([model.coverage.command_distance(L) for model in self.models])
 
     def recall(self, L, limit: float, current: int | None = None) -> int | None:
-        """The pattern in force at the lagged commands L (`recall`)."""
-        return recall(self.distances(L), limit, current)
+        """The pattern in force at the lagged commands L (`recall`); the other patterns' distances are taken only
+        when ``current`` is out of reach (a ninth of the queries on a nine-task repertoire, the monitor's every
+        sample)."""
+        if current is not None and self.models[current].coverage.command_distance(L) <= limit:
+            return current
+        return recall(self.distances(L), limit)
 
     def save(self, folder) -> dict[str, str]:
         """One model file per task into ``folder`` (created), named for it; {file name: model_id}."""

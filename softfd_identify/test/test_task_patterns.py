@@ -35,6 +35,8 @@ def test_the_pattern_of_a_command_history_is_the_task_whose_training_saw_it():
     np.testing.assert_allclose(patterns.distances(at_rest), [0.5 * np.sqrt(3), 0.0], atol=1e-12)
     assert patterns.recall(at_rest, 0.1) == 1 and patterns.recall(pushed, 0.1) == 0
     assert patterns.recall(np.full((3, 3), 0.25), 0.1) is None
+    assert patterns.recall(pushed, 0.1, current=0) == 0              # in force and within reach: kept
+    assert patterns.recall(pushed, 0.1, current=1) == 0              # 'rest' out of reach: the nearest
 
 
 def test_patterns_round_trip_as_a_folder_of_model_files_named_for_their_tasks(tmp_path):

@@ -67,7 +67,7 @@ import numpy as np
 
 from softfd_identify.coverage import lag_features
 from softfd_identify.fd_observer import FDObserver
-from softfd_identify.task_patterns import TaskPatterns, recall
+from softfd_identify.task_patterns import TaskPatterns
 from softfd_monitor.command_history import CommandHistory
 from softfd_monitor.l1_window import SlidingL1Norm
 from softfd_monitor.stream_gaps import StreamGaps
@@ -346,7 +346,7 @@ class FaultDetector:
             self.predictor.step(uj, h)
         L = self.predictor.L
         if self.patterns is not None:
-            k = self._recall(L)
+            k = self.patterns.recall(L, self.config.max_command_distance, self.recalled)
             if k is not None and k != self.active:
                 if self._first_recall is not None:     # a window of the new pattern's residuals, settled
                     self._pattern_from = t + max(self.config.pattern_settle - self.config.window_length, 0.0)
@@ -364,14 +364,6 @@ class FaultDetector:
         if covered:
             self._covered_since = max(self._covered_since, self._pattern_from)
         self.covered = covered
-
-    def _recall(self, L) -> int | None:
-        """`task_patterns.recall` at the lagged commands L, the other patterns' distances taken only when the one in
-        force is out of reach (the same answer for a ninth of the queries on a 9-task repertoire)."""
-        limit = self.config.max_command_distance
-        if self.recalled is not None and self._coverages[self.recalled].command_distance(L) <= limit:
-            return self.recalled
-        return recall([c.command_distance(L) for c in self._coverages], limit)
 
     def _change_pattern(self, k: int) -> None:
         """The observer on pattern k's model from the present state (one POD basis: the state carries over)."""
