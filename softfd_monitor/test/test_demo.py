@@ -54,7 +54,7 @@ def test_the_prototype_plan_extends_the_trunk_with_a_common_term():
 
 def test_fem_sim_and_excitation_by_hand_run_the_demos_plant_and_reference_task():
     """A newcomer's `ros2 run softfd_sim fem_sim` and `excitation` with their defaults: the plant and the task the
-    demo's model is trained on (issue #37), not another that would alarm at once."""
+    demo's model is trained on, not another that would alarm at once."""
     from ament_index_python.packages import get_package_share_directory
     from softfd_sim.input_program import InputProgram
     from softfd_sim.sim_driver import SHIPPED, plant_identity

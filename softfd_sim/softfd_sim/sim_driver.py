@@ -94,7 +94,7 @@ class Counters:
 
 #: what ``ros2 run softfd_sim fem_sim`` simulates without parameters: the demo's plant (the converged trunk, its
 #: hyper-reduced model shipped with softfd_sim), so that a newcomer's first run by hand is the plant the demo's
-#: model was trained on (issue #37). DriverConfig's own defaults stay the plain linear FEM, the library's.
+#: model was trained on. DriverConfig's own defaults stay the plain linear FEM, the library's.
 SHIPPED = DriverConfig(element_order=2, reduced_model='packaged')
 
 
