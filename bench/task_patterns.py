@@ -86,26 +86,11 @@ def train_patterns(training: list, runs: dict, folder: Path, passes: int, dt: fl
 
 def replay(patterns, config, run, dt, rearm: bool = False):
     """The detector's statuses over a run's (u, y), the detector, and the stamps of its alarms; with ``rearm`` the
-    latch is released after each alarm (as a lab re-arms after a false alarm), so a long healthy run counts them
-    all."""
-    from softfd_monitor.fault_detector import FAULT, FaultDetector
+    latch is released after each alarm (`FaultDetector.run`), so a long healthy run counts them all."""
+    from softfd_monitor.fault_detector import FaultDetector
     from softfd_monitor.repertoire import samples
     detector = FaultDetector(patterns, config)
-    if not rearm:
-        statuses = detector.run(*samples(run, dt))
-        return statuses, detector, [a.t_d for a in detector.alarms]
-    u, y = samples(run, dt)
-    events = sorted([(t, 0, k) for k, t in enumerate(u.t)] + [(t, 1, k) for k, t in enumerate(y.t)])
-    statuses = []
-    for t, kind, k in events:
-        if kind == 0:
-            detector.command(t, u.values[k])
-            continue
-        status = detector.sample(t, y.values[k])
-        if status is not None:
-            statuses.append(status)
-            if status.state == FAULT:
-                detector.rearm()
+    statuses = detector.run(*samples(run, dt), rearm=rearm)
     return statuses, detector, [a.t_d for a in detector.alarms]
 
 

@@ -411,11 +411,12 @@ class FaultDetector:
     def latest_alarm(self) -> Alarm | None:
         return self.alarms[-1] if self.alarms else None
 
-    def run(self, u: Samples, y: Samples, pressures: Samples | None = None) -> list[Status]:
+    def run(self, u: Samples, y: Samples, pressures: Samples | None = None, rearm: bool = False) -> list[Status]:
         """Replay recorded commands, measurements and (optionally) chamber pressures
         (`softfd_identify.training_data.Samples`) in stamp order, a command and a pressure before a measurement
         with the same stamp (as the live node gets them when y comes later than u); the statuses of the
-        accepted samples."""
+        accepted samples. With ``rearm`` the latch is released after each alarm, as an operator re-arms, so a
+        long healthy replay counts every false alarm in `alarms`."""
         events = sorted([(t, 0, k) for k, t in enumerate(u.t)] + [(t, 2, k) for k, t in enumerate(y.t)]
                         + ([] if pressures is None else [(t, 1, k) for k, t in enumerate(pressures.t)]))
         out = []
@@ -428,4 +429,6 @@ class FaultDetector:
                 status = self.sample(t, y.values[k])
                 if status is not None:
                     out.append(status)
+                    if rearm and status.state == FAULT:
+                        self.rearm()
         return out

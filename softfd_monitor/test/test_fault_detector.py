@@ -65,6 +65,24 @@ def test_warmup_then_detection_at_the_first_exceeding_stamp_and_latched():
     assert len(det.alarms) == 2 and det.alarms[-1].alarm_id == 2
 
 
+def test_a_replay_that_rearms_counts_every_alarm():
+    """Two faulty stretches of y in one replay: latched, one alarm; re-armed after each, both (each after the
+    resume warm-up)."""
+    t = np.arange(0.0, 20.0, DT)
+    y = np.zeros((len(t), 6))
+    y[(t >= 5.0) & (t < 8.0), 0] = 0.01                 # a 10 mm step of x for 3 s, twice
+    y[(t >= 14.0) & (t < 17.0), 0] = 0.01
+    u, ys = Samples(np.array([0.0]), np.zeros((1, 3))), Samples(t, y)
+    latched, rearmed = detector(), detector()
+    latched.run(u, ys)
+    rearmed.run(u, ys, rearm=True)
+    (first,) = latched.alarms                             # latched: the first stretch only
+    assert 5.0 < first.t_d < 5.2
+    onsets = [a.t_d for a in rearmed.alarms]
+    assert onsets[0] == first.t_d and any(14.0 < x < 14.2 for x in onsets)   # the second stretch is seen too
+    assert not any(10.0 < x < 14.0 for x in onsets)       # and between them, y settled, nothing
+
+
 def test_a_gap_shorter_than_max_bridge_is_bridged_by_the_model_with_no_restart():
     det = detector(threshold=1e-3, max_bridge=1.0)
     feed(det, 0.0, 5.0, lambda t: np.zeros(6))
