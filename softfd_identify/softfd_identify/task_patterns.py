@@ -82,11 +82,6 @@ class TaskPatterns:
     def models(self) -> list[ConstantModel]:
         return [model for _, model in self.entries]
 
-    @property
-    def taus(self) -> np.ndarray:
-        """The command lags' time constants (s) every pattern's coverage shares."""
-        return self.models[0].coverage.taus
-
     def distances(self, L) -> np.ndarray:
         """(K,) the distance (units of u) of the lagged commands L (len(taus), m) to each pattern's training."""
         return np.array([model.coverage.command_distance(L) for model in self.models])
