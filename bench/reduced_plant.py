@@ -31,6 +31,7 @@ import json
 import sys
 import time
 import zlib
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -42,6 +43,7 @@ from softfd_sim.mesh import build_trunk_mesh
 from softfd_sim.progress import sim_time_bar
 from softfd_sim.sim_bench import write_results
 from softfd_sim.threads import single_threaded_blas
+from softfd_sim.reduced_trunk import ReducedTrunk
 from softfd_sim.trunk import TrunkSimulator, prototype_plant
 
 SINES = {'type': 'sines', 'offset': 0.1, 'terms': [
@@ -104,6 +106,32 @@ def cached_run(cache, sim, name, program: dict, duration, keep_every=0):
     return X, Y
 
 
+def sample_springs(mesh, material, pneumatics, source: str, target: str, max_snapshots: int = 200) -> int:
+    """The model in ``source`` with its ring springs sampled (`reduced_model.with_spring_sample`, at the model's
+    ECSW tolerance) over the states its own reduced trunk visits under its training programs (every spring
+    summed, the tangent made every step: the equations it was checked with), every second step, at most
+    ``max_snapshots`` evenly spaced as `reduced_model.fit` keeps; written to ``target``."""
+    model = reduced_model.load(source)
+    red = ReducedTrunk(mesh, material, pneumatics, model=replace(model, springs=None, spring_xi=None),
+                       tangent_every=1)
+    Q = []
+    for name in model.info['training']:
+        program = InputProgram.from_mapping(PROGRAMS[name])
+        red.reset()
+        for k in range(int(round(DURATIONS.get(name, model.info['train_s']) / red.dt))):
+            red.step(program(red.time))
+            if k % 2 == 1:
+                Q.append(red.q.copy())
+    pick = np.unique(np.linspace(0, len(Q) - 1, min(max_snapshots, len(Q))).round().astype(int))
+    sampled = reduced_model.with_spring_sample(model, red.elasticity.rings, np.array(Q)[pick], model.info['tol'])
+    sampled.info['spring_source'] = ("the reduced trunk's own runs of its training programs "
+                                     "(bench/reduced_plant.py --sample-springs)")
+    reduced_model.save(target, sampled)
+    print(f'{sampled.info["springs"]} of {sampled.info["springs_total"]} springs over '
+          f'{sampled.info["spring_snapshots"]} snapshots; written to {target}')
+    return 0
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--mesh', default='default')
@@ -120,6 +148,9 @@ def main(argv=None) -> int:
     parser.add_argument('--plot')
     parser.add_argument('--save-model', help='write the reduced model of the last --modes here')
     parser.add_argument('--cache', help='a directory keeping the full model\'s runs (see above)')
+    parser.add_argument('--sample-springs', metavar='FILE',
+                        help="sample FILE's ring springs (ECSW at its own tolerance) on the reduced trunk's own runs "
+                             "of its training programs (every spring, the tangent every step), write --save-model, stop")
     parser.add_argument('--full-only', nargs='+', choices=sorted(PROGRAMS) + ['check'],
                         help='fill --cache with these runs of the full model and stop')
     args = parser.parse_args(argv)
@@ -128,6 +159,10 @@ def main(argv=None) -> int:
     single_threaded_blas()
     material, pneumatics = prototype_plant()
     mesh = build_trunk_mesh(resolution=args.mesh, order=args.order)
+    if args.sample_springs:
+        if not args.save_model:
+            parser.error('--sample-springs needs --save-model (where the sampled model goes)')
+        return sample_springs(mesh, material, pneumatics, args.sample_springs, args.save_model)
     full = TrunkSimulator(mesh, material, pneumatics)
     demo_program = Plan().program()
     demo = InputProgram.from_mapping(demo_program)
@@ -156,8 +191,7 @@ def main(argv=None) -> int:
         model = reduced_model.fit(full, snapshots, r=r, tol=args.tol,
                                   info={'plant': 'prototype', 'mesh': args.mesh, 'order': args.order})
         fit_time = time.perf_counter() - start
-        red = TrunkSimulator(mesh, material, pneumatics)
-        red.use_reduced_model(model)
+        red = ReducedTrunk(mesh, material, pneumatics, model=model)
         _, Y_red, _ = run(red, demo, args.check)
         err = np.linalg.norm(Y_red - Y_full, axis=1)
         curves[r], models[r] = Y_red, (model, red)

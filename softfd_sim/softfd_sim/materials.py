@@ -131,17 +131,25 @@ def _clamp_psd3(A, w, Q, B):
 
 
 @_jit
+def _yeoh(p, I_C, J):
+    """The YEOH law's energy density W(I_C, J) (J/m^3) and its derivatives (f1 = df/dI_C, f2 = d2f/dI_C2,
+    g1 = dg/dJ), W = f(I_C) + g(J) (module docstring)."""
+    c1, c2, c3, lam = p[1], p[2], p[3], p[4]
+    d = I_C - 3.0
+    f = d * (c1 + d * (c2 + d * c3))
+    f1 = c1 + d * (2.0 * c2 + 3.0 * d * c3)
+    f2 = 2.0 * c2 + 6.0 * d * c3
+    g = (J - 1.0) * (-2.0 * c1 + 0.5 * lam * (J - 1.0))
+    g1 = -2.0 * c1 + lam * (J - 1.0)
+    return f + g, f1, f2, g1
+
+
+@_jit
 def _isotropic(p, s, psi, H, pairs):
     """Energy density of the YEOH law at stretches s (3,); fills psi = dW/ds (3,), the stretch block
     H = d2W/ds2 (3, 3) and pairs (3, 2): (shear, twist) eigenvalues of the pair without index k in row k."""
-    c1, c2, c3, lam = p[1], p[2], p[3], p[4]
-    d = s[0] * s[0] + s[1] * s[1] + s[2] * s[2] - 3.0
-    J = s[0] * s[1] * s[2]
-    f = d * (c1 + d * (c2 + d * c3))
-    f1 = c1 + d * (2.0 * c2 + 3.0 * d * c3)           # df/dI_C
-    f2 = 2.0 * c2 + 6.0 * d * c3                      # d2f/dI_C2
-    g = (J - 1.0) * (-2.0 * c1 + 0.5 * lam * (J - 1.0))
-    g1 = -2.0 * c1 + lam * (J - 1.0)                  # dg/dJ
+    lam = p[4]
+    W, f1, f2, g1 = _yeoh(p, s[0] * s[0] + s[1] * s[1] + s[2] * s[2], s[0] * s[1] * s[2])
     for i in range(3):
         Ji = s[(i + 1) % 3] * s[(i + 2) % 3]          # dJ/ds_i
         psi[i] = 2.0 * s[i] * f1 + g1 * Ji
@@ -155,14 +163,43 @@ def _isotropic(p, s, psi, H, pairs):
     for k in range(3):                                 # closed forms: no division by s_i -+ s_j
         pairs[k, 0] = 2.0 * f1 - g1 * s[k]
         pairs[k, 1] = 2.0 * f1 + g1 * s[k]
-    return f + g
+    return W
 
 
 @_jit
-def _corotational(p, R, S, P, state):
+def _fibre(Ef, F, a, P, fa):
+    """The tension-only fibre term (module docstring) at F for unit direction a: adds its stress to P,
+    F a into fa (3,); returns (W_f, c_1 = E_f / 2 (I_4 - 1), or 0 where the fibre is slack)."""
+    i4 = 0.0
+    for r in range(3):
+        fa[r] = F[r, 0] * a[0] + F[r, 1] * a[1] + F[r, 2] * a[2]
+        i4 += fa[r] * fa[r]
+    if i4 <= 1.0:
+        return 0.0, 0.0
+    c1 = 0.5 * Ef * (i4 - 1.0)
+    for r in range(3):
+        for c in range(3):
+            P[r, c] += c1 * fa[r] * a[c]
+    return 0.125 * Ef * (i4 - 1.0) ** 2, c1
+
+
+@_jit
+def _rotated_stretch(R, F, S):
+    """S = sym(R^T F) (3, 3)."""
+    for r in range(3):
+        for c in range(3):
+            S[r, c] = R[0, r] * F[0, c] + R[1, r] * F[1, c] + R[2, r] * F[2, c]
+    for r in range(3):
+        for c in range(r + 1, 3):
+            m = 0.5 * (S[r, c] + S[c, r])
+            S[r, c] = m
+            S[c, r] = m
+
+
+@_jit
+def _corotational(p, R, S, P):
     """The COROTATIONAL law without an eigen-solve: with S = sym(R^T F) (given; overwritten with the stress
-    sigma), P = R sigma, sigma = 2 mu (S - I) + lambda tr(S - I) I; the state keeps R, mu and lambda for
-    `tangent_product`. Returns W."""
+    sigma), P = R sigma, sigma = 2 mu (S - I) + lambda tr(S - I) I. Returns W."""
     mu, lam = p[1], p[4]
     t = S[0, 0] + S[1, 1] + S[2, 2] - 3.0
     W = 0.5 * lam * t * t
@@ -176,10 +213,6 @@ def _corotational(p, R, S, P, state):
     for r in range(3):
         for c in range(3):
             P[r, c] = R[r, 0] * S[0, c] + R[r, 1] * S[1, c] + R[r, 2] * S[2, c]
-            state[3 * r + c] = R[r, c]
-    state[18] = mu
-    state[19] = lam
-    state[_LAW] = COROTATIONAL
     return W
 
 
@@ -189,17 +222,15 @@ def response(p, F, R, a, P, state, warm, w, Q, H, B, pairs, psi):
     (N_STATE,), what `tangent_product` needs. R (3, 3): the polar rotation of F (R^T F symmetric, det R = 1);
     a (3,): unit fibre direction (zeros: no fibres); warm: state holds this element's previous response,
     whose eigenvectors start the eigen-solve. w, Q, H, B, pairs, psi: scratch (3,), (3,3) x 3, (3,2), (3,)."""
-    # S = sym(R^T F) = V diag(s) V^T;  U = R V
-    for r in range(3):
-        for c in range(3):
-            H[r, c] = R[0, r] * F[0, c] + R[1, r] * F[1, c] + R[2, r] * F[2, c]
-    for r in range(3):
-        for c in range(r + 1, 3):
-            m = 0.5 * (H[r, c] + H[c, r])
-            H[r, c] = m
-            H[c, r] = m
-    if int(p[0]) == COROTATIONAL:
-        W = _corotational(p, R, H, P, state)
+    _rotated_stretch(R, F, H)                          # S = sym(R^T F) = V diag(s) V^T;  U = R V
+    if int(p[0]) == COROTATIONAL:                      # the state keeps R, mu and lambda
+        W = _corotational(p, R, H, P)
+        for r in range(3):
+            for c in range(3):
+                state[3 * r + c] = R[r, c]
+        state[18] = p[1]
+        state[19] = p[4]
+        state[_LAW] = COROTATIONAL
     else:
         for r in range(3):
             for c in range(3):
@@ -232,19 +263,42 @@ def response(p, F, R, a, P, state, warm, w, Q, H, B, pairs, psi):
     state[34] = 0.0
     if Ef == 0.0:
         return W
-    i4 = 0.0
-    for r in range(3):
-        fa = F[r, 0] * a[0] + F[r, 1] * a[1] + F[r, 2] * a[2]
-        state[35 + r] = fa
-        i4 += fa * fa
-    if i4 > 1.0:
-        c1 = 0.5 * Ef * (i4 - 1.0)
+    Wf, c1 = _fibre(Ef, F, a, P, state[35:38])
+    if c1 > 0.0:
         state[33] = c1
         state[34] = Ef
-        W += 0.125 * Ef * (i4 - 1.0) ** 2
+    return W + Wf
+
+
+@_jit
+def stress(p, F, R, a, P, S, fa):
+    """Energy density W(F) (J/m^3) of one element and its first Piola stress into P (3, 3), without the
+    tangent state of `response` (the same law; a stress alone needs no eigen-solve: the YEOH law in its
+    invariants, P = 2 f'(I_C) F + g'(J) cof F; COROTATIONAL on the polar rotation R (3, 3) of F, given).
+    a (3,): unit fibre direction (zeros: none). S (3, 3), fa (3,): scratch."""
+    if int(p[0]) == COROTATIONAL:
+        _rotated_stretch(R, F, S)
+        W = _corotational(p, R, S, P)
+    else:
+        S[0, 0] = F[1, 1] * F[2, 2] - F[1, 2] * F[2, 1]       # cof F
+        S[0, 1] = F[1, 2] * F[2, 0] - F[1, 0] * F[2, 2]
+        S[0, 2] = F[1, 0] * F[2, 1] - F[1, 1] * F[2, 0]
+        S[1, 0] = F[0, 2] * F[2, 1] - F[0, 1] * F[2, 2]
+        S[1, 1] = F[0, 0] * F[2, 2] - F[0, 2] * F[2, 0]
+        S[1, 2] = F[0, 1] * F[2, 0] - F[0, 0] * F[2, 1]
+        S[2, 0] = F[0, 1] * F[1, 2] - F[0, 2] * F[1, 1]
+        S[2, 1] = F[0, 2] * F[1, 0] - F[0, 0] * F[1, 2]
+        S[2, 2] = F[0, 0] * F[1, 1] - F[0, 1] * F[1, 0]
+        I_C, J = 0.0, F[0, 0] * S[0, 0] + F[0, 1] * S[0, 1] + F[0, 2] * S[0, 2]
         for r in range(3):
             for c in range(3):
-                P[r, c] += c1 * state[35 + r] * a[c]
+                I_C += F[r, c] * F[r, c]
+        W, f1, _, g1 = _yeoh(p, I_C, J)
+        for r in range(3):
+            for c in range(3):
+                P[r, c] = 2.0 * f1 * F[r, c] + g1 * S[r, c]
+    if p[5] != 0.0:
+        W += _fibre(p[5], F, a, P, fa)[0]
     return W
 
 

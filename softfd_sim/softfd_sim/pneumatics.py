@@ -30,8 +30,8 @@ area-weighted normals of the current surface (as SoftRobots'
 SurfacePressureConstraint): `ChamberSurfaces.forces`. That force is p_g,i dV_i/dx (the volume's gradient,
 `ChamberSurfaces.volume_gradients`), so a solver may take the pressure at the step's end instead of its
 start, p_i(V_i(x_1)), with the air's stiffness (m_i R T / V_i^2) dV_i/dx dV_i/dx^T in its Newton matrix and
-the gas's energy sum_i (p_atm V_i - m_i R T ln V_i) in its potential (`ChamberGas`; the reduced solver does,
-`softfd_sim.reduced_model`). Taken at the step's start the coupling is explicit: where a chamber's wall is
+the gas's energy sum_i (p_atm V_i - m_i R T ln V_i) in its potential (the reduced trunk does,
+`softfd_sim.reduced_trunk`). Taken at the step's start the coupling is explicit: where a chamber's wall is
 soft against its air (the converged trunk's walls under vacuum, which buckle) the pressure then alternates
 from step to step (session 21: +-10 kPa, the tip's velocity +-0.07 m/s at 50 Hz).
 
@@ -46,20 +46,6 @@ import numpy as np
 import scipy.sparse as sp
 
 R_AIR = 287.05   # specific gas constant of dry air, J/(kg K)
-
-
-@dataclass(frozen=True)
-class ChamberGas:
-    """The chambers' air over one step, for a solver that takes the pressure at the step's end: the gauge
-    pressure of chamber i at positions x is ``mRT[i] / V_i(x) - p_atm``, with V_i(x) linearised about the
-    step's start, ``volume[i] + dV_i/dx . (x - x_0)`` (to first order in the step's displacement), dV_i/dx
-    ``surfaces.volume_gradients(area)`` (or, in a solver's modes, ``surfaces.modal_volume_gradients(area, W)``)."""
-
-    surfaces: ChamberSurfaces
-    area: np.ndarray          # (F, 3) the surfaces' face area vectors at the step's start, m^2
-    volume: np.ndarray        # (C,) volumes at the step's start, m^3
-    mRT: np.ndarray           # (C,) air mass times R_air T, J
-    p_atm: float              # Pa
 
 
 @dataclass(frozen=True)
@@ -133,17 +119,6 @@ class ChamberSurfaces:
         of gauge pressures p is sum_i p_i dV_i/dx, `forces_from_areas`."""
         return np.stack([self._scatter @ (-area * (self.owner == i)[:, None]) for i in range(self.n_chambers)])
 
-    def face_modes(self, V: np.ndarray) -> np.ndarray:
-        """W (F, 3, r): the mean of node modes V (N, 3, r) over each face's three nodes
-        (`modal_volume_gradients`)."""
-        return (self._scatter.T @ V.reshape(len(V), -1)).reshape(len(self.faces), 3, -1)
-
-    def modal_volume_gradients(self, area: np.ndarray, W: np.ndarray) -> np.ndarray:
-        """V^T dV_i/dx (C, r), m^2 per mode unit, for modes V given by their face modes W (F, 3, r)
-        (`face_modes`): -sum_{f in i} area_f . W_f over the faces (F, 3), without the (C, N, 3) gradients of
-        `volume_gradients` (a reduced solver's every step)."""
-        return -np.add.reduceat(np.einsum('fa,far->fr', area, W), self._starts)
-
     def forces_from_areas(self, area: np.ndarray, gauge: np.ndarray) -> np.ndarray:
         """`forces` from precomputed face area vectors (F, 3)."""
         # the area vector points into the chamber; the gas pushes the wall the other way
@@ -160,18 +135,27 @@ def mass_flow(u: np.ndarray, gauge: np.ndarray, params: PneumaticParams,
     gauge : (3,) chamber gauge pressures, Pa.
     supply : pump supply voltage factor k (1 nominal; 1.5 = +50 %).
     blocked : (3,) blocked fraction of each tube in [0, 1] (None: all open).
+
+    (A loop over the chambers in floats: a simulator's every step calls it, and as a dozen small numpy
+    operations it cost 60 us of a 100 us reduced step.)
     """
-    u = np.clip(np.asarray(u, float), -1.0, 1.0)
     q = supply * params.rho_atm * params.free_flow
-    inflate = np.where(u > params.dead_band,
-                       u * q * np.clip(1 - gauge / (supply * params.stall_pressure), 0, 1), 0.0)
-    deflate = np.where(u < -params.dead_band,
-                       u * q * np.clip(1 + gauge / (supply * -params.vacuum_pressure), 0, 2), 0.0)
-    leak = -params.rho_atm * params.leak_conductance * gauge
-    flow = inflate + deflate + leak
-    if blocked is not None:
-        flow = flow * (1.0 - np.clip(blocked, 0.0, 1.0))
-    return flow
+    leak = params.rho_atm * params.leak_conductance
+    stall, vacuum, band = supply * params.stall_pressure, supply * -params.vacuum_pressure, params.dead_band
+    flow = []
+    for i, (ui, p) in enumerate(zip(np.asarray(u, float).tolist(), np.asarray(gauge, float).tolist())):
+        ui = min(max(ui, -1.0), 1.0)
+        if ui > band:
+            f = ui * q * min(max(1.0 - p / stall, 0.0), 1.0)
+        elif ui < -band:
+            f = ui * q * min(max(1.0 + p / vacuum, 0.0), 2.0)
+        else:
+            f = 0.0
+        f -= leak * p
+        if blocked is not None:
+            f *= 1.0 - min(max(float(blocked[i]), 0.0), 1.0)
+        flow.append(f)
+    return np.array(flow)
 
 
 def full_inflation_pressure(params: PneumaticParams, supply: float = 1.0) -> float:

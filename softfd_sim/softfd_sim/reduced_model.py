@@ -1,31 +1,20 @@
-"""A hyper-reduced trunk: the FEM's backward Euler step (`softfd_sim.implicit_euler`) in the span of a few
-displacement modes, its internal force summed over a few weighted integration cells (`softfd_sim.ecsw`).
+"""A hyper-reduced trunk's model: a few displacement modes of the FEM (`softfd_sim.implicit_euler`), its
+internal force summed over a few weighted integration cells and ring springs (`softfd_sim.ecsw`).
+`softfd_sim.reduced_trunk.ReducedTrunk` steps it.
 
 The positions are x = x_ref + V q, q (r,) the reduced coordinates, V (N, 3, r) modes of displacement
 snapshots x_s - x_ref (POD, as the paper reduces the state for identification, eqs. 4-6, but with the
 mass as the inner product: the SVD of M^1/2 (X - x_ref), so that V^T M V = I); the clamped base's rows of V
 are zero. The reduced internal force and tangent (Galerkin projections of eq. 9) are sampled:
 
-    f_r(q) = sum_{c in C} xi_c V_c^T f_c(x),   K_r(q) = sum_{c in C} xi_c B_c^T T_c B_c w_c,
+    f_r(q) = sum_{c in C} xi_c V_c^T f_c(x) + sum_{e in S} zeta_e V_e^T f_e(x),
+    K_r(q) = sum_{c in C} xi_c B_c^T T_c B_c w_c + sum_{e in S} zeta_e E_e^T K_e E_e,
 
 C the ECSW cells, xi_c >= 0 their weights (`ecsw.sparse_nnls` over the training snapshots), f_c and T_c
 the cell's force and clamped tangent (`softfd_sim.materials`), and B_c = dF_c/dq (9, r), constant
-(total Lagrangian: F_c = F_c(x_ref) + B_c q). The rings (`softfd_sim.rings`: a few hundred springs) are
-summed in full. Everything that is not elastic (gravity, the chamber pressures on the walls, a stuck
-segment's restraint) is the full model's, evaluated on the reconstructed positions and projected, so
-pneumatics, faults and outputs are those of `TrunkSimulator` unchanged. The chamber pressures are taken at
-the step's end (``gas``, a `softfd_sim.pneumatics.ChamberGas`): p_i(q_1) = m_i R T / V_i(q_1) - p_atm with
-V_i(q) = V_i(q_n) + g_i^T (q - q_n), g_i = V^T dV_i/dx (r,), the air's stiffness sum_i (m_i R T / V_i^2)
-g_i g_i^T in the Newton matrix and the gas's energy in the potential. With the pressure of the step's start
-(the full solver's, explicit) the converged trunk's buckling walls under vacuum made it alternate from
-step to step (+-10 kPa; the tip's second difference 2.7 mm, now 0.08 mm: BENCHMARKS.md session 21).
-
-`ReducedImplicitEuler` is a drop-in for the full `ImplicitEuler` in a `TrunkSimulator` (same ``step``
-and ``set_restraint``; `TrunkSimulator.use_reduced_model`): backward Euler, r unknowns, Newton iterations
-with a line search on the incremental potential (the full solver's), each solve a dense r x r system.
-If the full trajectory lies in the span of V and every cell is kept (xi = 1), the reduced step is the
-full step (test_reduced_model.py): what the reduction loses is the part of the motion outside the modes
-and the sampling's error, both measured on inputs the fit did not see (bench/reduced_plant.py).
+(total Lagrangian: F_c = F_c(x_ref) + B_c q); S the sampled ring springs (`softfd_sim.rings`), zeta_e >= 0
+their weights (ECSW over the same snapshots, the springs' reduced forces), E_e = d(x_j - x_i)/dq (3, r).
+A file without a spring sample (version 1) sums every spring (zeta = 1).
 
 Files (kind ``reduced_model``, docs/file_formats.md): `save` / `load`, with the mesh's node and cell
 counts in the metadata, checked against the simulator that loads it.
@@ -35,20 +24,20 @@ Units: SI. Node arrays (N, 3); reduced vectors (r,).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from softfd_sim import npz_io
 from softfd_sim.ecsw import sparse_nnls
 from softfd_sim.elasticity import Elasticity
-from softfd_sim.implicit_euler import SolverStats
 from softfd_sim.materials import evaluate_elements, tangents
-from softfd_sim.pneumatics import ChamberGas
 from softfd_sim.pod_modes import modes
+from softfd_sim.rings import Rings
 
-KIND, VERSION = 'reduced_model', 1
+KIND, VERSION = 'reduced_model', 2
 ARRAYS = ('x_ref', 'V', 'cells', 'xi', 'sigma')
+SPRING_ARRAYS = ('springs', 'spring_xi')       # version 2: the ring springs' sample (none in version 1)
 
 
 @dataclass(frozen=True)
@@ -56,7 +45,9 @@ class ReducedModel:
     """A fitted reduction (`fit`): the reference shape x_ref (N, 3), m (the rest shape under gravity); the
     mass-orthonormal modes V (N, 3, r), m/sqrt(kg) (V^T M V = I); the sampled cells (C,), indices into the
     `Elasticity`'s cells, and their ECSW weights xi (C,); the singular values of the mass-weighted
-    snapshots; ``info``: how it was made (JSON-serialisable; ``tol``, the ECSW tolerance, among it)."""
+    snapshots; ``info``: how it was made (JSON-serialisable; ``tol``, the ECSW tolerance, among it); the
+    sampled ring springs (S,), indices into the `Rings`' edges, and their ECSW weights (S,), or None: every
+    spring, weight 1."""
 
     x_ref: np.ndarray
     V: np.ndarray
@@ -64,6 +55,8 @@ class ReducedModel:
     xi: np.ndarray
     sigma: np.ndarray
     info: dict = field(default_factory=dict)
+    springs: np.ndarray | None = None
+    spring_xi: np.ndarray | None = None
 
     def __post_init__(self):
         N = len(self.x_ref)
@@ -74,6 +67,11 @@ class ReducedModel:
             raise ValueError('a reduced model needs x_ref (N, 3), V (N, 3, r), cells (C,) and positive weights '
                              f'xi (C,), all finite; got {self.x_ref.shape}, {self.V.shape}, {self.cells.shape}, '
                              f'{self.xi.shape}')
+        if (self.springs is None) != (self.spring_xi is None) or (self.springs is not None and (
+                self.springs.ndim != 1 or self.springs.shape != self.spring_xi.shape
+                or not np.all(np.isfinite(self.spring_xi)) or np.any(self.spring_xi <= 0))):
+            raise ValueError('a spring sample needs springs (S,) and positive finite weights spring_xi (S,), or '
+                             'neither')
 
     @property
     def r(self) -> int:
@@ -89,17 +87,21 @@ class ReducedModel:
 
 def save(path, model: ReducedModel, metadata: dict | None = None) -> str:
     """Write a reduced-model file (``info`` and ``metadata`` in its metadata); returns its content hash."""
-    return npz_io.save(path, KIND, VERSION, {name: getattr(model, name) for name in ARRAYS},
+    names = ARRAYS + (SPRING_ARRAYS if model.springs is not None else ())
+    return npz_io.save(path, KIND, VERSION, {name: getattr(model, name) for name in names},
                        {**model.info, **(metadata or {})})
 
 
 def load(path) -> ReducedModel:
-    """Read a reduced-model file; FileFormatError (a ValueError) if it is not a valid one."""
-    arrays, metadata, _ = npz_io.load(path, KIND, (VERSION,), required=ARRAYS)
+    """Read a reduced-model file (version 1 or 2); FileFormatError (a ValueError) if it is not a valid one."""
+    arrays, metadata, _ = npz_io.load(path, KIND, (1, VERSION), required=ARRAYS)
     try:
+        springs = {name: arrays.get(name) for name in SPRING_ARRAYS}
         return ReducedModel(x_ref=arrays['x_ref'].astype(float), V=arrays['V'].astype(float),
                             cells=arrays['cells'].astype(np.int64), xi=arrays['xi'].astype(float),
-                            sigma=arrays['sigma'].astype(float), info=metadata)
+                            sigma=arrays['sigma'].astype(float), info=metadata,
+                            springs=None if springs['springs'] is None else springs['springs'].astype(np.int64),
+                            spring_xi=None if springs['spring_xi'] is None else springs['spring_xi'].astype(float))
     except ValueError as exc:
         raise npz_io.FileFormatError(f'{path}: {exc}') from None
 
@@ -126,13 +128,14 @@ def mass_projector(V: np.ndarray, mass: np.ndarray) -> np.ndarray:
     return (V.reshape(-1, V.shape[2]) * np.repeat(np.asarray(mass, float), 3)[:, None]).T
 
 
-class SampledElasticity:
-    """The reduced internal force, energy and tangent of an `Elasticity` at x = x_ref + V q, over the cells
-    ``cells`` with weights ``xi`` (the ECSW sample; every cell with xi = 1: the exact Galerkin projection),
-    and its rings in full. The elasticity's own state (rotations, tangents) is left alone."""
+class SampledCells:
+    """The integration cells ``cells`` of an `Elasticity` in the modes V about x_ref, with weights ``xi``: each
+    cell's F_ref = F(x_ref) (C, 3, 3) and B = dF/dq (C, 9, r), its weight xi_c w_c (C,), material row and
+    fibre direction; `kernel` is the tuple of `softfd_sim.reduced_kernels`. The elasticity's own state
+    (rotations, tangents) is left alone."""
 
     def __init__(self, elasticity: Elasticity, x_ref: np.ndarray, V: np.ndarray, cells: np.ndarray,
-                 xi: np.ndarray, with_rings: bool = True):
+                 xi: np.ndarray):
         self.cells = np.asarray(cells, np.int64)
         nodes, grads = elasticity.cells[self.cells], elasticity.grads[self.cells]
         self.params = np.ascontiguousarray(elasticity.params[self.cells])
@@ -141,189 +144,101 @@ class SampledElasticity:
         self.r = V.shape[2]
         self.F_ref = np.einsum('dai,daj->dij', x_ref[nodes], grads)                  # (C, 3, 3)
         self.B = np.ascontiguousarray(np.einsum('dair,daj->dijr', V[nodes], grads).reshape(-1, 9, self.r))
-        self._Bw = (self.B * self.weight[:, None, None]).reshape(-1, self.r)         # (9 C, r), weighted
-        self.rings = elasticity.rings if with_rings else None
-        if self.rings is not None:                   # edge vectors x_j - x_i = edge_ref + edge_V q
-            self._edge_ref = self.rings.edge_vectors(x_ref)
-            self._edge_V = np.ascontiguousarray(self.rings.edge_vectors(V))               # (K, 3, r)
+
+    def kernel(self) -> tuple:
+        """(F_ref, B, BwT, weight, params, fibre, quats, R, J) for `softfd_sim.reduced_kernels` (fresh
+        rotations)."""
+        C = len(self.cells)
+        quats = np.zeros((C, 4))
+        quats[:, 0] = 1.0
+        BwT = np.ascontiguousarray((self.B * self.weight[:, None, None]).reshape(-1, self.r).T)
+        return (self.F_ref.reshape(-1).copy(), np.ascontiguousarray(self.B.reshape(-1, self.r)), BwT, self.weight,
+                self.params, self.fibre, quats, np.zeros((C, 3, 3)), np.ones(C))
 
     def cell_forces(self, q: np.ndarray) -> np.ndarray:
-        """g_c = xi_c V_c^T f_c at q, (r, C), N: each sampled cell's reduced force (the rings apart)."""
+        """g_c = xi_c V_c^T f_c at q, (r, C), N: each cell's reduced force (the ECSW columns of `fit`)."""
         F = self.F_ref + (self.B @ q).reshape(len(self.cells), 3, 3)
         _, P, _ = evaluate_elements(self.params, np.ascontiguousarray(F), self.fibre)
         return -(P.reshape(-1, 1, 9) @ self.B)[:, 0].T * self.weight
 
-    def evaluate(self, q: np.ndarray, tangent: bool = True) -> tuple[np.ndarray, np.ndarray | None, float]:
-        """(f_r (r,) N, K_r (r, r) N/m or None, energy J) at q (r,)."""
-        C, r = len(self.cells), self.r
-        F = self.F_ref + (self.B @ q).reshape(C, 3, 3)
-        W, P, state = evaluate_elements(self.params, np.ascontiguousarray(F), self.fibre)
-        f = -(P.reshape(1, -1) @ self._Bw)[0]
-        energy = float(self.weight @ W)
-        K = None
-        if tangent:
-            T = tangents(state, self.fibre).reshape(C, 9, 9)                          # dP_ij / dF_kl
-            K = self._Bw.T @ (T @ self.B).reshape(-1, r)
-        if self.rings is not None:
-            tension, blocks, ring_energy = self.rings.edge_forces(self._edge_ref + self._edge_V @ q)
-            f -= self._edge_V.reshape(-1, r).T @ tension.reshape(-1)
-            energy += ring_energy
-            if tangent:
-                K += self._edge_V.reshape(-1, r).T @ (blocks @ self._edge_V).reshape(-1, r)
-        return f, None if K is None else 0.5 * (K + K.T), energy
+
+class SampledSprings:
+    """The springs ``springs`` of `Rings` in the modes V about x_ref, with weights ``xi``: their edge vectors
+    x_j - x_i = edge_ref + edge_V q (edge_ref (S, 3), edge_V (S, 3, r)), stiffness xi_e k_e and rest
+    lengths; `kernel` is the tuple of `softfd_sim.reduced_kernels`."""
+
+    def __init__(self, rings: Rings | None, x_ref: np.ndarray, V: np.ndarray, springs: np.ndarray | None = None,
+                 xi: np.ndarray | None = None):
+        r = V.shape[2]
+        if rings is None:
+            self.springs = np.zeros(0, np.int64)
+            self.edge_ref, self.edge_V = np.zeros((0, 3)), np.zeros((0, 3, r))
+            self.stiffness, self.rest_length = np.zeros(0), np.zeros(0)
+            return
+        self.springs = np.arange(len(rings.edges)) if springs is None else np.asarray(springs, np.int64)
+        xi = np.ones(len(self.springs)) if xi is None else np.asarray(xi, float)
+        edges = rings.edges[self.springs]
+        self.edge_ref = np.ascontiguousarray(x_ref[edges[:, 1]] - x_ref[edges[:, 0]])
+        self.edge_V = np.ascontiguousarray(V[edges[:, 1]] - V[edges[:, 0]])                  # (S, 3, r)
+        self.stiffness = rings.k[self.springs] * xi
+        self.rest_length = rings.rest_length[self.springs]
+
+    def kernel(self) -> tuple:
+        """(edge_ref, E, E^T, stiffness, rest_length) for `softfd_sim.reduced_kernels`."""
+        E = np.ascontiguousarray(self.edge_V.reshape(-1, self.edge_V.shape[2]))
+        return self.edge_ref.reshape(-1).copy(), E, np.ascontiguousarray(E.T), self.stiffness, self.rest_length
+
+    def spring_forces(self, q: np.ndarray) -> np.ndarray:
+        """Each spring's reduced force at q, (r, S), N (the ECSW columns of `fit`)."""
+        edge = self.edge_ref + self.edge_V @ q
+        length = np.linalg.norm(edge, axis=1)
+        tension = self.stiffness * np.maximum(length - self.rest_length, 0.0) / length      # t_e / l_e
+        return -np.einsum('s,si,sir->rs', tension, edge, self.edge_V)
+
+
+def _ecsw(columns, Q: np.ndarray, tol: float) -> tuple[np.ndarray, int]:
+    """ECSW weights (`ecsw.sparse_nnls`) of the columns ``columns(q)`` (r, D) over reduced snapshots Q (S, r),
+    each snapshot's total scaled to unit norm (small forces count as much as large ones); all-zero
+    snapshots (every spring slack) are left out. Returns (the weights (D,), the snapshots used)."""
+    rows, g = [], None
+    for q in Q:
+        g = columns(q)
+        norm = np.linalg.norm(g.sum(axis=1))
+        if norm > 0:
+            rows.append(g / norm)
+    if not rows:
+        return np.zeros(0 if g is None else g.shape[1]), 0
+    G = np.concatenate(rows)
+    return sparse_nnls(G, G.sum(axis=1), tol), len(rows)
 
 
 def fit(sim, snapshots: np.ndarray, r: int | None = None, energy: float | None = None, tol: float = 1e-2,
         max_snapshots: int = 200, info: dict | None = None) -> ReducedModel:
     """The reduced model of a `TrunkSimulator` (its mesh, material and rest shape) from position snapshots
-    (S, N, 3), m: POD modes (``r`` or ``energy``, `displacement_modes`), then the ECSW cells at relative
-    tolerance ``tol`` over at most ``max_snapshots`` of them, evenly spaced, projected onto the modes (the
-    states the reduced model visits), each snapshot's reduced force scaled to unit norm (small forces
-    count as much as large ones). The rings are not sampled (`SampledElasticity`)."""
+    (S, N, 3), m: POD modes (``r`` or ``energy``, `displacement_modes`), then the ECSW cells and ring springs
+    at relative tolerance ``tol`` over at most ``max_snapshots`` of them, evenly spaced, projected onto the
+    modes (the states the reduced model visits)."""
     el = sim.elasticity
     x_ref = sim.rest_shape
     V, sigma = displacement_modes(snapshots, x_ref, sim.node_mass, sim.mesh.fixed, r, energy)
     pick = np.unique(np.linspace(0, len(snapshots) - 1, min(max_snapshots, len(snapshots))).round().astype(int))
-    every = SampledElasticity(el, x_ref, V, np.arange(len(el.cells)), np.ones(len(el.cells)), with_rings=False)
-    VM = mass_projector(V, sim.node_mass)
-    rows = []
-    for s in pick:
-        g = every.cell_forces(VM @ (snapshots[s] - x_ref).reshape(-1))             # (r, D) at x_s projected
-        norm = np.linalg.norm(g.sum(axis=1))
-        if norm > 0:
-            rows.append(g / norm)
-    G = np.concatenate(rows)
-    xi = sparse_nnls(G, G.sum(axis=1), tol)
+    Q = (mass_projector(V, sim.node_mass) @ (snapshots[pick] - x_ref).reshape(len(pick), -1).T).T
+    every = SampledCells(el, x_ref, V, np.arange(len(el.cells)), np.ones(len(el.cells)))
+    xi, rows = _ecsw(every.cell_forces, Q, tol)
     cells = np.flatnonzero(xi)
-    return ReducedModel(x_ref=x_ref.copy(), V=V, cells=cells, xi=xi[cells], sigma=sigma,
-                        info={**(info or {}), 'r': int(V.shape[2]), 'tol': tol, 'snapshots': len(snapshots),
-                              'training_snapshots': len(rows), 'cells': len(cells), 'cells_total': len(el.cells),
-                              'nodes': len(x_ref)})
+    model = ReducedModel(x_ref=x_ref.copy(), V=V, cells=cells, xi=xi[cells], sigma=sigma,
+                         info={**(info or {}), 'r': int(V.shape[2]), 'tol': tol, 'snapshots': len(snapshots),
+                               'training_snapshots': rows, 'cells': len(cells), 'cells_total': len(el.cells),
+                               'nodes': len(x_ref)})
+    return with_spring_sample(model, el.rings, Q, tol) if el.rings is not None else model
 
 
-class ReducedImplicitEuler:
-    """Backward Euler in the reduced coordinates (module docstring): the `ImplicitEuler` interface
-    (``step(x, v, external)``, ``set_restraint``, ``stats``) for a `TrunkSimulator`.
-
-    Parameters
-    ----------
-    model : a `ReducedModel`; elasticity : the simulator's `Elasticity`; mass : (N,) kg.
-    dt : s; rayleigh_mass alpha (1/s), rayleigh_stiffness beta (s): D_r = alpha I + beta K_r(q_n).
-    newton_tol : |r| / (h (|f_el| + |f_ext|)) below which a step is accepted; max_newton : iterations.
-
-    Attributes
-    ----------
-    implicit_pressure : True: `TrunkSimulator.step` gives `step` the chambers' air as ``gas`` (the pressure
-        taken at the step's end) and ``external`` without the pressure forces; False on an instance: the
-        pressure of the step's start, as the full solver (for comparisons).
-    """
-
-    implicit_pressure = True
-
-    def __init__(self, model: ReducedModel, elasticity: Elasticity, mass: np.ndarray, dt: float,
-                 rayleigh_mass: float = 0.0, rayleigh_stiffness: float = 0.0, newton_tol: float = 1e-2,
-                 max_newton: int = 20):
-        if not (dt > 0 and newton_tol > 0 and max_newton >= 1):
-            raise ValueError(f'need dt > 0, newton_tol > 0, max_newton >= 1, got {dt}, {newton_tol}, {max_newton}')
-        model.check_mesh(len(mass), len(elasticity.cells))
-        self.model, self.h = model, float(dt)
-        self.alpha, self.beta = float(rayleigh_mass), float(rayleigh_stiffness)
-        self.newton_tol, self.max_newton = float(newton_tol), int(max_newton)
-        self.x_ref = model.x_ref
-        self.sampled = SampledElasticity(elasticity, model.x_ref, model.V, model.cells, model.xi)
-        self._V = model.V.reshape(-1, model.r)                                        # (3N, r)
-        self._VM = mass_projector(model.V, mass)
-        self.k_restraint = np.zeros(len(self._V))
-        self.K_s = np.zeros((model.r, model.r))
-        self.stats = SolverStats()
-        self._face_modes = None     # (the chambers' surfaces, their face modes W): their volume gradients in q
-        self._cache = None          # the last step's end: (x, v) returned, (q, w), (f_r, K_r, energy) there
-
-    def set_restraint(self, k_restraint: np.ndarray) -> None:
-        """The diagonal restraint stiffness K_s (3N,), N/m, projected: V^T K_s V."""
-        k = np.asarray(k_restraint, float)
-        if k.shape != self.k_restraint.shape or np.any(k < 0):
-            raise ValueError('restraint stiffness must be a non-negative (3N,) array')
-        self.k_restraint = k.copy()
-        self.K_s = self._V.T @ (k[:, None] * self._V)
-
-    def project(self, x: np.ndarray) -> np.ndarray:
-        """q = V^T M (x - x_ref), (r,), of positions x (N, 3)."""
-        return self._VM @ (x - self.x_ref).reshape(-1)
-
-    def project_vector(self, v: np.ndarray) -> np.ndarray:
-        """V^T M v, (r,), of a node vector v (N, 3) (a velocity)."""
-        return self._VM @ v.reshape(-1)
-
-    def positions(self, q: np.ndarray) -> np.ndarray:
-        """x = x_ref + V q, (N, 3), m."""
-        return self.x_ref + (self._V @ q).reshape(-1, 3)
-
-    def step(self, x: np.ndarray, v: np.ndarray, external, gas: ChamberGas | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """Advance (x, v) (N, 3) by one step (``external`` as for `ImplicitEuler.step`: affine in x; with
-        ``gas``, the chambers' air, without the pressure forces, which are then taken at the step's end).
-        x and v are taken by their projections; returns the new positions and velocities (N, 3)."""
-        h, stats, r = self.h, self.stats, self.model.r
-        cache = self._cache
-        if cache is not None and np.array_equal(cache[0][0], x) and np.array_equal(cache[0][1], v):
-            (x0, _), (q0, w0), (f0, K0, e0) = cache     # the state this solver left: its coordinates exactly
-        else:                                            # (projected again they differ in the last bits)
-            q0, w0 = self.project(x), self.project_vector(v)
-            x0 = self.positions(q0)
-            f0, K0, e0 = self.sampled.evaluate(q0)
-        fe = self._V.T @ external(x0).reshape(-1)                   # V^T f_ext(x_n); its restraint part is
-        D = self.alpha * np.eye(r) + self.beta * K0                 # affine: - K_s V (q_1 - q_n)
-        if gas is None:
-            g, volume, mRT, p_atm = np.zeros((r, 0)), np.ones(0), np.zeros(0), 0.0
-        else:
-            if self._face_modes is None or self._face_modes[0] is not gas.surfaces:
-                self._face_modes = (gas.surfaces, gas.surfaces.face_modes(self.model.V))
-            g = gas.surfaces.modal_volume_gradients(gas.area, self._face_modes[1]).T   # (r, C): V^T dV_i/dx
-            volume, mRT, p_atm = gas.volume, gas.mRT, gas.p_atm
-
-        def volumes(w1):                                             # V_i at q_n + h w1, linearised
-            return volume + h * (w1 @ g)
-
-        def pressure_force(w1):                                      # sum_i p_i(q_1) g_i
-            return g @ (mRT / volumes(w1) - p_atm)
-
-        scale = h * (np.linalg.norm(f0) + np.linalg.norm(fe + pressure_force(np.zeros(r)))) or 1.0
-
-        def residual(w1, f1):
-            return h * (f1 + fe + pressure_force(w1) - h * self.K_s @ w1) - h * D @ w1 - (w1 - w0)
-
-        def potential(w1, e1):                                       # its gradient is -residual
-            V1 = volumes(w1)
-            return (0.5 * (w1 - w0) @ (w1 - w0) + 0.5 * h * w1 @ D @ w1 + e1 - h * fe @ w1
-                    + 0.5 * h * h * w1 @ self.K_s @ w1 + np.sum(p_atm * V1 - mRT * np.log(V1)))
-
-        # the first iterate keeps the velocity (then Newton from there, with the tangent where it is)
-        w1, f1, K1, e1 = w0, f0, K0, e0
-        if np.any(w0):
-            f1, K1, e1 = self.sampled.evaluate(q0 + h * w0)
-        res = residual(w1, f1)
-        stats.newton = 0
-        while np.linalg.norm(res) > self.newton_tol * scale and stats.newton < self.max_newton:
-            stats.newton += 1
-            K_air = (g * (mRT / volumes(w1) ** 2)) @ g.T             # the air's stiffness, sum_i k_i g_i g_i^T
-            delta = np.linalg.solve(np.eye(r) + h * D + h * h * (K1 + self.K_s + K_air), res)
-            phi0, slope, step = potential(w1, e1), res @ delta, 1.0
-            for _ in range(10):
-                wt = w1 + step * delta
-                ft, Kt, et = self.sampled.evaluate(q0 + h * wt)
-                if potential(wt, et) <= phi0 - 1e-4 * step * slope:
-                    break
-                step *= 0.5
-                stats.backtracks += 1
-            w1, f1, K1, e1 = wt, ft, Kt, et
-            res = residual(w1, f1)
-        norm = np.linalg.norm(res)
-        stats.newton_residual = norm / scale
-        stats.total_newton += stats.newton
-        stats.steps += 1
-        if norm > self.newton_tol * scale:
-            stats.newton_not_converged += 1
-        q1 = q0 + h * w1
-        x1, v1 = self.positions(q1), (self._V @ w1).reshape(-1, 3)
-        self._cache = ((x1, v1), (q1, w1), (f1, K1, e1))
-        return x1.copy(), v1.copy()
+def with_spring_sample(model: ReducedModel, rings: Rings, Q: np.ndarray, tol: float = 1e-2) -> ReducedModel:
+    """``model`` with its ring springs sampled by ECSW at relative tolerance ``tol`` over reduced snapshots
+    Q (S, r) (states the reduced model visits: `fit`'s projected snapshots, or a reduced run's own); a
+    model whose snapshots never pull a spring taut keeps no spring."""
+    zeta, rows = _ecsw(SampledSprings(rings, model.x_ref, model.V).spring_forces, Q, tol)
+    springs = np.flatnonzero(zeta)
+    return replace(model, springs=springs, spring_xi=zeta[springs],
+                   info={**model.info, 'springs': len(springs), 'springs_total': len(rings.edges),
+                         'spring_snapshots': rows, 'spring_tol': tol})

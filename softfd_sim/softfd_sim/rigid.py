@@ -8,7 +8,12 @@ import numpy as np
 def kabsch(reference: np.ndarray, current: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(R, t) minimising sum |R reference_k + t - current_k|^2 for (K, 3) points, det R = +1."""
     ref_c, cur_c = reference.mean(axis=0), current.mean(axis=0)
-    H = (reference - ref_c).T @ (current - cur_c)
+    return kabsch_from_covariance((reference - ref_c).T @ (current - cur_c), ref_c, cur_c)
+
+
+def kabsch_from_covariance(H: np.ndarray, ref_c: np.ndarray, cur_c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """`kabsch` from the point sets' cross-covariance H = sum (reference_k - ref_c)(current_k - cur_c)^T (3, 3)
+    and their centroids (3,) (a caller that has them in closed form: `softfd_sim.reduced_trunk`)."""
     U, _, Vt = np.linalg.svd(H)
     d = np.sign(np.linalg.det(Vt.T @ U.T))
     R = Vt.T @ np.diag([1.0, 1.0, d]) @ U.T

@@ -23,6 +23,7 @@ from softfd_sim import PROTOTYPE_REDUCED_MODEL, basis_file, npz_io, reduced_mode
 from softfd_sim.faults import Fault, FaultType
 from softfd_sim.mesh import RESOLUTIONS, build_trunk_mesh
 from softfd_sim.mocap_model import MocapModel
+from softfd_sim.reduced_trunk import ReducedTrunk
 from softfd_sim.rigid import matrix_to_quaternion
 from softfd_sim.trunk import TrunkSimulator, plant
 
@@ -120,8 +121,8 @@ def simulator(config: DriverConfig) -> TrunkSimulator:
     if not config.reduced_model:
         return TrunkSimulator(mesh, *plant(config.plant), dt=config.dt)
     try:
-        return TrunkSimulator(mesh, *plant(config.plant), dt=config.dt,
-                              reduced_model=reduced_model.load(reduced_model_file(config.reduced_model)))
+        return ReducedTrunk(mesh, *plant(config.plant), dt=config.dt,
+                            model=reduced_model.load(reduced_model_file(config.reduced_model)))
     except (OSError, ValueError) as exc:
         raise ValueError(f'parameter reduced_model: {exc}') from None
 
@@ -226,8 +227,8 @@ class SimDriver:
         """What steps the trunk, for diagnostics: the full FEM (its element order and cells) or the reduced model."""
         sim = self.sim
         cells = len(sim.elasticity.cells)
-        if isinstance(sim.solver, reduced_model.ReducedImplicitEuler):
-            m = sim.solver.model
+        if isinstance(sim, ReducedTrunk):
+            m = sim.model
             return f'reduced: r = {m.r}, {len(m.cells)} of {cells} cells, from {self.config.reduced_model}'
         return f'full FEM: {"quadratic" if self.config.element_order == 2 else "linear"} tetrahedra, {cells} cells'
 

@@ -5,8 +5,7 @@ M(q) v' = P(q) - F(q, v) + H(q)^T u, with
 - F: elastic forces (`softfd_sim.elasticity`; the law `MaterialParams.law`:
   corotational linear, the default, or hyperelastic Yeoh, `softfd_sim.materials`;
   the chambers' hoop rings, `softfd_sim.rings`) and Rayleigh damping (`softfd_sim.implicit_euler`;
-  or, given a ``reduced_model`` or after `use_reduced_model`, the hyper-reduced model of the same,
-  `softfd_sim.reduced_model`);
+  `softfd_sim.reduced_trunk.ReducedTrunk` is this trunk stepped by its hyper-reduced model);
 - P: gravity (-z, REP 103) and the restraint of a stuck segment
   (`softfd_sim.faults`);
 - H(q)^T u: the chamber pressures on the deforming chamber walls, the
@@ -45,9 +44,8 @@ from softfd_sim.materials import CorotationalLinear, Material, Yeoh, bulk_modulu
 from softfd_sim.faults import STUCK_STIFFNESS, Fault, FaultSchedule, FaultType
 from softfd_sim.implicit_euler import ImplicitEuler, static_equilibrium
 from softfd_sim.mesh import MATERIAL_CAP, TetMesh, build_trunk_mesh, hoop_edges, nearest_axis
-from softfd_sim.pneumatics import (R_AIR, ChamberGas, ChamberSurfaces, PneumaticParams, ambient_mass,
+from softfd_sim.pneumatics import (R_AIR, ChamberSurfaces, PneumaticParams, ambient_mass,
                                    gauge_pressure, mass_flow)
-from softfd_sim.reduced_model import ReducedImplicitEuler, ReducedModel
 from softfd_sim.rigid import kabsch
 from softfd_sim.rings import Rings
 
@@ -152,16 +150,12 @@ class TrunkSimulator:
     material, pneumatics : parameter sets.
     dt : time step, s.
     markers : (5, 3) marker positions in the cap frame, m.
-    reduced_model : a `ReducedModel` fitted on this mesh and plant: stepped instead of the full FEM from
-        the start, at its reference shape, which is checked to be in balance under gravity here (one force
-        evaluation, instead of solving for the rest shape and factorising the full solver's preconditioner:
-        20 s on the quadratic mesh); ValueError if it is not (a model of another plant, material or gravity).
+    solver_tol : the full solver's CG tolerance (`ImplicitEuler`).
     """
 
     def __init__(self, mesh: TetMesh | str = 'default', material: MaterialParams = MaterialParams(),
                  pneumatics: PneumaticParams = PneumaticParams(), dt: float = 0.01,
-                 markers: np.ndarray = DEFAULT_MARKERS, solver_tol: float = 1e-4,
-                 reduced_model: ReducedModel | None = None):
+                 markers: np.ndarray = DEFAULT_MARKERS, solver_tol: float = 1e-4):
         self.mesh = build_trunk_mesh(resolution=mesh) if isinstance(mesh, str) else mesh
         self.material, self.pneumatics, self.dt = material, pneumatics, float(dt)
         m = self.mesh
@@ -175,9 +169,6 @@ class TrunkSimulator:
         self.elasticity = Elasticity(m.nodes, m.tets, (material.silicone(), material.cap()), region=cap.astype(int),
                                      rings=rings)
         self.node_mass = lumped_masses(m.nodes, m.tets, density)
-        if reduced_model is None:
-            self.solver = ImplicitEuler(self.node_mass, self.elasticity, m.fixed, self.dt,
-                                        material.rayleigh_mass, material.rayleigh_stiffness, tol=solver_tol)
         self.gravity_force = np.zeros((m.n_nodes, 3))
         self.gravity_force[:, 2] = -material.gravity * self.node_mass
         self.markers_local = np.asarray(markers, float)
@@ -189,11 +180,15 @@ class TrunkSimulator:
         self._segment_of_node = self._assign_segments()
         self.faults = FaultSchedule()
         self._anchor = None
-        self._settled = None
-        if reduced_model is not None:
-            self._settled = self._balanced_reference(reduced_model)
-            self.solver = self._reduced_solver(reduced_model)
+        self._settled = None          # the rest shape under gravity (`reset` finds it, or `_make_solver` gives it)
+        self._make_solver(solver_tol)
         self.reset()
+
+    def _make_solver(self, solver_tol: float) -> None:
+        """The full FEM's backward Euler (`ImplicitEuler`) as ``solver``."""
+        m = self.material
+        self.solver = ImplicitEuler(self.node_mass, self.elasticity, self.mesh.fixed, self.dt, m.rayleigh_mass,
+                                    m.rayleigh_stiffness, tol=solver_tol)
 
     # --- state -------------------------------------------------------------------------------
     def reset(self) -> None:
@@ -206,7 +201,7 @@ class TrunkSimulator:
         self.x = self._settled.copy()
         self.v = np.zeros_like(self.x)
         self.u = np.zeros(3)
-        self._rest_volume = self.chambers.volumes(self.x)
+        self._rest_volume = self.chamber_volume()
         self.air_mass = ambient_mass(self._rest_volume, self.pneumatics)
         self.faults = FaultSchedule()
         self._set_restraints()
@@ -215,33 +210,6 @@ class TrunkSimulator:
     def rest_shape(self) -> np.ndarray:
         """(N, 3) node positions at rest under gravity (the equilibrium `reset` starts from), m."""
         return self._settled
-
-    def use_reduced_model(self, model: ReducedModel, newton_tol: float = 1e-2) -> None:
-        """Step the hyper-reduced model (`softfd_sim.reduced_model`: a `ReducedModel`, fitted on this mesh
-        and plant) instead of the full FEM from now on; back to rest (`reset`). ValueError if the model is
-        for another mesh or another rest shape."""
-        self._settled = self._balanced_reference(model)
-        self.solver = self._reduced_solver(model, newton_tol)
-        self.reset()
-
-    def _reduced_solver(self, model: ReducedModel, newton_tol: float = 1e-2) -> ReducedImplicitEuler:
-        m = self.material
-        return ReducedImplicitEuler(model, self.elasticity, self.node_mass, self.dt, m.rayleigh_mass,
-                                    m.rayleigh_stiffness, newton_tol=newton_tol)
-
-    def _balanced_reference(self, model: ReducedModel) -> np.ndarray:
-        """The model's reference shape (N, 3), m, once checked to be this simulator's rest shape: the
-        elastic forces there balance gravity on the free nodes to 1e-6 of a node's weight (the fitted
-        reference: 1e-8; another plant's: 80x a node's weight)."""
-        model.check_mesh(self.mesh.n_nodes, len(self.elasticity.cells))
-        free = ~self.mesh.fixed
-        residual = np.abs(self.elasticity.forces(model.x_ref) + self.gravity_force)[free].max()
-        weight = np.abs(self.gravity_force).max()
-        if not residual <= 1e-6 * weight:
-            raise ValueError(f'the reduced model was fitted on another rest shape (another plant, material or '
-                             f'gravity): its reference shape is out of balance here by {residual:.3g} N, a node '
-                             f'weighs at most {weight:.3g} N; fit it for this simulator')
-        return model.x_ref.copy()
 
     @property
     def q_rest(self) -> np.ndarray:
@@ -353,13 +321,17 @@ class TrunkSimulator:
             anchor[nodes] = np.where(np.isnan(previous), self.x[nodes], previous)
         self._anchor = anchor
         self._k_restraint = k.reshape(-1, 3)
-        self.solver.set_restraint(k)
+        self._apply_restraint()
+
+    def _apply_restraint(self) -> None:
+        """Give the solver the restraint stiffness (`_k_restraint`, its anchors `_anchor`)."""
+        self.solver.set_restraint(self._k_restraint.reshape(-1))
 
     # --- stepping ------------------------------------------------------------------------------
-    def _external(self, gauge: np.ndarray | None, area: np.ndarray):
-        """Non-elastic forces at the step's start configuration (the solver evaluates it there); the
-        chambers' gauge pressures on the walls unless ``gauge`` is None (a solver given the air instead)."""
-        pressure = 0.0 if gauge is None else self.chambers.forces_from_areas(area, gauge)
+    def _external(self, gauge: np.ndarray, area: np.ndarray):
+        """Non-elastic forces at the step's start configuration (the solver evaluates it there): gravity, the
+        chambers' gauge pressures (3,), Pa, on the walls of face area vectors ``area`` and the restraints."""
+        pressure = self.chambers.forces_from_areas(area, gauge)
 
         def forces(x):
             f = self.gravity_force + pressure
@@ -369,25 +341,30 @@ class TrunkSimulator:
             return f
         return forces
 
-    def step(self, u) -> None:
-        """Advance one step of dt with the command u (3,) in [-1, 1] (clipped; non-finite rejected)."""
+    def _command(self, u) -> None:
+        """Take the step's command u (3,) in [-1, 1] (clipped; ValueError if not 3 finite numbers) and start
+        the faults that are due."""
         u = np.asarray(u, float).reshape(-1)
         if u.shape != (3,) or not np.all(np.isfinite(u)):
             raise ValueError(f'command must be 3 finite numbers, got {u}')
         self.u = np.clip(u, -1.0, 1.0)
         self._activate_due()
-        volume, area = self.chambers.volumes_and_areas(self.x)
-        gauge = gauge_pressure(self.air_mass, volume, self.pneumatics)
+
+    def _advance_air(self, gauge: np.ndarray) -> None:
+        """The air the pumps move over the step (forward Euler, `pneumatics.mass_flow` at ``gauge``), then the
+        clock."""
         flow = mass_flow(self.u, gauge, self.pneumatics, self.faults.supply_factor(), self.faults.blocked())
-        if self.solver.implicit_pressure:                       # the pressure at the step's end (pneumatics)
-            gas = ChamberGas(self.chambers, area, volume,
-                             self.air_mass * R_AIR * self.pneumatics.temperature, self.pneumatics.p_atm)
-            x, v = self.solver.step(self.x, self.v, self._external(None, area), gas)
-        else:
-            x, v = self.solver.step(self.x, self.v, self._external(gauge, area))
-        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(v))):
-            raise SimulationError(f'non-finite state at t = {self.time:.3f} s')
-        self.x, self.v = x, v
         self.air_mass = np.maximum(self.air_mass + self.dt * flow, 1e-9)
         self.time = (self.steps + 1) * self.dt
         self.steps += 1
+
+    def step(self, u) -> None:
+        """Advance one step of dt with the command u (3,) in [-1, 1] (clipped; non-finite rejected)."""
+        self._command(u)
+        volume, area = self.chambers.volumes_and_areas(self.x)
+        gauge = gauge_pressure(self.air_mass, volume, self.pneumatics)
+        x, v = self.solver.step(self.x, self.v, self._external(gauge, area))
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(v))):
+            raise SimulationError(f'non-finite state at t = {self.time:.3f} s')
+        self.x, self.v = x, v
+        self._advance_air(gauge)

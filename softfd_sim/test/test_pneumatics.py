@@ -118,8 +118,3 @@ def test_volume_gradients_are_exact_and_give_the_pressure_force():
     p = np.array([3e4, -2e3])
     np.testing.assert_allclose(np.einsum('c,cnd->nd', p, G), surfaces.forces_from_areas(area, p), rtol=1e-12,
                                atol=1e-15)
-    # in modes V (N, 3, r), summed over the faces: V^T dV_i/dx
-    V = np.random.default_rng(4).standard_normal((2 * n, 3, 5))
-    projected = surfaces.modal_volume_gradients(area, surfaces.face_modes(V))
-    assert projected.shape == (2, 5)
-    np.testing.assert_allclose(projected, np.einsum('cnd,ndr->cr', G, V), rtol=1e-12, atol=1e-16)

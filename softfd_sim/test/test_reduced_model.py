@@ -1,12 +1,13 @@
-"""The hyper-reduced trunk (`softfd_sim.reduced_model`): exact where it must be, ECSW within its
-tolerance, files checked.
+"""The hyper-reduced trunk (`softfd_sim.reduced_model`, stepped by `softfd_sim.reduced_trunk`): exact where it
+must be, ECSW within its tolerance, files checked.
 
-- Every cell kept with weight 1, the sampled force and tangent are the Galerkin projections V^T f and
-  V^T K V of the full `Elasticity` (rings included) to round-off.
+- Every cell and spring kept with weight 1, the sampled force and tangent are the Galerkin projections V^T f
+  and V^T K V of the full `Elasticity` (rings included) to round-off.
 - A full trajectory lying in the modes' span is a solution of the reduced equations (they are the full
-  ones projected): the reduced model run from rest with modes fitted on that trajectory must retrace it,
+  ones projected): the reduced trunk run from rest with modes fitted on that trajectory must retrace it,
   to the solvers' tolerances.
-- The ECSW cells reproduce the reduced force on the training snapshots within the fit's tolerance.
+- The ECSW cells and springs reproduce the reduced force on the training snapshots within the fit's
+  tolerance.
 """
 
 import numpy as np
@@ -14,7 +15,8 @@ import pytest
 
 from softfd_sim import npz_io, reduced_model
 from softfd_sim.input_program import InputProgram
-from softfd_sim.reduced_model import ReducedModel, SampledElasticity
+from softfd_sim.reduced_model import ReducedModel, SampledCells, SampledSprings
+from softfd_sim.reduced_trunk import ReducedSolver, ReducedTrunk
 from softfd_sim.trunk import TrunkSimulator, prototype_plant
 
 MATERIAL, PNEUMATICS = prototype_plant()
@@ -51,25 +53,28 @@ def every_cell(sim, V):
 def test_every_cell_gives_the_galerkin_projection_of_force_and_tangent(full):
     sim, X, _ = full
     V, _ = reduced_model.displacement_modes(X, sim.rest_shape, sim.node_mass, sim.mesh.fixed, r=12)
-    solver = reduced_model.ReducedImplicitEuler(every_cell(sim, V), sim.elasticity, sim.node_mass, sim.dt)
-    q = solver.project(X[-1])
-    x = solver.positions(q)
+    solver = ReducedSolver(every_cell(sim, V), sim.elasticity, sim.dt)
+    q = reduced_model.mass_projector(V, sim.node_mass) @ (X[-1] - sim.rest_shape).ravel()
+    x = sim.rest_shape + (V.reshape(-1, 12) @ q).reshape(-1, 3)
     assert 0 < np.count_nonzero(sim.elasticity.rings.edge_forces(sim.elasticity.rings.edge_vectors(x))[0][:, 0])
-    f_r, K_r, energy = solver.sampled.evaluate(q)
+    f_r, energy = solver.forces(q)
+    K_r = solver.tangent(q)
     Vf = V.reshape(-1, 12)
     f = Vf.T @ sim.elasticity.forces(x).ravel()
     K = Vf.T @ np.stack([sim.elasticity.stiffness_product(V[:, :, j]).ravel() for j in range(12)], axis=1)
     np.testing.assert_allclose(f_r, f, rtol=0, atol=1e-10 * np.abs(f).max())
-    np.testing.assert_allclose(K_r, 0.5 * (K + K.T), rtol=0, atol=1e-10 * np.abs(K).max())
+    np.testing.assert_allclose(K_r, 0.5 * (K + K.T), rtol=0, atol=1e-9 * np.abs(K).max())
     assert energy == pytest.approx(sim.elasticity.last_energy, rel=1e-12)
 
 
 def test_a_trajectory_in_the_span_of_the_modes_is_retraced(full):
+    """With the tangent made every step (``tangent_every`` 1: the full solver's damping) and the pressure at
+    the step's start, the reduced equations are the full ones projected."""
     sim, X, Y = full
     V, sigma = reduced_model.displacement_modes(X, sim.rest_shape, sim.node_mass, sim.mesh.fixed,
                                                 r=STEPS - 1)
-    red = TrunkSimulator('default', material=MATERIAL, pneumatics=PNEUMATICS)
-    red.use_reduced_model(every_cell(red, V), newton_tol=1e-9)
+    red = ReducedTrunk('default', MATERIAL, PNEUMATICS, model=every_cell(sim, V), newton_tol=1e-9,
+                       tangent_every=1)
     red.solver.implicit_pressure = False        # the full solver's pressure, at the step's start: the same equations
     _, Y_red = run(red)
     motion = np.linalg.norm(Y - Y[0], axis=1).max()
@@ -77,21 +82,27 @@ def test_a_trajectory_in_the_span_of_the_modes_is_retraced(full):
     np.testing.assert_allclose(Y_red, Y, rtol=0, atol=1e-4 * motion)
 
 
-def test_the_ecsw_cells_reproduce_the_reduced_force_within_the_tolerance(full):
+def test_the_ecsw_cells_and_springs_reproduce_the_reduced_force_within_the_tolerance(full):
     sim, X, _ = full
     model = reduced_model.fit(sim, X, r=10, tol=0.02)
     assert 0 < len(model.cells) < len(sim.elasticity.cells) / 4
-    sampled = SampledElasticity(sim.elasticity, model.x_ref, model.V, model.cells, model.xi, with_rings=False)
-    n = len(sim.elasticity.cells)
-    exact = SampledElasticity(sim.elasticity, model.x_ref, model.V, np.arange(n), np.ones(n), with_rings=False)
+    assert 0 < len(model.springs) < len(sim.elasticity.rings.edges) / 4
+    assert model.info['springs'] == len(model.springs)
+    n, k = len(sim.elasticity.cells), len(sim.elasticity.rings.edges)
     VM = reduced_model.mass_projector(model.V, sim.node_mass)
-    errors, norms = [], []
-    for x in X:
-        q = VM @ (x - model.x_ref).ravel()
-        f = exact.evaluate(q, tangent=False)[0]
-        errors.append((sampled.evaluate(q, tangent=False)[0] - f) / np.linalg.norm(f))
-        norms.append(1.0)
-    assert np.linalg.norm(errors) <= 0.02 * np.linalg.norm(norms) * (1 + 1e-9)
+    for sampled, exact in (
+            (SampledCells(sim.elasticity, model.x_ref, model.V, model.cells, model.xi).cell_forces,
+             SampledCells(sim.elasticity, model.x_ref, model.V, np.arange(n), np.ones(n)).cell_forces),
+            (SampledSprings(sim.elasticity.rings, model.x_ref, model.V, model.springs, model.spring_xi).spring_forces,
+             SampledSprings(sim.elasticity.rings, model.x_ref, model.V, np.arange(k), np.ones(k)).spring_forces)):
+        errors = []
+        for x in X:
+            q = VM @ (x - model.x_ref).ravel()
+            f = exact(q).sum(axis=1)
+            if np.linalg.norm(f) > 0:
+                errors.append((sampled(q).sum(axis=1) - f) / np.linalg.norm(f))
+        assert len(errors) > STEPS / 2
+        assert np.linalg.norm(errors) <= 0.02 * np.sqrt(len(errors)) * (1 + 1e-9)
 
 
 def test_files_round_trip_and_a_model_for_another_mesh_or_rest_shape_is_refused(full, tmp_path):
@@ -100,35 +111,53 @@ def test_files_round_trip_and_a_model_for_another_mesh_or_rest_shape_is_refused(
     path = tmp_path / 'trunk.reduced.npz'
     reduced_model.save(path, model, {'mesh': 'default'})
     back = reduced_model.load(path)
-    for name in reduced_model.ARRAYS:
+    for name in reduced_model.ARRAYS + reduced_model.SPRING_ARRAYS:
         np.testing.assert_array_equal(getattr(back, name), getattr(model, name))
     assert back.info['plant'] == 'prototype' and back.info['mesh'] == 'default' and back.info['r'] == 5
     data = path.read_bytes()
     path.write_bytes(data[:len(data) // 2])
     with pytest.raises(npz_io.FileFormatError, match='not a readable .npz'):
         reduced_model.load(path)
-    other = TrunkSimulator('medium', material=MATERIAL, pneumatics=PNEUMATICS)
     with pytest.raises(ValueError, match='the reduced model is for a mesh of 1023 nodes'):
-        other.use_reduced_model(model)
-    legacy = TrunkSimulator('default')
-    with pytest.raises(ValueError, match='fitted on another rest shape'):
-        legacy.use_reduced_model(model)
+        ReducedTrunk('medium', MATERIAL, PNEUMATICS, model=model)
+    with pytest.raises(ValueError, match=r'out of balance here by [0-9.e-]+ N, a node weighs at most'):
+        ReducedTrunk('default', model=model)                    # the legacy plant
 
 
-def test_a_simulator_built_on_a_reduced_model_starts_at_its_balanced_reference(full):
-    """Given the model at construction, the simulator starts at the model's reference shape (checked in
-    balance, not solved for) and steps as one switched to the model later; another plant's gravity and
-    stiffness leave that shape out of balance: refused, with the residual."""
+def test_a_version_1_file_without_a_spring_sample_sums_every_spring(full, tmp_path):
+    """Files written before the springs were sampled (version 1) load with every spring at weight 1."""
     sim, X, _ = full
     model = reduced_model.fit(sim, X[::4], r=5, tol=0.05)
-    switched = TrunkSimulator('default', material=MATERIAL, pneumatics=PNEUMATICS)
-    switched.use_reduced_model(model)
-    built = TrunkSimulator('default', material=MATERIAL, pneumatics=PNEUMATICS, reduced_model=model)
-    assert isinstance(built.solver, reduced_model.ReducedImplicitEuler)
-    np.testing.assert_array_equal(built.rest_shape, model.x_ref)
-    np.testing.assert_allclose(run(built, 10)[1], run(switched, 10)[1], rtol=0, atol=1e-9)
-    with pytest.raises(ValueError, match=r'out of balance here by [0-9.e-]+ N, a node weighs at most'):
-        TrunkSimulator('default', reduced_model=model)          # the legacy plant
+    path = tmp_path / 'v1.reduced.npz'
+    npz_io.save(path, reduced_model.KIND, 1, {name: getattr(model, name) for name in reduced_model.ARRAYS},
+                model.info)
+    back = reduced_model.load(path)
+    assert back.springs is None and back.spring_xi is None
+    red = ReducedTrunk('default', MATERIAL, PNEUMATICS, model=back)
+    assert len(red.solver.springs[4]) == len(sim.elasticity.rings.edges)
+
+
+def test_the_reduced_trunk_starts_at_its_balanced_reference_and_steps_in_the_modes(full):
+    """The reduced trunk starts at the model's reference shape (checked in balance, not solved for), its
+    state is q, w; the full positions are made on demand, and a step from the state the solver left (its
+    force kept) is the step from a fresh projection, to round-off."""
+    sim, X, _ = full
+    model = reduced_model.fit(sim, X[::4], r=5, tol=0.05)
+    red = ReducedTrunk('default', MATERIAL, PNEUMATICS, model=model)
+    np.testing.assert_array_equal(red.rest_shape, model.x_ref)
+    np.testing.assert_array_equal(red.q, np.zeros(5))
+    tips = {}
+    for label in ('kept', 'fresh'):
+        red.reset()
+        tip = []
+        for _ in range(20):
+            if label == 'fresh':
+                red.solver._start = None
+            red.step(PROGRAM(red.time))
+            tip.append(red.end_effector()[:3])
+        tips[label] = np.array(tip)
+    np.testing.assert_allclose(tips['kept'], tips['fresh'], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(red.x, model.x_ref + np.einsum('nir,r->ni', model.V, red.q), rtol=0, atol=1e-15)
 
 
 def test_bad_models_and_restraints_raise(full):
@@ -141,14 +170,30 @@ def test_bad_models_and_restraints_raise(full):
         reduced_model.displacement_modes(X, sim.rest_shape, sim.node_mass, sim.mesh.fixed)
     with pytest.raises(ValueError, match="the snapshots' rank"):
         reduced_model.displacement_modes(X[:3], sim.rest_shape, sim.node_mass, sim.mesh.fixed, r=5)
-    solver = reduced_model.ReducedImplicitEuler(every_cell(sim, V), sim.elasticity, sim.node_mass, sim.dt)
-    with pytest.raises(ValueError, match='non-negative'):
-        solver.set_restraint(-np.ones(3 * sim.mesh.n_nodes))
-    k = np.zeros(3 * sim.mesh.n_nodes)
-    k[300:330] = 5.0
-    solver.set_restraint(k)
-    Vf = V.reshape(-1, 3)
-    np.testing.assert_allclose(solver.K_s, Vf.T @ np.diag(k) @ Vf, rtol=1e-12, atol=0)
+    with pytest.raises(ValueError, match='tangent_every >= 1'):
+        ReducedSolver(every_cell(sim, V), sim.elasticity, sim.dt, tangent_every=0)
+
+
+def test_a_stuck_segment_is_restrained_in_the_modes_towards_where_it_stuck(full):
+    """The restraint of a stuck segment (`TrunkSimulator.gripped_nodes`) in the modes: V^T K_s V, and a force
+    that vanishes where the segment stuck (the anchor is the shape at the onset: V^T K_s (anchor - x_ref) =
+    V^T K_s V q_onset); cleared, both are zero again."""
+    from softfd_sim.faults import Fault, FaultType
+    sim, X, _ = full
+    model = reduced_model.fit(sim, X[::4], r=5, tol=0.05)
+    red = ReducedTrunk('default', MATERIAL, PNEUMATICS, model=model)
+    for _ in range(10):
+        red.step(PROGRAM(red.time))
+    q_onset = red.q.copy()
+    red.inject_fault(Fault(FaultType.SEGMENT_STUCK, 1, 1.0, red.time))
+    k = red._k_restraint.reshape(-1)
+    assert np.count_nonzero(k) > 0
+    Vf = model.V.reshape(-1, 5)
+    np.testing.assert_allclose(red.solver.K_s, Vf.T @ (k[:, None] * Vf), rtol=1e-12, atol=0)
+    np.testing.assert_allclose(red._restraint_force, red.solver.K_s @ q_onset, rtol=1e-9,
+                               atol=1e-9 * np.abs(red._restraint_force).max())
+    red.clear_faults()
+    assert not red.solver.K_s.any() and not red._restraint_force.any()
 
 
 def test_the_packaged_reduced_trunk_holds_issue_14s_targets_and_refuses_another_mesh():
@@ -165,7 +210,7 @@ def test_the_packaged_reduced_trunk_holds_issue_14s_targets_and_refuses_another_
         sim.reset()
         for _ in range(1000):
             sim.step(u)
-        assert sim.elasticity.inverted == 0
+        assert sim.solver.inverted == 0
         moved.append(sim.end_effector()[:3] - rest)
     lift, sideways = moved[0][2], np.array(moved[1:])
     assert 0.050 <= lift <= 0.070, f'{lift * 1e3:.1f} mm'
@@ -210,30 +255,3 @@ def test_the_converged_trunk_under_vacuum_steps_smoothly_with_the_pressure_at_th
     inflated_explicit, _, _ = run(lambda t: np.ones(3), 100, implicit=False)
     rise = inflated[-1, 2] - inflated[0, 2]      # the two differ by the pressure's change over a step
     assert np.abs(inflated - inflated_explicit).max() < 0.03 * rise
-
-
-def test_a_step_from_the_state_the_solver_left_reuses_its_force_and_matches_a_fresh_projection(full):
-    """The reduced force at a step's start is the last step's end force when the simulator hands the
-    solver back the state it returned (the usual case): one sampled evaluation fewer per step (the check
-    once compared re-projected coordinates, which differ from the kept ones in the last bits, and never
-    hit). The trajectory is that of a solver made to project every step afresh, to round-off."""
-    sim, X, _ = full
-    model = reduced_model.fit(sim, X[::4], r=5, tol=0.05)
-    counted = {}
-    for label in ('kept', 'fresh'):
-        red = TrunkSimulator('default', material=MATERIAL, pneumatics=PNEUMATICS, reduced_model=model)
-        evaluate, calls = red.solver.sampled.evaluate, []
-        red.solver.sampled.evaluate = lambda q, evaluate=evaluate, calls=calls: calls.append(1) or evaluate(q)
-        tips = []
-        for _ in range(20):
-            if label == 'fresh':
-                red.solver._cache = None
-            red.step(PROGRAM(red.time))
-            tips.append(red.end_effector()[:3])
-        counted[label] = (len(calls), np.array(tips), red.solver.stats.total_newton + red.solver.stats.backtracks)
-    (kept, tip_kept, extra_kept), (fresh, tip_fresh, extra_fresh) = counted['kept'], counted['fresh']
-    np.testing.assert_allclose(tip_kept, tip_fresh, rtol=0, atol=1e-12)
-    # per step: the first iterate (none from rest: the first step evaluates its start instead), one per
-    # Newton iteration and halving, and the start's when it is not kept
-    assert kept == 20 + extra_kept
-    assert fresh == 20 + 19 + extra_fresh

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from softfd_sim import basis_file, reduced_model
+from softfd_sim.reduced_trunk import ReducedTrunk
 from softfd_sim.faults import Fault, FaultType
 from softfd_sim.mocap_model import MocapModel
 from softfd_sim.sim_driver import DriverConfig, SimDriver
@@ -110,7 +111,7 @@ def test_the_reduced_model_parameter_steps_the_hyper_reduced_plant(tmp_path):
     path = tmp_path / 'trunk.reduced.npz'
     reduced_model.save(path, reduced_model.fit(full.sim, np.array(snapshots), r=6, tol=1e-3))
     driver = SimDriver(DriverConfig(reduced_model=str(path)))
-    assert isinstance(driver.sim.solver, reduced_model.ReducedImplicitEuler)
+    assert isinstance(driver.sim, ReducedTrunk)
     assert driver.plant_model == f'reduced: r = 6, {len(driver.sim.solver.model.cells)} of 3510 cells, from {path}'
     assert full.plant_model == 'full FEM: linear tetrahedra, 3510 cells'
     driver.command([0.8, 0.0, 0.3])
