@@ -271,6 +271,22 @@ def _answer(row: dict) -> tuple:
     return iso.get('type'), iso.get('segment')
 
 
+PHASES = {'repertoire': 'training repertoire (in process)', 'pod': 'POD basis', 'train': 'identifier training',
+          'bank': 'model bank', 'calibrate': 'threshold calibration', 'evaluate': 'evaluation on a held-out task',
+          'scenarios': 'scenarios through the nodes'}
+
+
+def timing_table(timing: dict) -> str:
+    """The demo's steps and their wall time (s), with each one's share of the whole, as a Markdown table."""
+    total = sum(timing.values())
+    lines = ['| step | wall time (s) | share |', '| --- | ---: | ---: |']
+    for key, seconds in timing.items():
+        lines.append(f'| {PHASES.get(key, key)} | {seconds:.1f} | {seconds / total:.0%} |' if total else
+                     f'| {PHASES.get(key, key)} | {seconds:.1f} | - |')
+    lines.append(f'| all | {total:.1f} | 100% |')
+    return '\n'.join(lines)
+
+
 def task_cell(row: dict) -> str:
     """The table's "task" cell: the task's name, kind and period."""
     period = row.get('task_period')
@@ -579,6 +595,7 @@ class Demo:
             f'On a held-out task (`{summary["evaluation_task"]}`, after the warm-up), the learned model beside models '
             'fitted on the same training bags (softfd_identify/baselines.py):', '',
             summary['evaluation_table'], '',
+            '## Where the time went', '', timing_table(self.timing), '',
             '## Figures', '']
         for fig in figs:
             text += [f'### {fig.stem}', '', f'![{fig.stem}](figures/{fig.name})', '']
@@ -630,6 +647,7 @@ class Demo:
               f'false alarms: {summary["false_alarms_total"]}, time judged: {_share(summary["judged_share"])}; '
               f'report: {report}')
         print(isolation_note(summary['isolation'], p))
+        print(timing_table(self.timing))
         return summary
 
 

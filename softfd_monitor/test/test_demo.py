@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from softfd_monitor.demo import Demo, Plan
+from softfd_monitor.demo import PHASES, Demo, Plan, timing_table
 from softfd_monitor.scenario import Scenario
 
 
@@ -150,6 +150,8 @@ def test_quick_demo_end_to_end(quick_demo):
             or fault['detected_at'] <= fault['isolated']['at'] <= fault['detected_at'] + 3.0 + 0.1)
     assert summary['isolation']['faults'] == 1 and '| isolated as (sim s) |' in (out / 'report.md').read_text()
     report = (out / 'report.md').read_text()
+    assert list(summary['timing']) == list(PHASES) and all(v > 0 for v in summary['timing'].values())
+    assert timing_table(summary['timing']) in report and '| scenarios through the nodes | ' in stdout
     for model in ('softfd identifier', 'linear', 'sindy_linear', 'sindy_quadratic', 'persistence'):
         assert f'| {model} | ' in report                           # the baselines beside the learned model
     images = re.findall(r'!\[[^]]*\]\(([^)]+)\)', report)
@@ -160,6 +162,12 @@ def test_quick_demo_end_to_end(quick_demo):
     assert set(result) >= {'faults', 'false_alarms', 'alarm_count', 'duration', 'wall_time'}
     logs = {p.name for p in (out / 'runs' / 'fault_segment_stuck').glob('*.log')}
     assert logs == {'fem_sim.log', 'mocap_state.log', 'fd_monitor.log', 'excitation.log'}
+
+
+def test_the_phase_table_gives_each_steps_wall_time_and_share():
+    assert timing_table({'pod': 3.0, 'scenarios': 9.0}).splitlines() == [
+        '| step | wall time (s) | share |', '| --- | ---: | ---: |', '| POD basis | 3.0 | 25% |',
+        '| scenarios through the nodes | 9.0 | 75% |', '| all | 12.0 | 100% |']
 
 
 def test_the_command_line_picks_the_plant(tmp_path):

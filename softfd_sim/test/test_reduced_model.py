@@ -255,3 +255,43 @@ def test_the_converged_trunk_under_vacuum_steps_smoothly_with_the_pressure_at_th
     inflated_explicit, _, _ = run(lambda t: np.ones(3), 100, implicit=False)
     rise = inflated[-1, 2] - inflated[0, 2]      # the two differ by the pressure's change over a step
     assert np.abs(inflated - inflated_explicit).max() < 0.03 * rise
+
+
+def test_the_modal_volumes_are_the_chambers_volumes_and_gradients_exactly():
+    """A closed surface's volume is a cubic polynomial in its nodes' positions: in any modes V and at any q,
+    `ModalVolumes` gives the chambers' volumes of x_ref + V q and their gradients V^T dV_i/dx to round-off."""
+    from softfd_sim.mesh import build_trunk_mesh
+    from softfd_sim.pneumatics import ChamberSurfaces
+    from softfd_sim.reduced_trunk import ModalVolumes
+    mesh = build_trunk_mesh(resolution='default')
+    surfaces = ChamberSurfaces(mesh.chamber_faces, mesh.n_nodes)
+    rng = np.random.default_rng(7)
+    V = rng.standard_normal((mesh.n_nodes, 3, 6)) * 1e-3
+    volumes = ModalVolumes(surfaces, mesh.nodes, V)
+    for scale in (0.0, 1.0, 5.0):                        # up to displacements of ~10 mm, the chambers' size
+        q = rng.standard_normal(6) * scale
+        x = mesh.nodes + np.einsum('nir,r->ni', V, q)
+        volume, area = surfaces.volumes_and_areas(x)
+        exact = np.einsum('cnd,ndr->cr', surfaces.volume_gradients(area), V)
+        V_q, g_q = volumes(q)
+        np.testing.assert_allclose(V_q, volume, rtol=1e-12, atol=0)
+        np.testing.assert_allclose(g_q, exact, rtol=0, atol=1e-12 * np.abs(exact).max())
+
+
+def test_the_reduced_outputs_are_those_of_the_reconstructed_positions(full):
+    """End effector, cap pose, markers, chamber volumes and gauge pressures in closed form are the full
+    simulator's outputs of the positions x_ref + V q and velocities V w."""
+    sim, X, _ = full
+    model = reduced_model.fit(sim, X[::4], r=5, tol=0.05)
+    red = ReducedTrunk('default', MATERIAL, PNEUMATICS, model=model)
+    for _ in range(15):
+        red.step(PROGRAM(red.time))
+    as_full = TrunkSimulator.__new__(TrunkSimulator)      # the base class's outputs on the same arrays
+    as_full.__dict__.update({k: v for k, v in red.__dict__.items()})
+    as_full.x, as_full.v = red.x, red.v
+    np.testing.assert_allclose(red.end_effector(), as_full.end_effector(), rtol=0, atol=1e-15)
+    for a, b in zip(red.cap_pose(), as_full.cap_pose()):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(red.markers(), as_full.markers(), rtol=0, atol=1e-13)
+    np.testing.assert_allclose(red.chamber_volume(), red.chambers.volumes(red.x), rtol=1e-12, atol=0)
+    np.testing.assert_allclose(red.gauge_pressure(), as_full.gauge_pressure(), rtol=1e-9, atol=1e-6)
