@@ -9,7 +9,7 @@ Variants, each timed in a fresh process (one numba and one BLAS thread, as fem_s
 the same stretch beside a spinning process, so the busy slowdown is a ratio measured side by side):
 
 - ``shipped``: the demo's plant as fem_sim runs it (the packaged model, its sampled springs, the tangent
-  at most 10 steps old);
+  at most 3 steps old);
 - ``lag-free``: the same model with every ring spring and the tangent made every step (the equations of
   the reduced step before issue #38, stepped mesh-free);
 - ``previous``: with ``--previous-tree DIR`` (a checkout of the tree before issue #38, e.g.

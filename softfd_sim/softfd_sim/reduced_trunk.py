@@ -21,14 +21,18 @@ velocity w_1 with q_1 = q_n + h w_1 and
 the chambers' pressure at the step's end, p_i = m_i R T / (V_i(q_n) + h g_i . w_1) - p_atm (the volume
 linearised over the step), Rayleigh damping D = alpha I + beta K_t. Newton's method with a line search on
 the incremental potential (its gradient is -r), on the matrix I + h D + h^2 (K_t + K_s + K_air(w_1)): a
-modified Newton method, K_t the clamped reduced tangent made at most ``tangent_every`` steps earlier (and
-again at once after a step that needed more than two iterations, and when a restraint changes), since
-assembling it costs ten force evaluations. Convergence criterion: |r| <= ``newton_tol`` h (|f_r(q_n)| +
-|f_g + f_s + sum_i p_i(q_n) g_i|), the full solver's, at most ``max_newton`` iterations. ``tangent_every``
+modified Newton method, K_t the clamped reduced tangent made at most ``tangent_every`` (3) steps earlier
+(and again at once after a step that needed more than two iterations, and when a restraint changes), since
+assembling it costs about ten force evaluations. Convergence criterion: |r| <= ``newton_tol`` h (|f_r(q_n)|
++ |f_g + f_s + sum_i p_i(q_n) g_i|), the full solver's, at most ``max_newton`` iterations. ``tangent_every``
 = 1 is the equations of the full FEM (K_t at each step's start) in the span of V: with every cell kept and
-the motion in the span, the full step exactly (test_reduced_trunk.py). Lagging the damping's tangent by
-up to ``tangent_every`` steps is the one approximation the mesh-free step adds: measured against the
-lag-free step and the full FEM in bench/reduced_plant.py (BENCHMARKS.md, "The reduced trunk").
+the motion in the span, the full step exactly (test_reduced_model.py). Lagging the damping's tangent by up
+to ``tangent_every`` steps is the one approximation the mesh-free step adds. Why 3 (bench/reduced_trunk.py,
+BENCHMARKS.md "The reduced trunk"): a staler tangent costs Newton iterations and line-search halvings
+(10 steps: 1.4 iterations a step against 0.9 at 3, no faster), a fresher one costs its assembly (every step:
+~1.6x slower); the tip on the held-out inputs stays as close to the full FEM's as the lag-free step's, and
+over the first 0.12 s from rest, where inflation stiffens the trunk fastest, the lag adds 3 % of the motion
+to the reduction's 5 % (test_plant_runs.py).
 
 Units: SI. Reduced vectors (r,) in m sqrt(kg) (V^T M V = I).
 """
@@ -109,7 +113,7 @@ class ReducedSolver:
 
     def __init__(self, model: ReducedModel, elasticity, dt: float, rayleigh_mass: float = 0.0,
                  rayleigh_stiffness: float = 0.0, newton_tol: float = 1e-2, max_newton: int = 20,
-                 tangent_every: int = 10):
+                 tangent_every: int = 3):
         if not (dt > 0 and newton_tol > 0 and max_newton >= 1 and tangent_every >= 1):
             raise ValueError(f'need dt > 0, newton_tol > 0, max_newton >= 1, tangent_every >= 1, got {dt}, '
                              f'{newton_tol}, {max_newton}, {tangent_every}')
@@ -191,7 +195,7 @@ class ReducedTrunk(TrunkSimulator):
 
     def __init__(self, mesh, material: MaterialParams = MaterialParams(), pneumatics: PneumaticParams = PneumaticParams(),
                  dt: float = 0.01, model: ReducedModel | None = None, markers: np.ndarray = DEFAULT_MARKERS,
-                 newton_tol: float = 1e-2, max_newton: int = 20, tangent_every: int = 10):
+                 newton_tol: float = 1e-2, max_newton: int = 20, tangent_every: int = 3):
         if model is None:
             raise ValueError('a ReducedTrunk needs its reduced model')
         self.model = model
