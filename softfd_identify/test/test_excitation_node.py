@@ -6,6 +6,9 @@ import numpy as np
 import yaml
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from softfd_msgs.msg import ActuatorCommand
+import pytest
+
+pytestmark = pytest.mark.slow          # pytest.ini: node processes or long simulations
 
 STREAM = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 

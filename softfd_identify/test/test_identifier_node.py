@@ -11,6 +11,9 @@ from softfd_identify.model import ConstantModel
 from softfd_identify.pod import PODBasis
 from softfd_sim.ros_qos import STREAM
 from softfd_sim.ros_time import to_stamp
+import pytest
+
+pytestmark = pytest.mark.slow          # pytest.ini: node processes or long simulations
 
 
 def identity_basis(path) -> PODBasis:

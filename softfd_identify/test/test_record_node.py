@@ -12,6 +12,9 @@ from softfd_msgs.msg import ActuatorCommand, FaultAlarm
 from softfd_sim.ros_qos import LATCHED
 
 from softfd_identify.bag_types import make_typestore
+import pytest
+
+pytestmark = pytest.mark.slow          # pytest.ini: node processes or long simulations
 
 
 def test_records_commands_and_closes_the_bag_on_ctrl_c(processes, ros_node, installed, tmp_path):

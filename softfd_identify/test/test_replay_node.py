@@ -10,6 +10,9 @@ from rosgraph_msgs.msg import Clock
 from softfd_msgs.msg import ActuatorCommand
 
 from softfd_identify.bag_types import make_typestore
+import pytest
+
+pytestmark = pytest.mark.slow          # pytest.ini: node processes or long simulations
 
 
 def write_bag(path, n=30, period_ns=20_000_000):

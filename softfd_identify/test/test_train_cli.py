@@ -13,6 +13,8 @@ from softfd_sim import snapshots
 from softfd_sim.input_program import InputProgram
 from softfd_sim.trunk import TrunkSimulator
 
+pytestmark = pytest.mark.slow          # pytest.ini: node processes or long simulations
+
 PNG = b'\x89PNG\r\n\x1a\n'
 
 

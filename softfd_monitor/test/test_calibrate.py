@@ -79,6 +79,7 @@ def test_the_gumbel_tail_recovers_a_known_law_and_its_thresholds_give_the_target
     assert tail.rate([loc, np.inf]) == pytest.approx((1 - np.exp(-1)) * 3600 / block, rel=0.15)
 
 
+@pytest.mark.slow
 def test_the_rate_rule_on_bags_records_rule_data_and_predicted_rate(tmp_path):
     model = zero_model()
     model.save(tmp_path / 'model.npz')

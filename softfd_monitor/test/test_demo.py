@@ -126,6 +126,7 @@ def test_the_table_says_how_each_alarm_was_isolated(tmp_path, isolated, cell):
                                     'unknown': int(isolated is not None and isolated['type'] is None)}
 
 
+@pytest.mark.slow
 def test_quick_demo_end_to_end(quick_demo):
     """The quick plan on the demo's plant (the converged trunk, reduced): trained on the small envelope's orbits,
     monitoring tasks drawn from it. The run itself: the ``quick_demo`` fixture (conftest.py), shared with the

@@ -21,6 +21,8 @@ from softfd_sim.input_program import InputProgram
 from softfd_sim.threads import single_threaded_blas
 from softfd_sim.trunk import TrunkSimulator
 
+pytestmark = pytest.mark.slow          # pytest.ini: node processes or long simulations
+
 PERIOD, ONSET, DURATION = 4.0, 10.0, 16.0
 POSITION_NOISE, VELOCITY_WINDOW = 1e-5, 0.2     # m per sample, s
 PROGRAM = InputProgram.from_mapping({'type': 'sine', 'amplitude': [0.6] * 3, 'offset': [0.0] * 3,

@@ -13,6 +13,8 @@ from softfd_sim.ros_qos import LATCHED, STREAM
 from softfd_sim.ros_time import to_seconds
 from test_fault_detector import zero_model
 
+pytestmark = pytest.mark.slow          # pytest.ini: node processes or long simulations
+
 
 def start(processes, installed, tmp_path, *extra, model=None):
     path = tmp_path / 'model.npz'

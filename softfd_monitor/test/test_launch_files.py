@@ -23,6 +23,8 @@ from softfd_monitor.parameter_file import read_parameters
 from softfd_monitor.ros_scenario import executable
 from test_fault_detector import zero_model
 
+pytestmark = pytest.mark.slow          # pytest.ini: node processes or long simulations
+
 LAUNCH_FILES = sorted((Path(__file__).parents[2]).glob('softfd_*/launch/*.launch.py'))
 
 

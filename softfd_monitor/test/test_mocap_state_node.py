@@ -15,6 +15,8 @@ from softfd_msgs.msg import EndEffectorState, Markers
 from softfd_sim.ros_time import to_seconds
 from softfd_sim.trunk import DEFAULT_MARKERS
 
+pytestmark = pytest.mark.slow          # pytest.ini: node processes or long simulations
+
 STREAM = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
 CONFIG = Path(__file__).resolve().parents[1] / 'config' / 'mocap_state.yaml'
 

@@ -26,7 +26,7 @@ import yaml
 from softfd_monitor.netns_hosts import Network, dds_environment, scenario_command, unavailable
 
 REASON = unavailable()
-pytestmark = pytest.mark.skipif(REASON is not None, reason=f'multi-host tests: {REASON}')
+pytestmark = [pytest.mark.skipif(REASON is not None, reason=f'multi-host tests: {REASON}'), pytest.mark.slow]
 SHIPPED = Path(__file__).parents[1] / 'config' / 'fastdds_unicast.xml'
 
 TALK = '''

@@ -9,6 +9,8 @@ import time
 import pytest
 import yaml
 
+pytestmark = pytest.mark.slow          # pytest.ini: node processes or long simulations
+
 SCENARIO = {'seed': 0, 'duration': 60.0,
             'input': {'type': 'sine', 'amplitude': 0.6, 'period': 8.0, 'phase': [0.0, 2.0944, 4.1888]},
             'mocap': {'noise_std': 0.0}, 'model': None, 'faults': []}

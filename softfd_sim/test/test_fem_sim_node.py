@@ -11,6 +11,8 @@ from rosgraph_msgs.msg import Clock
 from softfd_msgs.msg import ActuatorCommand, ActuatorState, EndEffectorState, Fault, FaultTruth, Markers
 from softfd_msgs.srv import InjectFault
 
+pytestmark = pytest.mark.slow          # pytest.ini: node processes or long simulations
+
 STREAM = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 

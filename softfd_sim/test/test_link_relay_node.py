@@ -10,6 +10,8 @@ from softfd_msgs.msg import Markers
 
 from softfd_sim.ros_qos import STREAM
 
+pytestmark = pytest.mark.slow          # pytest.ini: node processes or long simulations
+
 N = 400
 
 

@@ -12,6 +12,8 @@ import pytest
 from softfd_sim.pneumatics import full_inflation_pressure, mass_flow
 from softfd_sim.trunk import TrunkSimulator, prototype_plant
 
+pytestmark = pytest.mark.slow          # pytest.ini: node processes or long simulations
+
 MATERIAL, PNEUMATICS = prototype_plant()
 P_FULL = full_inflation_pressure(PNEUMATICS)
 

@@ -19,6 +19,8 @@ from softfd_sim.reduced_model import ReducedModel, SampledCells, SampledSprings
 from softfd_sim.reduced_trunk import ReducedSolver, ReducedTrunk
 from softfd_sim.trunk import TrunkSimulator, prototype_plant
 
+pytestmark = pytest.mark.slow          # pytest.ini: node processes or long simulations
+
 MATERIAL, PNEUMATICS = prototype_plant()
 PROGRAM = InputProgram.from_mapping({'type': 'sines', 'offset': 0.2, 'terms': [
     {'amplitude': 0.6, 'period': 1.0, 'phase': [0.0, 2.0944, 4.1888]}, {'amplitude': 0.3, 'period': 2.0}]})

@@ -32,6 +32,7 @@ def release_energy(dt, material, seconds=1.2):
     return np.array(t), np.array(energy)
 
 
+@pytest.mark.slow
 def test_undamped_energy_never_grows_and_its_loss_is_backward_eulers():
     """Backward Euler dissipates, never adds, energy; its loss rate for a mode of frequency w
     is about w^2 h, so halving the step about halves the decay rate."""
@@ -89,6 +90,7 @@ def test_one_chamber_bends_the_tip_away_and_the_three_responses_are_120_degrees_
     np.testing.assert_allclose(np.linalg.norm(d, axis=1), np.linalg.norm(d[0]), rtol=1e-8)
 
 
+@pytest.mark.slow
 def test_long_run_at_maximal_and_random_inputs_stays_valid():
     sim = TrunkSimulator('default')
     rng = np.random.default_rng(0)
@@ -195,6 +197,7 @@ def test_the_trunk_starts_at_rest_under_gravity():
     assert np.abs(sim.end_effector() - start).max() < 1e-7, 'no start-up transient'
 
 
+@pytest.mark.slow
 def test_a_preconditioner_refreshed_at_the_bent_shape_leaves_the_motion_unchanged():
     """Refactoring the CG preconditioner at the current rotations changes only how the step's linear
     system is solved: the motion agrees with the never-refreshed solver to the CG tolerance."""

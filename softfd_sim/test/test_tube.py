@@ -23,6 +23,8 @@ from softfd_sim.pneumatics import ChamberSurfaces
 from softfd_sim.rings import Rings
 from softfd_sim.trunk import ECOFLEX_00_30
 
+pytestmark = pytest.mark.slow          # pytest.ini: node processes or long simulations
+
 A, B, LENGTH, END_WALL = 0.010, 0.016, 0.108, 0.006
 POISSON, RING = 0.45, 6.0e3
 C1, C2, C3 = ECOFLEX_00_30
