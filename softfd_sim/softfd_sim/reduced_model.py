@@ -170,6 +170,10 @@ class SampledSprings:
     def __init__(self, rings: Rings | None, x_ref: np.ndarray, V: np.ndarray, springs: np.ndarray | None = None,
                  xi: np.ndarray | None = None):
         r = V.shape[2]
+        n_edges = 0 if rings is None else len(rings.edges)
+        if springs is not None and len(springs) and not 0 <= np.min(springs) <= np.max(springs) < n_edges:
+            raise ValueError(f'the reduced model samples ring springs up to index {np.max(springs)}, the simulator '
+                             f'has {n_edges} springs')
         if rings is None:
             self.springs = np.zeros(0, np.int64)
             self.edge_ref, self.edge_V = np.zeros((0, 3)), np.zeros((0, 3, r))

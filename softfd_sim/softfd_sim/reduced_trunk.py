@@ -50,6 +50,11 @@ from softfd_sim.rigid import kabsch_from_covariance
 from softfd_sim.trunk import DEFAULT_MARKERS, MaterialParams, SimulationError, TrunkSimulator
 
 
+def _cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """u x v over the axis 1 of both (the coordinates), broadcast over the others."""
+    return np.cross(u, v, axis=1)
+
+
 class ModalVolumes:
     """The chambers' volumes as exact cubic polynomials in the modal coordinates q (module docstring).
 
@@ -70,18 +75,16 @@ class ModalVolumes:
             faces = surfaces.faces[surfaces.owner == i]
             a0, b0, c0 = (x_ref[faces[:, k]] for k in range(3))           # (F, 3)
             A, B, C = (V[faces[:, k]] for k in range(3))                  # (F, 3, r)
-            cross = lambda u, v: np.cross(u, v, axis=1)                    # noqa: E731 (over the axis 1 of both)
-            self.c0[i] = -np.einsum('fi,fi->', a0, cross(b0, c0)) / 6.0
-            self.a1[i] = -(np.einsum('fik,fi->k', A, cross(b0, c0)) + np.einsum('fi,fik->k', a0, cross(B, c0[:, :, None]))
-                           + np.einsum('fi,fik->k', a0, cross(b0[:, :, None], C))) / 6.0
-            Q = -(np.einsum('fik,fil->kl', A, cross(B, c0[:, :, None])) + np.einsum('fik,fil->kl', A, cross(b0[:, :, None], C))
-                  + np.einsum('fi,fikl->kl', a0, cross(B[:, :, :, None], C[:, :, None, :]))) / 6.0
+            bc0 = _cross(b0, c0)
+            Bc0, b0C = _cross(B, c0[:, :, None]), _cross(b0[:, :, None], C)               # (F, 3, r)
+            BC = _cross(B[:, :, :, None], C[:, :, None, :])                              # (F, 3, r, r)
+            self.c0[i] = -np.einsum('fi,fi->', a0, bc0) / 6.0
+            self.a1[i] = -(np.einsum('fik,fi->k', A, bc0) + np.einsum('fi,fik->k', a0, Bc0 + b0C)) / 6.0
+            Q = -(np.einsum('fik,fil->kl', A, Bc0 + b0C) + np.einsum('fi,fikl->kl', a0, BC)) / 6.0
             self.Q2[i] = Q + Q.T
-            BC = cross(B[:, :, :, None], C[:, :, None, :]).reshape(len(faces) * 3, r * r)   # (3F, r^2)
-            T = -(A.transpose(2, 0, 1).reshape(r, -1) @ BC).reshape(r, r, r) / 6.0        # T_klm = det(A_k, B_l, C_m)
-            G3[i] = T + T.transpose(1, 0, 2) + T.transpose(2, 0, 1)                          # d/dq_k of T[q, q, q]
+            T = -(A.transpose(2, 0, 1).reshape(r, -1) @ BC.reshape(-1, r * r)).reshape(r, r, r) / 6.0
+            G3[i] = T + T.transpose(1, 0, 2) + T.transpose(2, 0, 1)                      # d/dq_k of T[q, q, q]
         self.G3 = G3.reshape(self.n, r, r * r)
-
         self.kernel = (self.c0, self.a1, np.ascontiguousarray(self.Q2), np.ascontiguousarray(self.G3))
 
     def __call__(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -128,6 +131,12 @@ class ReducedSolver:
         self.stats = SolverStats()
         self._age = None                          # steps since K_t was made (None: never)
         self._start = None                        # (q, f_r(q), energy) at the last step's end
+
+    def restart(self) -> None:
+        """Forget the last step (its force, its tangent, the cells' warm starts): the next step is a first."""
+        self._age, self._start = None, None
+        self._tangent_state = new_tangent_state(len(self.model.cells))
+        self.cells[5][:] = [1.0, 0.0, 0.0, 0.0]
 
     def set_restraint(self, K_s: np.ndarray) -> None:
         """The restraint stiffness in the modes, V^T K_s V (r, r), N/m; the next step makes a new tangent."""
@@ -234,6 +243,11 @@ class ReducedTrunk(TrunkSimulator):
                              f'gravity): its reference shape is out of balance here by {residual:.3g} N, a node '
                              f'weighs at most {weight:.3g} N; fit it for this simulator')
         return model.x_ref.copy()
+
+    def reset(self) -> None:
+        """Back to rest (`TrunkSimulator.reset`), the solver restarted: a run after a reset is a fresh one's."""
+        self.solver.restart()
+        super().reset()
 
     # --- the state in the modes --------------------------------------------------------------------
     @property

@@ -141,8 +141,8 @@ def test_a_version_1_file_without_a_spring_sample_sums_every_spring(full, tmp_pa
 
 def test_the_reduced_trunk_starts_at_its_balanced_reference_and_steps_in_the_modes(full):
     """The reduced trunk starts at the model's reference shape (checked in balance, not solved for), its
-    state is q, w; the full positions are made on demand, and a step from the state the solver left (its
-    force kept) is the step from a fresh projection, to round-off."""
+    state is q, w; the full positions are made on demand, a step from the state the solver left (its
+    force kept) is the step from a fresh projection, to round-off, and a run after a reset is a new trunk's."""
     sim, X, _ = full
     model = reduced_model.fit(sim, X[::4], r=5, tol=0.05)
     red = ReducedTrunk('default', MATERIAL, PNEUMATICS, model=model)
@@ -159,6 +159,12 @@ def test_the_reduced_trunk_starts_at_its_balanced_reference_and_steps_in_the_mod
             tip.append(red.end_effector()[:3])
         tips[label] = np.array(tip)
     np.testing.assert_allclose(tips['kept'], tips['fresh'], rtol=0, atol=1e-12)
+    new = ReducedTrunk('default', MATERIAL, PNEUMATICS, model=model)           # a reset trunk is a new one
+    red.reset()
+    for _ in range(20):
+        new.step(PROGRAM(new.time))
+        red.step(PROGRAM(red.time))
+    np.testing.assert_array_equal(red.q, new.q)
     np.testing.assert_allclose(red.x, model.x_ref + np.einsum('nir,r->ni', model.V, red.q), rtol=0, atol=1e-15)
 
 
