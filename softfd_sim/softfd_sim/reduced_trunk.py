@@ -123,7 +123,8 @@ class ReducedSolver:
         self.model, self.h, self.r = model, float(dt), model.r
         self.alpha, self.beta = float(rayleigh_mass), float(rayleigh_stiffness)
         self.newton_tol, self.max_newton, self.tangent_every = float(newton_tol), int(max_newton), int(tangent_every)
-        self.cells = SampledCells(elasticity, model.x_ref, model.V, model.cells, model.xi).kernel()
+        self._sampled = SampledCells(elasticity, model.x_ref, model.V, model.cells, model.xi)
+        self.cells = self._sampled.kernel()
         self.springs = SampledSprings(elasticity.rings, model.x_ref, model.V, model.springs, model.spring_xi).kernel()
         self._tangent_state = new_tangent_state(len(model.cells))
         self.K_s = np.zeros((self.r, self.r))
@@ -136,7 +137,7 @@ class ReducedSolver:
         """Forget the last step (its force, its tangent, the cells' warm starts): the next step is a first."""
         self._age, self._start = None, None
         self._tangent_state = new_tangent_state(len(self.model.cells))
-        self.cells[5][:] = [1.0, 0.0, 0.0, 0.0]
+        self.cells = self._sampled.kernel()
 
     def set_restraint(self, K_s: np.ndarray) -> None:
         """The restraint stiffness in the modes, V^T K_s V (r, r), N/m; the next step makes a new tangent."""
