@@ -66,6 +66,7 @@ N_STATE = 39
 _LAW = 38
 
 _jit = numba.njit(cache=True, nogil=True)
+_inline = numba.njit(cache=True, nogil=True, inline='always')   # small laws inside the cell loops (#38)
 
 
 @_jit
@@ -130,7 +131,7 @@ def _clamp_psd3(A, w, Q, B):
             A[i, j] = acc
 
 
-@_jit
+@_inline
 def _yeoh(p, I_C, J):
     """The YEOH law's energy density W(I_C, J) (J/m^3) and its derivatives (f1 = df/dI_C, f2 = d2f/dI_C2,
     g1 = dg/dJ), W = f(I_C) + g(J) (module docstring)."""
@@ -166,7 +167,7 @@ def _isotropic(p, s, psi, H, pairs):
     return W
 
 
-@_jit
+@_inline
 def _fibre(Ef, F, a, P, fa):
     """The tension-only fibre term (module docstring) at F for unit direction a: adds its stress to P,
     F a into fa (3,); returns (W_f, c_1 = E_f / 2 (I_4 - 1), or 0 where the fibre is slack)."""
@@ -183,7 +184,7 @@ def _fibre(Ef, F, a, P, fa):
     return 0.125 * Ef * (i4 - 1.0) ** 2, c1
 
 
-@_jit
+@_inline
 def _rotated_stretch(R, F, S):
     """S = sym(R^T F) (3, 3)."""
     for r in range(3):
@@ -196,7 +197,7 @@ def _rotated_stretch(R, F, S):
             S[c, r] = m
 
 
-@_jit
+@_inline
 def _corotational(p, R, S, P):
     """The COROTATIONAL law without an eigen-solve: with S = sym(R^T F) (given; overwritten with the stress
     sigma), P = R sigma, sigma = 2 mu (S - I) + lambda tr(S - I) I. Returns W."""
@@ -270,7 +271,7 @@ def response(p, F, R, a, P, state, warm, w, Q, H, B, pairs, psi):
     return W + Wf
 
 
-@_jit
+@_inline
 def stress(p, F, R, a, P, S, fa):
     """Energy density W(F) (J/m^3) of one element and its first Piola stress into P (3, 3), without the
     tangent state of `response` (the same law; a stress alone needs no eigen-solve: the YEOH law in its

@@ -42,6 +42,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 import scipy.sparse as sp
 
@@ -135,27 +136,28 @@ def mass_flow(u: np.ndarray, gauge: np.ndarray, params: PneumaticParams,
     gauge : (3,) chamber gauge pressures, Pa.
     supply : pump supply voltage factor k (1 nominal; 1.5 = +50 %).
     blocked : (3,) blocked fraction of each tube in [0, 1] (None: all open).
-
-    (A loop over the chambers in floats: a simulator's every step calls it, and as a dozen small numpy
-    operations it cost 60 us of a 100 us reduced step.)
     """
-    q = supply * params.rho_atm * params.free_flow
-    leak = params.rho_atm * params.leak_conductance
-    stall, vacuum, band = supply * params.stall_pressure, supply * -params.vacuum_pressure, params.dead_band
-    flow = []
-    for i, (ui, p) in enumerate(zip(np.asarray(u, float).tolist(), np.asarray(gauge, float).tolist())):
-        ui = min(max(ui, -1.0), 1.0)
+    flow = np.empty(len(gauge))
+    _mass_flow(np.asarray(u, float), np.asarray(gauge, float), supply * params.rho_atm * params.free_flow,
+               params.rho_atm * params.leak_conductance, supply * params.stall_pressure,
+               supply * -params.vacuum_pressure, params.dead_band,
+               np.zeros(len(gauge)) if blocked is None else np.asarray(blocked, float), flow)
+    return flow
+
+
+@numba.njit(cache=True, nogil=True)
+def _mass_flow(u, gauge, q, leak, stall, vacuum, band, blocked, flow):
+    """`mass_flow`'s law (compiled: every step of a simulator calls it, and in Python it cost 12 us of a
+    200 us reduced step): q = k rho_atm Q_max, leak = rho_atm G_leak, stall = k p_stall, vacuum = k |p_vac|."""
+    for i in range(gauge.shape[0]):
+        ui, p = min(max(u[i], -1.0), 1.0), gauge[i]
         if ui > band:
             f = ui * q * min(max(1.0 - p / stall, 0.0), 1.0)
         elif ui < -band:
             f = ui * q * min(max(1.0 + p / vacuum, 0.0), 2.0)
         else:
             f = 0.0
-        f -= leak * p
-        if blocked is not None:
-            f *= 1.0 - min(max(float(blocked[i]), 0.0), 1.0)
-        flow.append(f)
-    return np.array(flow)
+        flow[i] = (f - leak * p) * (1.0 - min(max(blocked[i], 0.0), 1.0))
 
 
 def full_inflation_pressure(params: PneumaticParams, supply: float = 1.0) -> float:

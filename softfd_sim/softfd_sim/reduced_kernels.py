@@ -98,14 +98,14 @@ def sampled_tangent(q, cells, rings, state, K):
             for row in range(9):
                 Tc[row, col] = dP[row // 3, row % 3]
         for row in range(9):                                    # T_c B_c (a loop: np.dot per cell costs its call)
-            out = TB[9 * c + row]
-            out[:] = 0.0
+            i = 9 * c + row
+            for k in range(r):
+                TB[i, k] = 0.0
             for col in range(9):
                 t = Tc[row, col]
-                if t != 0.0:
-                    b = B[9 * c + col]
-                    for k in range(r):
-                        out[k] += t * b[k]
+                j = 9 * c + col
+                for k in range(r):                              # contiguous: vectorised
+                    TB[i, k] += t * B[j, k]
     K[:] = np.dot(BwT, TB)
     n_springs = rest.shape[0]
     if n_springs:
@@ -149,6 +149,40 @@ def modal_volumes(q, volumes, V, g):
         g3 = np.dot(G3[i], qq)
         g[i] = a1[i] + g2 + g3
         V[i] = c0[i] + np.dot(a1[i] + 0.5 * g2 + g3 / 3.0, q)
+
+
+@_jit
+def _spd_solve(A, b):
+    """x with A x = b for a symmetric positive definite A (r, r): Cholesky in place on a copy (a few
+    microseconds at r = 30, a third of np.linalg.solve's call); np.linalg.solve where a pivot is not
+    positive."""
+    r = b.shape[0]
+    L = A.copy()
+    for j in range(r):
+        d = L[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        if not d > 0.0:
+            return np.linalg.solve(A, b)
+        d = np.sqrt(d)
+        L[j, j] = d
+        for i in range(j + 1, r):
+            s = L[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            L[i, j] = s / d
+    x = b.copy()
+    for i in range(r):                                          # L y = b
+        s = x[i]
+        for k in range(i):
+            s -= L[i, k] * x[k]
+        x[i] = s / L[i, i]
+    for i in range(r - 1, -1, -1):                              # L^T x = y
+        s = x[i]
+        for k in range(i + 1, r):
+            s -= L[k, i] * x[k]
+        x[i] = s / L[i, i]
+    return x
 
 
 @_jit
@@ -209,7 +243,7 @@ def newton_step(q0, w0, f0, e0, h, alpha, beta, K_t, K_s, fe, g, volume, mRT, p_
         return A
 
     # the linearised step from w0 (the elastic force f0 - h K_t w0 at q0 + h w0), then the residual there
-    w1[:] = w0 + np.linalg.solve(newton_matrix(w0), residual(w0, f0 - h * np.dot(K_t, w0)))
+    w1[:] = w0 + _spd_solve(newton_matrix(w0), residual(w0, f0 - h * np.dot(K_t, w0)))
     e1 = sampled_forces(q0 + h * w1, cells, rings, f1)
     res = residual(w1, f1)
     norm = np.sqrt(np.dot(res, res))
@@ -217,7 +251,7 @@ def newton_step(q0, w0, f0, e0, h, alpha, beta, K_t, K_s, fe, g, volume, mRT, p_
     iterations, halvings = 0, 0
     while norm > newton_tol * scale and iterations < max_newton:
         iterations += 1
-        delta = np.linalg.solve(newton_matrix(w1), res)
+        delta = _spd_solve(newton_matrix(w1), res)
         phi0, slope, step = potential(w1, e1), np.dot(res, delta), 1.0
         et = e1
         for _ in range(10):
@@ -233,6 +267,26 @@ def newton_step(q0, w0, f0, e0, h, alpha, beta, K_t, K_s, fe, g, volume, mRT, p_
         res = residual(w1, f1)
         norm = np.sqrt(np.dot(res, res))
     return e1, iterations, halvings, norm / scale
+
+
+@_jit
+def secant_update(K, s, y):
+    """The BFGS update of the tangent K (r, r), N/m, in place, from a step s = q1 - q0 (r,) and the force's
+    change y = -(f_r(q1) - f_r(q0)) (r,): K s = y afterwards, K symmetric, positive definite kept. Skipped
+    (False returned) where the step shows no positive curvature, y.s <= 1e-8 |y| |s|, or is too short to
+    measure it (|s| = 0)."""
+    ys = np.dot(y, s)
+    if not ys > 1e-8 * np.sqrt(np.dot(y, y) * np.dot(s, s)):
+        return False
+    Ks = np.dot(K, s)
+    sKs = np.dot(s, Ks)
+    if not sKs > 0.0:
+        return False
+    r = s.shape[0]
+    for k in range(r):
+        for m in range(r):
+            K[k, m] += y[k] * y[m] / ys - Ks[k] * Ks[m] / sKs
+    return True
 
 
 def new_tangent_state(n_cells: int) -> np.ndarray:

@@ -20,31 +20,37 @@ velocity w_1 with q_1 = q_n + h w_1 and
 
 the chambers' pressure at the step's end, p_i = m_i R T / (V_i(q_n) + h g_i . w_1) - p_atm (the volume
 linearised over the step), Rayleigh damping D = alpha I + beta K_t. Newton's method with a line search on
-the incremental potential (its gradient is -r), on the matrix I + h D + h^2 (K_t + K_s + K_air(w_1)): a
-modified Newton method, K_t the clamped reduced tangent made at most ``tangent_every`` (3) steps earlier
-(and again at once after a step that needed more than two iterations, and when a restraint changes), since
-assembling it costs about ten force evaluations. Convergence criterion: |r| <= ``newton_tol`` h (|f_r(q_n)|
-+ |f_g + f_s + sum_i p_i(q_n) g_i|), the full solver's, at most ``max_newton`` iterations. ``tangent_every``
-= 1 is the equations of the full FEM (K_t at each step's start) in the span of V: with every cell kept and
-the motion in the span, the full step exactly (test_reduced_model.py). Lagging the damping's tangent by up
-to ``tangent_every`` steps is the one approximation the mesh-free step adds. Why 3 (bench/reduced_trunk.py,
-BENCHMARKS.md "The reduced trunk"): a staler tangent costs Newton iterations and line-search halvings
-(10 steps: 1.4 iterations a step against 0.9 at 3, no faster), a fresher one costs its assembly (every step:
-~1.6x slower); the tip on the held-out inputs stays as close to the full FEM's as the lag-free step's, and
-over the first 0.12 s from rest, where inflation stiffens the trunk fastest, the lag adds 3 % of the motion
-to the reduction's 5 % (test_plant_runs.py).
+the incremental potential (its gradient is -r), on the matrix I + h D + h^2 (K_t + K_s + K_air(w_1)),
+symmetric positive definite (solved by Cholesky): a quasi-Newton method. K_t is the clamped reduced
+tangent, assembled at most ``tangent_every`` (10) steps earlier (and again at once after a step that needed
+more than two iterations, and when a restraint changes), since assembling it costs about fifteen force
+evaluations; between two assemblies each step's secant (its dq and the internal force's change) updates it
+by BFGS (``secant``), so K_t keeps the stiffness along the directions the trunk has just moved in (inflation
+stiffens it fastest) and stays symmetric positive definite; a step that does not converge on an updated
+tangent is taken again on a new one. Convergence criterion: |r| <= ``newton_tol`` h (|f_r(q_n)| + |f_g +
+f_s + sum_i p_i(q_n) g_i|), the full solver's, at most ``max_newton`` iterations. ``tangent_every`` = 1 is
+the equations of the full FEM (K_t at each step's start) in the span of V: with every cell kept and the
+motion in the span, the full step exactly (test_reduced_model.py). The damping's tangent, updated rather
+than assembled at each step, is the one approximation the mesh-free step adds. Why 10 with the secant
+(bench/reduced_trunk.py, BENCHMARKS.md "The reduced trunk"; the demo's input, 8 s): against the tip of the
+lag-free step (a tangent every step), the tangent of 3 steps before without updates drifts 1.07 mm at most,
+10 steps with updates 0.54 mm, and steps 2.7x as fast as the lag-free step (the 3-step lag: 2.3x); 25 or 50
+steps need more iterations and halvings and are no faster. Over the first 0.12 s from rest the lag adds 3 %
+of the motion to the reduction's 5 % (test_plant_runs.py).
 
 Units: SI. Reduced vectors (r,) in m sqrt(kg) (V^T M V = I).
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from softfd_sim.implicit_euler import SolverStats
 from softfd_sim.pneumatics import R_AIR, ChamberSurfaces, PneumaticParams, gauge_pressure
 from softfd_sim.reduced_kernels import (modal_volumes, new_tangent_state, newton_step, sampled_forces,
-                                       sampled_tangent)
+                                       sampled_tangent, secant_update)
 from softfd_sim.reduced_model import ReducedModel, SampledCells, SampledSprings, mass_projector
 from softfd_sim.rigid import kabsch_from_covariance
 from softfd_sim.trunk import DEFAULT_MARKERS, MaterialParams, SimulationError, TrunkSimulator
@@ -108,15 +114,18 @@ class ReducedSolver:
     ----------
     implicit_pressure : True: the chambers' pressure at the step's end (module docstring); False on an
         instance: at its start (explicit), for comparisons.
+    secant : True: the tangent is updated by BFGS between two assemblies (module docstring); False on an
+        instance: kept as assembled, for comparisons.
     stats : `SolverStats` (``newton``: the last step's iterations; ``factorizations``: the tangents made).
     inverted : sampled cells with det F <= 0 at the last evaluation.
     """
 
     implicit_pressure = True
+    secant = True
 
     def __init__(self, model: ReducedModel, elasticity, dt: float, rayleigh_mass: float = 0.0,
                  rayleigh_stiffness: float = 0.0, newton_tol: float = 1e-2, max_newton: int = 20,
-                 tangent_every: int = 3):
+                 tangent_every: int = 10):
         if not (dt > 0 and newton_tol > 0 and max_newton >= 1 and tangent_every >= 1):
             raise ValueError(f'need dt > 0, newton_tol > 0, max_newton >= 1, tangent_every >= 1, got {dt}, '
                              f'{newton_tol}, {max_newton}, {tangent_every}')
@@ -168,23 +177,30 @@ class ReducedSolver:
             f0, e0 = self._start[1], self._start[2]          # the state this solver left
         else:
             f0, e0 = self.forces(q0)
-        if self._age is None or self._age >= self.tangent_every:
-            self.K_t = self.tangent(q0)
-            self._age = 0
-            stats.factorizations += 1
         w1, f1 = np.empty(self.r), np.empty(self.r)
-        e1, stats.newton, halvings, stats.newton_residual = newton_step(
-            q0, w0, f0, e0, self.h, self.alpha, self.beta, self.K_t, self.K_s, fe, g, volume, mRT, p_atm,
-            self.implicit_pressure, self.newton_tol, self.max_newton, self.cells, self.springs, w1, f1)
+        while True:
+            if self._age is None or self._age >= self.tangent_every:
+                self.K_t = self.tangent(q0)
+                self._age = 0
+                stats.factorizations += 1
+            e1, stats.newton, halvings, stats.newton_residual = newton_step(
+                q0, w0, f0, e0, self.h, self.alpha, self.beta, self.K_t, self.K_s, fe, g, volume, mRT, p_atm,
+                self.implicit_pressure, self.newton_tol, self.max_newton, self.cells, self.springs, w1, f1)
+            stats.backtracks += halvings
+            stats.total_newton += stats.newton
+            if stats.newton_residual <= self.newton_tol or self._age == 0:
+                break
+            self._age = None                                  # not converged on an old tangent: again on a new one
+            stats.refreshes += 1
         self._age += 1
         if stats.newton > 2:                                  # the lagged tangent slows Newton down
             self._age = self.tangent_every
-        stats.backtracks += halvings
-        stats.total_newton += stats.newton
         stats.steps += 1
         if stats.newton_residual > self.newton_tol:
             stats.newton_not_converged += 1
         q1 = q0 + self.h * w1
+        if self.secant and self._age < self.tangent_every:
+            secant_update(self.K_t, q1 - q0, f0 - f1)
         self._start = (q1, f1, e1)
         return q1, w1
 
@@ -205,7 +221,7 @@ class ReducedTrunk(TrunkSimulator):
 
     def __init__(self, mesh, material: MaterialParams = MaterialParams(), pneumatics: PneumaticParams = PneumaticParams(),
                  dt: float = 0.01, model: ReducedModel | None = None, markers: np.ndarray = DEFAULT_MARKERS,
-                 newton_tol: float = 1e-2, max_newton: int = 20, tangent_every: int = 3):
+                 newton_tol: float = 1e-2, max_newton: int = 20, tangent_every: int = 10):
         if model is None:
             raise ValueError('a ReducedTrunk needs its reduced model')
         self.model = model
@@ -306,7 +322,7 @@ class ReducedTrunk(TrunkSimulator):
         fe = self._gravity + self._restraint_force - self.solver.K_s @ self.q
         q, w = self.solver.step(self.q, self.w, fe, volume, g, self.air_mass * R_AIR * self.pneumatics.temperature,
                                 self.pneumatics.p_atm)
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(w))):
+        if not math.isfinite(np.dot(q, q) + np.dot(w, w)):     # finite iff every entry is (an overflow fails too)
             raise SimulationError(f'non-finite state at t = {self.time:.3f} s')
         self.q, self.w = q, w
         self._advance_air(gauge)

@@ -345,9 +345,9 @@ class TrunkSimulator:
         """Take the step's command u (3,) in [-1, 1] (clipped; ValueError if not 3 finite numbers) and start
         the faults that are due."""
         u = np.asarray(u, float).reshape(-1)
-        if u.shape != (3,) or not np.all(np.isfinite(u)):
+        if u.shape != (3,) or not np.isfinite(u).all():
             raise ValueError(f'command must be 3 finite numbers, got {u}')
-        self.u = np.clip(u, -1.0, 1.0)
+        self.u = np.minimum(np.maximum(u, -1.0), 1.0)
         self._activate_due()
 
     def _advance_air(self, gauge: np.ndarray) -> None:

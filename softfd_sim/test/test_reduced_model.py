@@ -303,3 +303,67 @@ def test_the_reduced_outputs_are_those_of_the_reconstructed_positions(full):
     np.testing.assert_allclose(red.markers(), as_full.markers(), rtol=0, atol=1e-13)
     np.testing.assert_allclose(red.chamber_volume(), red.chambers.volumes(red.x), rtol=1e-12, atol=0)
     np.testing.assert_allclose(red.gauge_pressure(), as_full.gauge_pressure(), rtol=1e-9, atol=1e-6)
+
+
+def test_the_secant_update_meets_the_step_it_learns_from_and_keeps_the_tangent_positive_definite():
+    """BFGS (`reduced_kernels.secant_update`): afterwards K s = y, K stays symmetric positive definite and is
+    unchanged on directions K-orthogonal to s; a step without positive curvature (y.s <= 0) or of zero length
+    leaves K as it was."""
+    from softfd_sim.reduced_kernels import secant_update
+    rng = np.random.default_rng(3)
+    A = rng.standard_normal((8, 8))
+    K0 = A @ A.T + 8 * np.eye(8)
+    s = rng.standard_normal(8)
+    y = (K0 + np.diag(rng.uniform(0.0, 5.0, 8))) @ s            # a stiffer tangent along the step
+    K = K0.copy()
+    assert secant_update(K, s, y)
+    np.testing.assert_allclose(K @ s, y, rtol=1e-12)
+    np.testing.assert_allclose(K, K.T, rtol=0, atol=1e-12 * np.abs(K).max())
+    assert np.linalg.eigvalsh(K).min() > 0
+    N = np.stack([K0 @ s, y], axis=1)                             # d with s.K0 d = 0 and y.d = 0
+    d = rng.standard_normal(8)
+    d -= N @ np.linalg.lstsq(N, d, rcond=None)[0]
+    np.testing.assert_allclose(K @ d, K0 @ d, rtol=1e-10)
+    for bad in (-y, np.zeros(8)):
+        K = K0.copy()
+        assert not secant_update(K, s, bad)
+        np.testing.assert_array_equal(K, K0)
+    K = K0.copy()
+    assert not secant_update(K, np.zeros(8), y)
+    np.testing.assert_array_equal(K, K0)
+
+
+def test_the_newton_matrix_solve_is_lapacks_and_falls_back_where_it_is_not_positive_definite():
+    from softfd_sim.reduced_kernels import _spd_solve
+    rng = np.random.default_rng(4)
+    A = rng.standard_normal((30, 30))
+    b = rng.standard_normal(30)
+    spd = A @ A.T + np.eye(30)
+    np.testing.assert_allclose(_spd_solve(spd, b), np.linalg.solve(spd, b), rtol=1e-10)
+    indefinite = spd - 2 * np.linalg.eigvalsh(spd).max() * np.outer(A[0], A[0]) / (A[0] @ A[0])
+    np.testing.assert_allclose(_spd_solve(indefinite, b), np.linalg.solve(indefinite, b), rtol=1e-10)
+
+
+def test_a_step_that_fails_on_an_updated_tangent_is_taken_again_on_a_new_one(full):
+    """With the tangent made wrong (a hundred times too stiff) and one Newton iteration allowed, the step
+    cannot converge on it: the solver assembles a new tangent at the step's start, takes the step again,
+    converges, and ends where a solver with a fresh tangent ends."""
+    sim, X, _ = full
+    model = reduced_model.fit(sim, X[::4], r=5, tol=0.05)
+    runs = {}
+    for label in ('wrong', 'fresh'):
+        red = ReducedTrunk('default', MATERIAL, PNEUMATICS, model=model, max_newton=1)
+        for _ in range(10):
+            red.step(PROGRAM(red.time))
+        solver = red.solver
+        if label == 'wrong':
+            solver.K_t *= 100.0
+            solver._age = 1
+        else:
+            solver._age = None
+        refreshes, made = solver.stats.refreshes, solver.stats.factorizations
+        red.step(PROGRAM(red.time))
+        assert solver.stats.newton_residual <= solver.newton_tol
+        runs[label] = (red.q.copy(), solver.stats.refreshes - refreshes, solver.stats.factorizations - made)
+    assert runs['wrong'][1:] == (1, 1) and runs['fresh'][1:] == (0, 1)
+    np.testing.assert_allclose(runs['wrong'][0], runs['fresh'][0], rtol=0, atol=1e-12 * np.abs(runs['fresh'][0]).max())
