@@ -9,7 +9,9 @@ Variants, each timed in a fresh process (one numba and one BLAS thread, as fem_s
 the same stretch beside a spinning process, so the busy slowdown is a ratio measured side by side):
 
 - ``shipped``: the demo's plant as fem_sim runs it (the packaged model, its sampled springs, the tangent
-  at most 3 steps old);
+  assembled at most 10 steps before and updated by its secants in between);
+- ``lag-3``: the same model with the tangent at most 3 steps old and no secant updates (the policy of the
+  reduced step before the secant, session 26);
 - ``lag-free``: the same model with every ring spring and the tangent made every step (the equations of
   the reduced step before issue #38, stepped mesh-free);
 - ``previous``: with ``--previous-tree DIR`` (a checkout of the tree before issue #38, e.g.
@@ -35,7 +37,8 @@ from pathlib import Path
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
-VARIANTS = ('shipped', 'lag-free', 'previous', 'full')
+VARIANTS = ('shipped', 'lag-3', 'lag-free', 'previous', 'full')
+COUNTS = ('total_newton', 'factorizations', 'backtracks')          # SolverStats' counters, per step
 HELD_OUT = {'demo input': 'default_order_2_demo_input-8s-', 'sines': 'default_order_2_training_sines-8s-'}
 
 
@@ -56,20 +59,26 @@ def worker(variant: str, steps: int, tips_for: dict) -> dict:
 
     def build():
         sim = simulator(config)
-        if variant == 'lag-free':
+        if variant in ('lag-free', 'lag-3'):
             from softfd_sim.reduced_trunk import ReducedTrunk
-            sim = ReducedTrunk(sim.mesh, sim.material, sim.pneumatics, sim.dt,
-                               model=replace(sim.model, springs=None, spring_xi=None), tangent_every=1)
+            model = replace(sim.model, springs=None, spring_xi=None) if variant == 'lag-free' else sim.model
+            sim = ReducedTrunk(sim.mesh, sim.material, sim.pneumatics, sim.dt, model=model,
+                               tangent_every=1 if variant == 'lag-free' else 3)
+            if variant == 'lag-3':
+                sim.solver.secant = False
         return sim
 
-    def timed(busy: bool) -> tuple[float, float]:
+    def timed(busy: bool):
+        """(steps/s, per step (Newton iterations, tangents made, line-search halvings), the simulator)."""
         sim = build()
         for _ in range(20):
             sim.step(program(sim.time))
         hog = subprocess.Popen([sys.executable, '-c', 'while True: pass']) if busy else None
         try:
             time.sleep(0.5 if busy else 0.0)
-            newton0, start = sim.solver.stats.total_newton, time.perf_counter()
+            stats = sim.solver.stats
+            before = np.array([getattr(stats, k, 0) for k in COUNTS], float)
+            start = time.perf_counter()
             for _ in range(steps):
                 sim.step(program(sim.time))
             wall = time.perf_counter() - start
@@ -77,9 +86,22 @@ def worker(variant: str, steps: int, tips_for: dict) -> dict:
             if hog:
                 hog.kill()
                 hog.wait()
-        return steps / wall, (sim.solver.stats.total_newton - newton0) / steps
+        counts = (np.array([getattr(stats, k, 0) for k in COUNTS], float) - before) / steps
+        return steps / wall, counts, sim
 
-    (idle, newton), (busy, _) = timed(False), timed(True)
+    def cost(call, n) -> float:
+        start = time.perf_counter()
+        for _ in range(n):
+            call()
+        return (time.perf_counter() - start) / n * 1e6
+
+    (idle, (newton, tangents, halvings), sim), (busy, _, _) = timed(False), timed(True)
+    parts = {}
+    if variant in ('shipped', 'lag-3', 'lag-free'):     # where a step's time goes: its calls at the last state
+        q = sim.q.copy()
+        parts = {'force_us': cost(lambda: sim.solver.forces(q), 2000),
+                 'tangent_us': cost(lambda: sim.solver.tangent(q), 200),
+                 'tangents_per_step': tangents, 'halvings_per_step': halvings}
     tips = {}
     for label, (spec, seconds) in tips_for.items():
         sim, p = build(), InputProgram.from_mapping(spec)
@@ -89,7 +111,7 @@ def worker(variant: str, steps: int, tips_for: dict) -> dict:
             tip.append(sim.end_effector()[:3])
         tips[label] = np.array(tip).tolist()
     return {'variant': variant, 'steps_per_s': idle, 'busy_steps_per_s': busy, 'busy_slowdown': idle / busy,
-            'newton_iterations_per_step': newton, 'tips': tips}
+            'newton_iterations_per_step': newton, **parts, 'tips': tips}
 
 
 def held_out(cache: Path) -> dict:
@@ -158,7 +180,9 @@ def main(argv=None) -> int:
         row = {'variant': variant, 'steps_per_s': rates, 'median_steps_per_s': float(np.median(rates)),
                'real_time_factor': float(np.median(rates)) * 0.01,
                'busy_slowdown': [r['busy_slowdown'] for r in runs[variant]],
-               'newton_iterations_per_step': runs[variant][0]['newton_iterations_per_step']}
+               'newton_iterations_per_step': runs[variant][0]['newton_iterations_per_step'],
+               **{k: float(np.median([r[k] for r in runs[variant]])) for k in
+                  ('force_us', 'tangent_us', 'tangents_per_step', 'halvings_per_step') if k in runs[variant][0]}}
         for label, (_, _, Y) in references.items():
             tip = np.array(runs[variant][0]['tips'].get(label, []))
             if len(tip):
@@ -167,7 +191,10 @@ def main(argv=None) -> int:
                 row[f'{label} tip error rms mm'] = float(np.sqrt(np.mean(err ** 2)) * 1e3)
         results.append(row)
     for row in results:       # ratios within each round: the variants ran one after another in it
-        row['x_full'] = [a['steps_per_s'] / b['steps_per_s'] for a, b in zip(runs[row['variant']], runs['full'])]
+        for other in ('full', 'previous', 'lag-3'):
+            if other in runs:
+                row[f'x_{other}'] = [a['steps_per_s'] / b['steps_per_s']
+                                     for a, b in zip(runs[row['variant']], runs[other])]
     from softfd_sim.sim_bench import write_results
     out = Path(args.output)
     write_results(out / 'reduced_trunk.json', 'reduced_trunk', results, steps=args.steps, rounds=args.rounds,
@@ -179,6 +206,10 @@ def main(argv=None) -> int:
                            for label in references if f'{label} tip error max mm' in row)
         print(f"{row['variant']:10s} {row['median_steps_per_s']:9.1f} {row['real_time_factor']:11.1f} "
               f"{np.median(row['x_full']):8.0f} {row['newton_iterations_per_step']:11.2f}  {errors}")
+    for row in results:
+        if 'force_us' in row:
+            print(f"{row['variant']:10s} a force {row['force_us']:.1f} us, a tangent {row['tangent_us']:.0f} us; per step "
+                  f"{row['tangents_per_step']:.3f} tangents, {row['halvings_per_step']:.3f} halvings")
     plot(results, runs, references, out / 'reduced_trunk.png')
     return 0
 

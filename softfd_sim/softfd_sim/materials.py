@@ -386,6 +386,67 @@ def tangent_product(state, a, G, dP, T):
             dP[2, c] += (c1 * ga2 + proj * state[37]) * a[c]
 
 
+@_jit
+def tangent_form(state, a, G, Y, HY, D, dP, T, E):
+    """The clamped tangent of the last `response` (its state) as a quadratic form on r directions at once:
+    for G (9, r) whose column k is a dF_k (row-major), Y and HY (9, r) such that sum_i Y[i, k] HY[i, m] =
+    dF_k : (dP/dF) dF_m, the reduced tangent's block of one cell (`softfd_sim.reduced_kernels`).
+
+    YEOH without a taut fibre, in the SVD frame (module docstring): with G^_k = U^T dF_k V, Y holds its
+    diagonal (3 rows) and, per pair (i, j), sym = (G^_ij + G^_ji) / 2 and anti = (G^_ij - G^_ji) / 2;
+    HY the stretch block times the diagonal and 2 lambda times sym and anti (the pair's shear and twist
+    eigenvalues): about half the products of applying `tangent_product` to nine unit dF, and loops over the
+    r directions that vectorise. Otherwise (COROTATIONAL, or a taut fibre): Y = G and HY = (dP/dF) G from
+    `tangent_product`'s nine columns. D, dP, T (3, 3), E (9, 9): scratch."""
+    r = G.shape[1]
+    if state[_LAW] == COROTATIONAL or state[34] > 0.0:
+        for i in range(3):
+            for j in range(3):
+                D[i, j] = 0.0
+        for col in range(9):                           # the response to dF = e_col
+            D[col // 3, col % 3] = 1.0
+            tangent_product(state, a, D, dP, T)
+            D[col // 3, col % 3] = 0.0
+            for row in range(9):
+                E[row, col] = dP[row // 3, row % 3]
+        for row in range(9):
+            for k in range(r):
+                Y[row, k] = G[row, k]
+                HY[row, k] = 0.0
+            for col in range(9):
+                e = E[row, col]
+                for k in range(r):
+                    HY[row, k] += e * G[col, k]
+        return
+    # HY as scratch: rows 3 i + b hold (dF V)_ib, then Y rows 3 a + b hold (U^T dF V)_ab
+    for i in range(3):
+        for b in range(3):
+            v0, v1, v2 = state[9 + b], state[12 + b], state[15 + b]          # V[:, b]
+            for k in range(r):
+                HY[3 * i + b, k] = G[3 * i, k] * v0 + G[3 * i + 1, k] * v1 + G[3 * i + 2, k] * v2
+    for a_ in range(3):
+        u0, u1, u2 = state[a_], state[3 + a_], state[6 + a_]                  # U[:, a]
+        for b in range(3):
+            for k in range(r):
+                Y[3 * a_ + b, k] = u0 * HY[b, k] + u1 * HY[3 + b, k] + u2 * HY[6 + b, k]
+    # Y -> (diagonal, sym, anti) in place: rows 0-2 the diagonal, 3-5 sym of pair p, 6-8 anti of pair p
+    for k in range(r):
+        g00, g01, g02 = Y[0, k], Y[1, k], Y[2, k]
+        g10, g11, g12 = Y[3, k], Y[4, k], Y[5, k]
+        g20, g21, g22 = Y[6, k], Y[7, k], Y[8, k]
+        Y[0, k], Y[1, k], Y[2, k] = g00, g11, g22
+        Y[3, k], Y[6, k] = 0.5 * (g12 + g21), 0.5 * (g12 - g21)             # pair 0: (i, j) = (1, 2)
+        Y[4, k], Y[7, k] = 0.5 * (g20 + g02), 0.5 * (g20 - g02)             # pair 1: (2, 0)
+        Y[5, k], Y[8, k] = 0.5 * (g01 + g10), 0.5 * (g01 - g10)             # pair 2: (0, 1)
+    for i in range(3):
+        h0, h1, h2 = state[18 + 3 * i], state[19 + 3 * i], state[20 + 3 * i]
+        ls, la = 2.0 * state[27 + 2 * i], 2.0 * state[28 + 2 * i]
+        for k in range(r):
+            HY[i, k] = h0 * Y[0, k] + h1 * Y[1, k] + h2 * Y[2, k]
+            HY[3 + i, k] = ls * Y[3 + i, k]
+            HY[6 + i, k] = la * Y[6 + i, k]
+
+
 # --- the material objects ----------------------------------------------------------------------------------
 
 @dataclass(frozen=True)

@@ -22,7 +22,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from softfd_sim.materials import COROTATIONAL, N_STATE, response, stress, tangent_product
+from softfd_sim.materials import COROTATIONAL, N_STATE, response, stress, tangent_form
 from softfd_sim.polar import extract_rotation
 
 _jit = numba.njit(cache=True, nogil=True)
@@ -83,30 +83,19 @@ def sampled_tangent(q, cells, rings, state, K):
     F_all = F_ref + np.dot(B, q)
     F, P, A, Q, H, Bs = (np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)),
                          np.empty((3, 3)), np.empty((3, 3)))
-    G, dP, T = np.zeros((3, 3)), np.empty((3, 3)), np.empty((3, 3))
+    D, dP, T, Tc = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)), np.empty((9, 9))
     w, psi, pairs = np.empty(3), np.empty(3), np.empty((3, 2))
-    Tc = np.empty((9, 9))
-    TB = np.empty((9 * n_cells, r))                            # T_c B_c, stacked
+    Y, HY = np.empty((9 * n_cells, r)), np.empty((9 * n_cells, r))     # each cell's form (`tangent_form`)
     for c in range(n_cells):
         _cell_gradient(F_all, c, F)
         extract_rotation(F, quats[c], R[c], A, 30, 1e-13)
         response(params[c], F, R[c], fibre[c], P, state[c], True, w, Q, H, Bs, pairs, psi)
-        for col in range(9):                                    # T_c's column: the response to dF = e_col
-            G[col // 3, col % 3] = 1.0
-            tangent_product(state[c], fibre[c], G, dP, T)
-            G[col // 3, col % 3] = 0.0
-            for row in range(9):
-                Tc[row, col] = dP[row // 3, row % 3]
-        for row in range(9):                                    # T_c B_c (a loop: np.dot per cell costs its call)
-            i = 9 * c + row
+        rows = slice(9 * c, 9 * c + 9)
+        tangent_form(state[c], fibre[c], B[rows], Y[rows], HY[rows], D, dP, T, Tc)
+        for i in range(9 * c, 9 * c + 9):
             for k in range(r):
-                TB[i, k] = 0.0
-            for col in range(9):
-                t = Tc[row, col]
-                j = 9 * c + col
-                for k in range(r):                              # contiguous: vectorised
-                    TB[i, k] += t * B[j, k]
-    K[:] = np.dot(BwT, TB)
+                Y[i, k] *= weight[c]
+    K[:] = np.dot(Y.T, HY)
     n_springs = rest.shape[0]
     if n_springs:
         edge = edge_ref + np.dot(E, q)

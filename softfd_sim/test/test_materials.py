@@ -145,6 +145,24 @@ def test_uniaxial_stretch_to_1_5_follows_the_incompressible_yeoh_law():
         assert t == pytest.approx(stretch**-0.5, rel=2e-3)
 
 
+@pytest.mark.parametrize('name', LAWS)
+def test_the_tangent_as_a_quadratic_form_on_many_directions_is_the_tangent(name):
+    """`tangent_form` (the reduced trunk's cell blocks, the SVD frame's closed form for YEOH): for r
+    directions dF_k, Y^T HY = [dF_k : (dP/dF) dF_m], the law's clamped tangent, to round-off."""
+    from softfd_sim.materials import tangent_form
+    law = LAWS[name]
+    F, a = samples(n=12, spread=0.25, seed=2)
+    _, _, state = law.evaluate(F, a)
+    T = law.tangent(F, a).reshape(-1, 9, 9)
+    G = np.random.default_rng(5).standard_normal((9, 7))
+    scratch = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)), np.empty((9, 9))
+    for e in range(len(F)):
+        Y, HY = np.empty((9, 7)), np.empty((9, 7))
+        tangent_form(state[e], a[e], G, Y, HY, *scratch)
+        exact = G.T @ T[e] @ G
+        np.testing.assert_allclose(Y.T @ HY, exact, rtol=0, atol=1e-12 * np.abs(exact).max())
+
+
 def test_fibres_resist_tension_only():
     law = LAWS['yeoh+fibres']
     matrix = LAWS['yeoh']
