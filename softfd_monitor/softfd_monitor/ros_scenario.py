@@ -15,7 +15,10 @@ result, `scenario.result`), ``status.npz`` (the fd_status series),
 marked), the processes' logs, the parameter files of mocap_state and
 fd_monitor (what they ran with), and the bag if recording. The result also
 has ``gaps`` and ``samples_lost`` as mocap_state and fd_monitor counted them
-(their last /diagnostics, waited for after the end).
+(their last /diagnostics, waited for after the end), ``sim_per_wall`` (simulated
+seconds per wall second from the first /clock tick to the end: how fast the
+pipeline ran) and ``cpu_seconds`` (each node process's CPU time, user +
+system, start-up included: where the pipeline's CPU went).
 """
 
 from __future__ import annotations
@@ -86,6 +89,18 @@ class Processes:
             if code not in (None, 0):
                 tail = (self.folder / f'{name}.log').read_text(errors='replace').splitlines()[-15:]
                 raise RuntimeError(f'{name} exited with code {code}:\n  ' + '\n  '.join(tail))
+
+    def cpu_seconds(self) -> dict[str, float]:
+        """{name: CPU time (user + system, s) so far} of the running processes (Linux /proc; a process
+        that has ended or cannot be read is left out)."""
+        out = {}
+        for name, (proc, _) in self.running.items():
+            try:
+                fields = Path(f'/proc/{proc.pid}/stat').read_text().rsplit(')', 1)[1].split()
+            except OSError:
+                continue
+            out[name] = (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')     # utime, stime
+        return out
 
     def stop_all(self, grace: float = 10.0) -> None:
         for proc, _ in self.running.values():
@@ -325,9 +340,12 @@ def run_scenario(sc: Scenario, folder: Path, timeout: float | None = None, quiet
             processes.start(name, args)
         progress = sim_time_bar(sc.duration, 'scenario', disable=quiet)
         last_time, last_change = watcher.sim_time, time.monotonic()
+        running = None                               # wall time the sim time first moved
         while watcher.sim_time < sc.duration - 1e-6:
             watcher.spin(0.05)
             processes.check()
+            if running is None and watcher.sim_time > 0.0:
+                running = time.monotonic()
             if watcher.sim_time > progress.n:
                 progress.update(watcher.sim_time - progress.n)
                 progress.set_postfix_str(f'alarms {len(watcher.alarms)}', refresh=False)
@@ -341,6 +359,7 @@ def run_scenario(sc: Scenario, folder: Path, timeout: float | None = None, quiet
                 raise RuntimeError(f'scenario did not finish within {timeout:.0f} s (sim time {watcher.sim_time:.2f} s)')
         # the last samples and alarms still in flight, and diagnostics sent after the end (1 Hz, wall clock)
         end = time.monotonic()
+        cpu = processes.cpu_seconds()
         counting = [n for n in COUNTING if n in argv]
         reporting = counting + [n for n in argv if n.startswith('link_')]
         while time.monotonic() < end + 1.0 or (
@@ -359,6 +378,9 @@ def run_scenario(sc: Scenario, folder: Path, timeout: float | None = None, quiet
     out['alarms'] = [{'detection_time': to_seconds(a.detection_time), 'channels': list(a.channels),
                       'message': a.message} for a in watcher.alarms]
     out.update(watcher.losses(counting))
+    # how fast the pipeline ran, and where its CPU went (each node's process, start-up included)
+    out['sim_per_wall'] = sc.duration / (end - running) if running is not None and end > running else None
+    out['cpu_seconds'] = {name: round(t, 2) for name, t in cpu.items()}
     if 'fd_monitor' in argv:                     # the time judged, and the plant its model was trained on
         out.update(scenario_core.judged(watcher.diagnostics.get('fd_monitor', (0, {}))[1]))
     if sc.links:            # what each relay did, from its diagnostics after the end
@@ -405,6 +427,9 @@ def main(argv=None) -> int:
         print(f'{f["type"]} (segment {f["segment"]}) at {f["onset"]:g} s: {delay}')
     print(f'false alarms: {len(out["false_alarms"])}; {out["duration"]:g} s of sim time in {out["wall_time"]:.1f} s; '
           f'gaps {out["gaps"]}, samples lost {out["samples_lost"]}')
+    if out['sim_per_wall']:
+        cpu = ', '.join(f'{name} {t:.1f}' for name, t in sorted(out['cpu_seconds'].items(), key=lambda kv: -kv[1]))
+        print(f'{out["sim_per_wall"]:.2f} sim s per wall s once running; CPU s: {cpu}')
     return 0
 
 

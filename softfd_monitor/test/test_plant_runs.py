@@ -98,7 +98,8 @@ def test_a_plan_with_a_reduced_model_steps_its_plant_and_its_scenarios_simulator
     # the program's first 0.12 s are in the fit's span: the reduced plant retraces the full one closely (to
     # 10 % of the motion: the reduction's error, and its step takes the chamber pressure at the step's end where
     # the full step takes it at its start, a step's worth of the pressure's rise apart: 5.4 % here; with the
-    # damping's tangent up to 3 steps old, softfd_sim.reduced_trunk: 8.4 %)
+    # damping's tangent assembled up to 10 steps before and updated by its secants, softfd_sim.reduced_trunk:
+    # 9.7 %; up to 3 steps old without updates: 8.4 %)
     rise = np.ptp(np.array(full.series['y_true'])[:, :3], axis=0).max()
     assert np.abs(np.array(run.series['y_true'])[:, :3] - np.array(full.series['y_true'])[:, :3]).max() < 0.10 * rise
     doc = plan.scenario(seed=1, duration=5.0, model=None)

@@ -65,7 +65,8 @@ def test_a_stalled_simulation_ends_the_run_and_stops_every_process(installed, tm
 
 def test_no_sample_is_lost_beside_a_busy_core(installed, tmp_path):
     """The whole pipeline (fem_sim as fast as it goes, mocap_state, fd_monitor, excitation, the runner) on a
-    machine where one core is taken by an unrelated loop: mocap_state and fd_monitor count no gap."""
+    machine where one core is taken by an unrelated loop: mocap_state and fd_monitor count no gap; the result
+    says how fast it ran and each node's CPU time."""
     import json
     from test_fault_detector import zero_model
     zero_model().save(tmp_path / 'model.npz')
@@ -83,6 +84,10 @@ def test_no_sample_is_lost_beside_a_busy_core(installed, tmp_path):
     out = json.loads((tmp_path / 'out' / 'result.json').read_text())
     assert out['gaps'] == {'mocap_state': 0, 'fd_monitor': 0}, out
     assert out['samples_lost'] == {'mocap_state': 0, 'fd_monitor': 0}
+    # how fast it ran and where the CPU went: every node's process, the running stretch within the whole
+    assert set(out['cpu_seconds']) == {'fem_sim', 'mocap_state', 'fd_monitor', 'excitation'}, out['cpu_seconds']
+    assert all(t > 0 for t in out['cpu_seconds'].values()), out['cpu_seconds']
+    assert 0 < out['duration'] / out['sim_per_wall'] < out['wall_time']
 
 
 def scenario_with_monitor(tmp_path, **extra):

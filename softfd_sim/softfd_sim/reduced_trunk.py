@@ -32,11 +32,15 @@ f_s + sum_i p_i(q_n) g_i|), the full solver's, at most ``max_newton`` iterations
 the equations of the full FEM (K_t at each step's start) in the span of V: with every cell kept and the
 motion in the span, the full step exactly (test_reduced_model.py). The damping's tangent, updated rather
 than assembled at each step, is the one approximation the mesh-free step adds. Why 10 with the secant
-(bench/reduced_trunk.py, BENCHMARKS.md "The reduced trunk"; the demo's input, 8 s): against the tip of the
-lag-free step (a tangent every step), the tangent of 3 steps before without updates drifts 1.07 mm at most,
-10 steps with updates 0.54 mm, and steps 2.7x as fast as the lag-free step (the 3-step lag: 2.3x); 25 or 50
-steps need more iterations and halvings and are no faster. Over the first 0.12 s from rest the lag adds 3 %
-of the motion to the reduction's 5 % (test_plant_runs.py).
+(bench/reduced_trunk.py, BENCHMARKS.md "The reduced trunk", side by side in one run): 1.22x the speed of a
+tangent at most 3 steps old without updates (0.16 tangents a step against 0.36) and 3.6x the lag-free step
+(a tangent every step); the tip against the full FEM on the held-out inputs within 0.2 mm of the 3-step
+lag's (6.34 / 2.97 mm max / rms on the demo's input against 6.20 / 2.80) and, against the lag-free step's
+own tip (the exact reduced equations), 0.54 mm at most where the 3-step lag drifts 1.07 mm (the demo's
+input, 8 s); 25 or 50 steps need more iterations and halvings and are no faster. Refreshing the tangent
+where its secant mispredicts the force's change was tried: the clamped tangent mispredicts it by more than
+half on most steps (the clamping), so that refreshes nearly every step. Over the first 0.12 s from rest
+the lag adds 4.3 % of the motion to the reduction's 5.4 % (test_plant_runs.py; the 3-step lag: 3 %).
 
 Units: SI. Reduced vectors (r,) in m sqrt(kg) (V^T M V = I).
 """
