@@ -104,11 +104,15 @@ def test_watchdog_trips_when_commands_stop_and_a_new_session_recovers(device):
     assert device.wait_for(lambda: segment_outputs(device, 0)[0] > 0.7, 2)
     assert device.wait_for(lambda: segment_outputs(device, 0)[0] == 0.0, 3)           # silence: tripped
     # in simulated time (the MCU's own clock; wall time depends on the machine's load): the PWM of the
-    # inflate pin (D3 = OC2B, COM2B1 = bit 5 of TCCR2A) ran from the command until the 250 ms watchdog
+    # inflate pin (D3 = OC2B, COM2B1 = bit 5 of TCCR2A) ran from the command until the 250 ms watchdog. The
+    # watchdog counts in millis(), which timer 0's overflow advances every 1.024 ms (16 MHz / 64 / 256),
+    # by 2 now and then to keep up: the command's stamp can be a tick old when read, and the count can skip a
+    # tick, so the pumps run at least 250 ms less two ticks (this ran 249.6 ms once beside a busy core)
     connection = [(us, value & 0x20) for _, kind, name, value, us in device.events if name == 'TCCR2A']
     on = next(us for us, c in connection if c)
     off = next(us for us, c in connection if us > on and not c)
-    assert 0.25 <= (off - on) * 1e-6 < 0.27
+    tick = 64 * 256 / 16e6
+    assert 0.25 - 2 * tick <= (off - on) * 1e-6 < 0.27
     t = raw.telemetry()
     assert t.safe and t.watchdog_trips == 1 and t.u_applied == (0.0, 0.0, 0.0)
     assert segment_outputs(device, 0) == (0.0, 0.0, 0.0)

@@ -21,8 +21,10 @@ starts ``command_latency`` after its stamp, and a step waits (up to
 and counts a late command in /diagnostics; before the first one it waits for a
 peer's start-up, however slow) until the command it needs has arrived, so the plant's input is
 fixed by the stamps, not by how fast the peers ran (docs/fault_detection.md
-section 7); without it the newest command received acts, for controllers that
-do not publish every step. pace_topic, max_lead: with a topic of
+section 7); run as fast as possible, a lockstep step is taken when the command
+it waits for arrives (and the pace, below), so a simulator waiting for its
+peers costs no CPU (a timer polls every 5 ms for the timeouts); without it the
+newest command received acts, for controllers that do not publish every step. pace_topic, max_lead: with a topic of
 FaultStatus (fd_monitor's ``fd_status``), a step waits while the sim time is
 more than ``max_lead`` s ahead of the newest status's stamp (up to
 ``lockstep_timeout`` s of wall time, then it steps and counts a pace timeout):
@@ -55,6 +57,8 @@ from softfd_sim.sim_driver import DriverConfig, MARKER_LABELS, SHIPPED, SimDrive
 from softfd_sim.ros_qos import CLOCK, LATCHED, STREAM, STREAM_DEPTH
 from softfd_sim.ros_spin import run
 from softfd_sim.threads import element_threads, single_threaded_blas
+
+POLL = 0.005    # s of wall time between polls of the lockstep timer (timeouts, start-up, the clock re-sent)
 
 
 class FemSimNode(Node):
@@ -126,7 +130,10 @@ class FemSimNode(Node):
         self._wall_start = time.monotonic()
         self._step_seconds = []
         self._failed = None
-        period = sim.dt / self.rtf if self.real_time else 1e-4
+        # as fast as possible: a step is tried at once when what it waits for arrives (its command, the
+        # monitor's pace: on_command, on_pace), so the timer only polls (timeouts, start-up, the clock re-sent)
+        # and does not spin the executor while the peers compute; without lockstep it steps as often as it can
+        period = sim.dt / self.rtf if self.real_time else (POLL if self.lockstep else 1e-4)
         self.create_timer(period, self.on_step, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.create_timer(1.0, self.publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.publish_fault_truth(to_stamp(sim.time))        # latched: the (healthy) start, before any step
@@ -142,11 +149,15 @@ class FemSimNode(Node):
         self._free_running = False
         if problem:
             self.get_logger().warn(f'rejected: {problem}', throttle_duration_sec=1.0)
+        elif self.lockstep and not self.real_time:
+            self.step_while_ready()                     # the steps this command completes
 
     def on_pace(self, msg: FaultStatus) -> None:
         stamp = to_seconds(msg.header.stamp)
         if self._paced_stamp is None or stamp > self._paced_stamp:
             self._paced_stamp, self._pace_progress, self._pace_free = stamp, time.monotonic(), False
+            if self.lockstep and not self.real_time:
+                self.step_while_ready()                 # the steps the monitor held back
 
     def outrunning(self) -> bool:
         """pace_topic: the sim is more than max_lead ahead of the monitor, which has made progress within
@@ -189,17 +200,25 @@ class FemSimNode(Node):
         """Someone commands the trunk and someone watches the markers (start_when_connected)."""
         return self.count_publishers('actuator_cmd') > 0 and self.pub_markers.get_subscription_count() > 0
 
-    def on_step(self) -> None:
+    def step_while_ready(self, most: int = 100) -> None:
+        """Step while the next step has what it waits for, at most ``most`` steps (then the executor's turn:
+        services, the pace, the timer)."""
+        for _ in range(most):
+            if not self.on_step():
+                return
+
+    def on_step(self) -> bool:
+        """One step if it may be taken now (True if it was)."""
         if self.duration and self.driver.sim.time >= self.duration - 1e-9:
-            return
+            return False
         if self.start_when_connected:
             if not self.connected():
-                return
+                return False
             self.start_when_connected = False
             self._wall_start = time.monotonic()
             self.get_logger().info('peers connected: stepping')
         if self.outrunning():
-            return
+            return False
         if self.lockstep and not self._free_running and not self.driver.ready():
             now = time.monotonic()
             if self._waiting_since is None:
@@ -208,7 +227,7 @@ class FemSimNode(Node):
                 self.pub_clock.publish(ClockMsg(clock=to_stamp(self.driver.sim.time)))
                 self._clock_sent = now
             if now - self._waiting_since < self.lockstep_timeout or not self.driver.counters.commands:
-                return                  # before the first command nothing is late: a peer is starting up
+                return False            # before the first command nothing is late: a peer is starting up
             self.late_commands += 1
             self._free_running = True
             self.get_logger().warn(f'lockstep: no command for t = {self.driver.sim.time:.3f} s within '
@@ -221,7 +240,7 @@ class FemSimNode(Node):
             self.get_logger().error(f'simulation stopped: {exc}')
             self._failed = str(exc)
             self.duration = self.driver.sim.time or 1e-9
-            return
+            return False
         self._step_seconds.append(r.step_seconds)
         t = to_stamp(r.time)
         self.pub_clock.publish(ClockMsg(clock=t))
@@ -247,6 +266,7 @@ class FemSimNode(Node):
                                                   basis_id=self.driver.projector.basis_id))
         if r.faults_changed:
             self.publish_fault_truth(t)
+        return True
 
     def actuator_state(self, r, t) -> ActuatorState:
         s = ActuatorState()

@@ -188,11 +188,10 @@ void setup() {
 }
 
 void loop() {
-  unsigned long now = millis();
   while (Serial.available() > 0) {
     uint8_t b = Serial.read();
     if (b == 0) {
-      frame_end(now);
+      frame_end(millis());                     // stamped when complete: the watchdog counts from acceptance
       rx_len = 0;
       rx_overflow = false;
     } else if (rx_len < sizeof(rx)) {
@@ -201,6 +200,7 @@ void loop() {
       rx_overflow = true;
     }
   }
+  unsigned long now = millis();                // after the frames: never before a stamp just taken
   if (session && now - last_valid > timeout_ms) {
     session = false;
     watchdog_trips++;
