@@ -19,7 +19,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import numba
 import numpy as np
 
 from softfd_identify.coverage import Coverage
@@ -28,22 +27,6 @@ from softfd_sim import npz_io
 
 KIND, VERSION = 'model', 3       # 2: the affine rows A1_bar, A2_bar (a version-1 file has none); 3: the coverage
 ARRAYS = ('nodes', 'W1_bar', 'W2_bar', 'lattice', 'C_r', 'y_ref', 'x_center', 'x_scale')
-
-
-@numba.njit(cache=True, nogil=True)
-def _weighted_sum(idx, s, row_of, W1, W2, f, g):
-    """f += sum_k s_k W1[row(idx_k)], g += sum_k s_k W2[row(idx_k)] over the active nodes training reached (in
-    float64; one pass, no gathered copies: 3x faster than numpy's indexing and einsum, which a bank of models
-    in the monitor evaluates at 100 Hz each)."""
-    for k in range(idx.shape[0]):
-        row = row_of[idx[k]]
-        if row < 0:
-            continue
-        sk = s[k]
-        for i in range(W1.shape[1]):
-            f[i] += sk * W1[row, i]
-            for j in range(W2.shape[2]):
-                g[i, j] += sk * W2[row, i, j]
 
 
 @dataclass
@@ -69,6 +52,7 @@ class ConstantModel:
         self._row_of = np.full(self.spec.n_nodes, -1, np.int32)
         self._row_of[self.nodes] = np.arange(len(self.nodes), dtype=np.int32)
         r, m = self.W1_bar.shape[1], self.W2_bar.shape[2]
+        self._W2_rows = self.W2_bar.reshape(len(self.W2_bar), r * m)        # (K, r m) view: one row a node
         if self.A1_bar is None:
             self.A1_bar, self.A2_bar = np.zeros((0, r), np.float32), np.zeros((0, r, m), np.float32)
         if (self.A1_bar.shape not in ((0, r), (r + 1, r))
@@ -106,9 +90,8 @@ class ConstantModel:
     def f_g(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(f_r(x) (r,), g_r(x) (r, m)) of the constant model at a reduced state x (r,)."""
         z = (np.asarray(x, float) - self.x_center) / self.x_scale
-        idx, s = self._lattice.active(z)
         f, g = np.zeros(self.r), np.zeros((self.r, self.m))
-        _weighted_sum(idx, s, self._row_of, self.W1_bar, self.W2_bar, f, g)
+        self._lattice.weighted_sum(z, self._row_of, self.W1_bar, self._W2_rows, f, g.reshape(-1))
         if len(self.A1_bar):
             phi = np.append(z, 1.0)
             f, g = f + phi @ self.A1_bar, g + np.einsum('k,krm->rm', phi, self.A2_bar)

@@ -127,6 +127,27 @@ def _expand(g_last, base, first, last, product, count, idx_out, s_out):
     return m
 
 
+@numba.njit(cache=True, nogil=True)
+def _weighted_sum(z, lo, spacing, inv_eta2, a_max, a, g, base, first, last, product, row_of, W1, W2, f1, f2):
+    """f1 += sum_i s_i(z) W1[row_of[i]], f2 += sum_i s_i(z) W2[row_of[i]] over the active nodes i with a row
+    (row_of[i] >= 0), walking `runs` directly (no list of nodes is made: 61 us for ~4000 active nodes of the
+    demo's model, where `active` and a pass over its list took 129 us). W1 (K, p1), W2 (K, p2) any float rows; f1 (p1,), f2 (p2,) float64."""
+    factors(z, lo, spacing, inv_eta2, a, g)
+    count = runs(z, a, g, lo, spacing, a_max, 0, 1, base, first, last, product)
+    g_last = g[g.shape[0] - 1]
+    for q in range(count):
+        b, pq = base[q], product[q]
+        for j in range(first[q], last[q] + 1):
+            row = row_of[b + j]
+            if row < 0:
+                continue
+            sk = pq * g_last[j]
+            for t in range(f1.shape[0]):
+                f1[t] += sk * W1[row, t]
+            for t in range(f2.shape[0]):
+                f2[t] += sk * W2[row, t]
+
+
 @dataclass(frozen=True)
 class LatticeSpec:
     """The lattice: ``n_per_dim`` nodes per dimension on [-1, 1]^dim, width ``eta``, cutoff on s_i."""
@@ -197,6 +218,19 @@ class RBFLattice:
             self._idx, self._s = np.empty(total, np.int64), np.empty(total)
         _expand(g[-1], base, first, last, product, count, self._idx, self._s)
         return self._idx[:total], self._s[:total]
+
+    def weighted_sum(self, z: np.ndarray, row_of: np.ndarray, W1: np.ndarray, W2: np.ndarray,
+                     f1: np.ndarray, f2: np.ndarray) -> None:
+        """f1 += W1^T S(z), f2 += W2^T S(z) over the active nodes at z (dim,), in place: node i's weights
+        are the rows W1[row_of[i]] (K, p1), W2[row_of[i]] (K, p2), none where row_of[i] < 0 (a node whose
+        weights are zero); f1 (p1,), f2 (p2,) float64. The same sums as over `active`'s list, in its order."""
+        z = self.check_input(z)
+        if z.ndim != 1:
+            raise ValueError(f'weighted_sum() takes one lattice input ({self.spec.dim},), got shape {z.shape}')
+        a, g, *rows = self._buffers
+        base, first, last, product = (row[0] for row in rows)
+        _weighted_sum(z, LO, self.spec.spacing, self.inv_eta2, self.a_max, a, g, base, first, last, product,
+                      row_of, W1, W2, f1, f2)
 
     def dense(self, z: np.ndarray) -> np.ndarray:
         """S(z) (N,) by the definition, every node (small lattices: tests and reference)."""

@@ -62,3 +62,30 @@ def test_bad_inputs_are_refused():
         lattice.active(np.zeros((4, 2)))
     with pytest.raises(ValueError, match='invalid lattice'):
         LatticeSpec(eta=0.0)
+
+
+def test_the_weighted_sum_over_the_runs_is_the_sum_over_the_active_nodes():
+    """`weighted_sum` (the model's evaluation, walking the runs) adds exactly what a sum over `active`'s list
+    adds, in the same order: nodes without a row (row_of < 0) contribute nothing; float32 rows summed in
+    float64; a non-finite input is refused as `active` refuses it."""
+    lattice = RBFLattice(LatticeSpec(dim=4, n_per_dim=7, eta=0.3))
+    rng = np.random.default_rng(11)
+    n = lattice.spec.n_nodes
+    row_of = np.where(rng.random(n) < 0.6, 0, -1).astype(np.int32)
+    kept = np.flatnonzero(row_of >= 0)
+    row_of[kept] = np.arange(len(kept), dtype=np.int32)
+    W1 = rng.standard_normal((len(kept), 4)).astype(np.float32)
+    W2 = rng.standard_normal((len(kept), 12)).astype(np.float32)
+    for z in rng.uniform(-1.2, 1.2, (5, 4)):
+        f1, f2 = np.full(4, 0.5), np.zeros(12)
+        lattice.weighted_sum(z, row_of, W1, W2, f1, f2)
+        idx, s = lattice.active(z)
+        ref1, ref2 = np.full(4, 0.5), np.zeros(12)
+        for i, si in zip(idx, s):
+            if row_of[i] >= 0:
+                ref1 += si * W1[row_of[i]].astype(float)
+                ref2 += si * W2[row_of[i]].astype(float)
+        np.testing.assert_allclose(f1, ref1, rtol=1e-13, atol=1e-13)
+        np.testing.assert_allclose(f2, ref2, rtol=1e-13, atol=1e-13)
+    with pytest.raises(ValueError, match='finite'):
+        lattice.weighted_sum(np.array([0.0, np.nan, 0.0, 0.0]), row_of, W1, W2, f1, f2)
