@@ -387,6 +387,22 @@ def tangent_product(state, a, G, dP, T):
 
 
 @_jit
+def tangent_matrix(state, a, E, D, dP, T):
+    """The clamped tangent of the last `response` (its state) as a 9 x 9 matrix into E: E[row, col] =
+    dP_row for dF = e_col (row-major 3 x 3 indices), by `tangent_product` on the nine unit dF. D, dP, T (3, 3):
+    scratch."""
+    for i in range(3):
+        for j in range(3):
+            D[i, j] = 0.0
+    for col in range(9):
+        D[col // 3, col % 3] = 1.0
+        tangent_product(state, a, D, dP, T)
+        D[col // 3, col % 3] = 0.0
+        for row in range(9):
+            E[row, col] = dP[row // 3, row % 3]
+
+
+@_jit
 def tangent_form(state, a, G, Y, HY, D, dP, T, E):
     """The clamped tangent of the last `response` (its state) as a quadratic form on r directions at once:
     for G (9, r) whose column k is a dF_k (row-major), Y and HY (9, r) such that sum_i Y[i, k] HY[i, m] =
@@ -400,15 +416,7 @@ def tangent_form(state, a, G, Y, HY, D, dP, T, E):
     `tangent_product`'s nine columns. D, dP, T (3, 3), E (9, 9): scratch."""
     r = G.shape[1]
     if state[_LAW] == COROTATIONAL or state[34] > 0.0:
-        for i in range(3):
-            for j in range(3):
-                D[i, j] = 0.0
-        for col in range(9):                           # the response to dF = e_col
-            D[col // 3, col % 3] = 1.0
-            tangent_product(state, a, D, dP, T)
-            D[col // 3, col % 3] = 0.0
-            for row in range(9):
-                E[row, col] = dP[row // 3, row % 3]
+        tangent_matrix(state, a, E, D, dP, T)
         for row in range(9):
             for k in range(r):
                 Y[row, k] = G[row, k]
@@ -574,13 +582,8 @@ def evaluate_elements(params, F, fibre):
 def tangents(state, a):
     """The clamped tangents (n, 3, 3, 3, 3) of n tangent states (n, N_STATE), fibre directions a (n, 3)."""
     n = state.shape[0]
-    out = np.zeros((n, 3, 3, 3, 3))
+    out = np.empty((n, 9, 9))
     G, dP, T = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
     for e in range(n):
-        for k in range(3):
-            for m in range(3):
-                G[:] = 0.0
-                G[k, m] = 1.0
-                tangent_product(state[e], a[e], G, dP, T)
-                out[e, :, :, k, m] = dP
-    return out
+        tangent_matrix(state[e], a[e], out[e], G, dP, T)
+    return out.reshape(n, 3, 3, 3, 3)
