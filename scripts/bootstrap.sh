@@ -118,6 +118,10 @@ build_step() {
     logged "$ROOT/log/softfd-colcon-build.log" colcon build --base-paths "${pkgs[@]}" \
       --cmake-args -DPython3_EXECUTABLE="$VENV/bin/python" -DBUILD_TESTING=OFF
   )
+  # numba re-checks a cached function against its own source file only, not against the functions it calls
+  # or inlines from other modules (materials.py into reduced_kernels.py): after a rebuild every cached
+  # kernel could be stale, so the caches go (the next run compiles again, a few tens of seconds)
+  find "$ROOT/install" -path '*/__pycache__/*' \( -name '*.nbi' -o -name '*.nbc' \) -delete
   echo "$want" >"$stamp"
   say "build finished"
 }
