@@ -1,4 +1,4 @@
-"""The reduced trunk's step, mesh-free (`softfd_sim.reduced_trunk`, issue #38 item 1): speed side by side and
+"""The reduced trunk's step, mesh-free (`softfd_sim.reduced_trunk`): speed side by side and
 accuracy against the full FEM on inputs the model was not fitted on.
 
     ./softfd exec python bench/reduced_trunk.py --cache /var/tmp/rp --output bench/results \
@@ -13,8 +13,8 @@ the same stretch beside a spinning process, so the busy slowdown is a ratio meas
 - ``lag-3``: the same model with the tangent at most 3 steps old and no secant updates (the policy of the
   reduced step before the secant, session 26);
 - ``lag-free``: the same model with every ring spring and the tangent made every step (the equations of
-  the reduced step before issue #38, stepped mesh-free);
-- ``previous``: with ``--previous-tree DIR`` (a checkout of the tree before issue #38, e.g.
+  the reduced step on the full mesh, stepped mesh-free);
+- ``previous``: with ``--previous-tree DIR`` (a checkout of the tree whose reduced step worked on the full mesh, e.g.
   ``git worktree add /tmp/prev 0e4cdf8``), that tree's reduced step on its packaged model;
 - ``full``: the full quadratic FEM (``--full-steps`` steps only: it runs ~1 step/s).
 
@@ -134,7 +134,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--output', default='bench/results')
     parser.add_argument('--cache', required=True, help="bench/reduced_plant.py's cache of full-FEM runs")
-    parser.add_argument('--previous-tree', help='a checkout of the tree before issue #38 (its reduced step)')
+    parser.add_argument('--previous-tree', help='a checkout of the tree at 0e4cdf8 (its reduced step on the full mesh)')
     parser.add_argument('--rounds', type=int, default=3)
     parser.add_argument('--steps', type=int, default=1500, help='timed steps per stretch')
     parser.add_argument('--full-steps', type=int, default=10, help='timed steps of the full FEM')

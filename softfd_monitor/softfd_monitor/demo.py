@@ -281,8 +281,7 @@ def timing_table(timing: dict) -> str:
     total = sum(timing.values())
     lines = ['| step | wall time (s) | share |', '| --- | ---: | ---: |']
     for key, seconds in timing.items():
-        lines.append(f'| {PHASES.get(key, key)} | {seconds:.1f} | {seconds / total:.0%} |' if total else
-                     f'| {PHASES.get(key, key)} | {seconds:.1f} | - |')
+        lines.append(f'| {PHASES.get(key, key)} | {seconds:.1f} | {f"{seconds / total:.0%}" if total else "-"} |')
     lines.append(f'| all | {total:.1f} | 100% |')
     return '\n'.join(lines)
 

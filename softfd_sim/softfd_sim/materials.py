@@ -66,7 +66,7 @@ N_STATE = 39
 _LAW = 38
 
 _jit = numba.njit(cache=True, nogil=True)
-_inline = numba.njit(cache=True, nogil=True, inline='always')   # small laws inside the cell loops (#38)
+_inline = numba.njit(cache=True, nogil=True, inline='always')   # small laws inside the cell loops
 
 
 @_jit

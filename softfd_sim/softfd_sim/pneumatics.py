@@ -137,11 +137,14 @@ def mass_flow(u: np.ndarray, gauge: np.ndarray, params: PneumaticParams,
     supply : pump supply voltage factor k (1 nominal; 1.5 = +50 %).
     blocked : (3,) blocked fraction of each tube in [0, 1] (None: all open).
     """
+    u, gauge = np.asarray(u, float), np.asarray(gauge, float)
+    blocked = np.zeros(gauge.shape) if blocked is None else np.asarray(blocked, float)
+    if not (gauge.ndim == 1 and u.shape == gauge.shape == blocked.shape):
+        raise ValueError(f'mass_flow needs u, gauge and blocked of one length, got shapes {u.shape}, '
+                         f'{gauge.shape}, {blocked.shape}')
     flow = np.empty(len(gauge))
-    _mass_flow(np.asarray(u, float), np.asarray(gauge, float), supply * params.rho_atm * params.free_flow,
-               params.rho_atm * params.leak_conductance, supply * params.stall_pressure,
-               supply * -params.vacuum_pressure, params.dead_band,
-               np.zeros(len(gauge)) if blocked is None else np.asarray(blocked, float), flow)
+    _mass_flow(u, gauge, supply * params.rho_atm * params.free_flow, params.rho_atm * params.leak_conductance,
+               supply * params.stall_pressure, supply * -params.vacuum_pressure, params.dead_band, blocked, flow)
     return flow
 
 

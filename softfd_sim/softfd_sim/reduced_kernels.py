@@ -3,13 +3,13 @@ energy, their clamped tangent, the chambers' modal volumes, and one backward Eul
 coordinates, all in r-vectors, r x r matrices and the sampled cells and ring springs, never the mesh.
 
 Why compiled: a reduced step has r = 30 unknowns and ~150 sampled cells; in numpy its cost was a few
-hundred small array operations, each dominated by its call overhead (4 ms a step, issue #38: "about half
-in the reduced force and tangent over the 136 cells, as many small numpy calls"). Here the products with
-q are matrix products (BLAS, through numba's np.dot), the stresses one loop over the cells
-(`softfd_sim.materials.stress`), the tangent one loop whose cell blocks are quadratic forms over the r modes
-at once (`softfd_sim.materials.tangent_form`) and one matrix product, the springs one loop (`softfd_sim.rings`' law), and the step's Newton
-iterations (`newton_step`) run without returning to Python; between two tangents each step's secant updates
-the tangent (`secant_update`, BFGS).
+hundred small array operations, each dominated by its call overhead (4 ms a step, about half of it in the
+reduced force and tangent over the 136 cells). Here the products with q are matrix products (BLAS, through
+numba's np.dot), the stresses one loop over the cells (`softfd_sim.materials.stress`), the tangent one loop
+whose cell blocks are quadratic forms over the r modes at once (`softfd_sim.materials.tangent_form`) and one
+matrix product, the springs one loop (`softfd_sim.rings`' law, written again here compiled), and the step's
+Newton iterations (`newton_step`) run without returning to Python; between two tangents each step's secant
+updates the tangent (`secant_update`, BFGS).
 
 Arrays (C sampled cells, S sampled springs, r modes), stacked so that the products with q are matrix
 products: ``cells`` = (F_ref (9 C,) the cells' F(x_ref) row-major, B (9 C, r) = dF/dq, BwT (r, 9 C) =

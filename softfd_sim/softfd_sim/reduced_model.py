@@ -31,7 +31,7 @@ import numpy as np
 from softfd_sim import npz_io
 from softfd_sim.ecsw import sparse_nnls
 from softfd_sim.elasticity import Elasticity
-from softfd_sim.materials import evaluate_elements, tangents
+from softfd_sim.materials import evaluate_elements
 from softfd_sim.pod_modes import modes
 from softfd_sim.rings import Rings
 

@@ -1,5 +1,5 @@
 """The trunk stepped by its hyper-reduced model (`softfd_sim.reduced_model`) in the reduced coordinates alone:
-a step whose cost does not depend on the mesh (issue #38).
+a step whose cost does not depend on the mesh.
 
 The state is q, w (r,): positions x = x_ref + V q, velocities V w (the full arrays only on demand, `x`, `v`).
 Every term of the reduced equations is a precomputed reduced quantity or a sampled entity:
@@ -137,20 +137,18 @@ class ReducedSolver:
         self.alpha, self.beta = float(rayleigh_mass), float(rayleigh_stiffness)
         self.newton_tol, self.max_newton, self.tangent_every = float(newton_tol), int(max_newton), int(tangent_every)
         self._sampled = SampledCells(elasticity, model.x_ref, model.V, model.cells, model.xi)
-        self.cells = self._sampled.kernel()
         self.springs = SampledSprings(elasticity.rings, model.x_ref, model.V, model.springs, model.spring_xi).kernel()
-        self._tangent_state = new_tangent_state(len(model.cells))
         self.K_s = np.zeros((self.r, self.r))
         self.K_t = np.zeros((self.r, self.r))
         self.stats = SolverStats()
-        self._age = None                          # steps since K_t was made (None: never)
-        self._start = None                        # (q, f_r(q), energy) at the last step's end
+        self.restart()
 
     def restart(self) -> None:
         """Forget the last step (its force, its tangent, the cells' warm starts): the next step is a first."""
-        self._age, self._start = None, None
+        self._age = None                          # steps since K_t was made (None: never)
+        self._start = None                        # (q, f_r(q), energy) at the last step's end
         self._tangent_state = new_tangent_state(len(self.model.cells))
-        self.cells = self._sampled.kernel()
+        self.cells = self._sampled.kernel()       # fresh rotations
 
     def set_restraint(self, K_s: np.ndarray) -> None:
         """The restraint stiffness in the modes, V^T K_s V (r, r), N/m; the next step makes a new tangent."""

@@ -55,6 +55,13 @@ def test_commands_beyond_one_are_clipped():
                                   mass_flow([1.0, -1.0, 0], np.zeros(3), P))
 
 
+def test_mismatched_commands_pressures_or_blockages_are_refused():
+    with pytest.raises(ValueError, match=r'one length, got shapes \(2,\), \(3,\), \(3,\)'):
+        mass_flow([1.0, 1.0], np.zeros(3), P)
+    with pytest.raises(ValueError, match=r'one length, got shapes \(3,\), \(3,\), \(2,\)'):
+        mass_flow(np.ones(3), np.zeros(3), P, blocked=np.zeros(2))
+
+
 def test_isothermal_ideal_gas():
     volume = np.full(3, 3e-5)
     mass = ambient_mass(volume, P)
