@@ -29,8 +29,9 @@ LEGACY = ('-p', 'plant:=legacy', '-p', 'element_order:=1', '-p', "reduced_model:
 def test_fem_sim_runs_bends_and_takes_faults(processes, ros_node, installed):
     # The simulator runs as fast as it can while this test's commands come on the wall clock: on a busy
     # machine they can arrive more than the default 0.25 sim s apart and the watchdog would zero u. This test
-    # is about bending and faults (the watchdog has its own test below), so the timeout outlasts the run.
-    sim = processes.start([str(installed('softfd_sim', 'fem_sim')), '--ros-args', '-p', 'duration:=60.0',
+    # is about bending and faults (the watchdog has its own test below), so the timeout is long. No duration:
+    # the plant runs ~40x the wall clock, so any bound in sim time is a race with this test's wall-clock waits.
+    sim = processes.start([str(installed('softfd_sim', 'fem_sim')), '--ros-args',
                            '-p', 'mocap_dropout_rate:=0.0', '-p', 'command_timeout:=120.0'])
     node = ros_node.node
     got = {name: [] for name in ('clock', 'markers', 'truth', 'state', 'faults')}
@@ -78,7 +79,8 @@ def test_fem_sim_runs_bends_and_takes_faults(processes, ros_node, installed):
 
 
 def test_invalid_commands_are_rejected_and_a_silent_command_stream_stops_the_pumps(processes, ros_node, installed):
-    sim = processes.start([str(installed('softfd_sim', 'fem_sim')), '--ros-args', '-p', 'duration:=60.0'])
+    # no duration (it would race the wall-clock waits below: the plant runs ~40x real time): runs until stopped
+    sim = processes.start([str(installed('softfd_sim', 'fem_sim'))])
     node = ros_node.node
     states = []
     node.create_subscription(ActuatorState, 'actuator_state', last(states), STREAM)
