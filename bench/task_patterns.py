@@ -19,7 +19,9 @@ What a lab that trains each task of its repertoire meets (`softfd_identify.task_
    trunk works through its tasks: false alarms, the share of the time judged, and whether the pattern judging
    is the task running;
 5. **faults**: every bank mode on every training task (onsets over one input period after the warm-up, a test
-   seed, `fault_recordings.fault_runs`): detected or not, and the delay;
+   seed, `fault_recordings.fault_runs`): detected or not, and the delay; a fault whose true tip never leaves the
+   healthy run's by the mocap noise (`FaultRun.observable`: a blocked tube while the valves hold the air) is
+   counted apart, as unobservable, not as missed;
 6. **tasks no pattern knows**: the held-out tasks drawn from the envelope and the two outside it (the test runs
    `bench/task_repertoire.py` caches): the share judged and false alarms.
 
@@ -59,8 +61,9 @@ def session(tasks: list, rng: np.random.Generator, periods: float) -> tuple[dict
     return program, parts
 
 
-def train_patterns(training: list, runs: dict, folder: Path, passes: int, dt: float):
-    """The task patterns (cached in ``folder``): one basis of the training runs' union, one model per task."""
+def train_patterns(training: list, runs: dict, folder: Path, passes: int, dt: float, air=None):
+    """The task patterns (cached in ``folder``): one basis of the training runs' union, one model per task,
+    its coverage's command histories holding the ``air`` estimate if given."""
     from softfd_identify.pod import PODBasis
     from softfd_identify.task_patterns import TaskPatterns
     from softfd_identify.trainer import TrainConfig, Trainer
@@ -77,7 +80,7 @@ def train_patterns(training: list, runs: dict, folder: Path, passes: int, dt: fl
         start = time.monotonic()
         series = resample(*samples(run, dt), None, dt, 0.1, task.name)
         trainer = Trainer(basis, TrainConfig(passes=passes, skip=SETTLE)).fit(series)
-        entries.append((task.name, trainer.model({'sources': [task.name], 'plant': Plan().plant_model()})))
+        entries.append((task.name, trainer.model({'sources': [task.name], 'plant': Plan().plant_model()}, air=air)))
         print(f'[task_patterns] {task.name}: trained in {time.monotonic() - start:.0f} s', flush=True)
     patterns = TaskPatterns(entries)
     patterns.save(folder)
@@ -136,6 +139,9 @@ def main(argv=None) -> int:
     ap.add_argument('--held-out', type=int, default=8, help='tasks drawn from the envelope, no pattern of them')
     ap.add_argument('--periods', type=float, default=3.0, help='input periods per task after the first')
     ap.add_argument('--after', type=float, default=6.0, help='s simulated after each fault onset')
+    ap.add_argument('--air', action=argparse.BooleanOptionalAction, default=True,
+                    help="the chambers' air estimate in the command histories (config/air.yaml; --no-air: the "
+                         'lags alone, as before model version 4)')
     ap.add_argument('--workers', type=int, default=2)
     ap.add_argument('--json', help='results JSON')
     ap.add_argument('--plot', help='PNG')
@@ -158,8 +164,8 @@ def main(argv=None) -> int:
     test_seed = seeds.take('test', 1)[0]
     if args.sweep:
         session_seeds = seeds.take('validation', args.sessions)
-    else:                   # test seeds 1010 and 1011 were looked at while the recall's rule was chosen: not reported
-        session_seeds = seeds.take('test', args.sessions, 12)
+    else:                   # test seeds 1010-1015 were looked at while the recall's rule was chosen (1012-1015: where
+        session_seeds = seeds.take('test', args.sessions, 16)      # their false alarms came): not reported again
         seeds.check_reported([test_seed, *session_seeds])
     start = time.monotonic()
     jobs = [repertoire.Job(t, train_seed, repertoire.duration(t, args.periods), cache / f'train_{t.name}.npz', 10)
@@ -184,7 +190,11 @@ def main(argv=None) -> int:
     sim_wall = time.monotonic() - start
     print(f'[task_patterns] runs ready in {sim_wall:.0f} s', flush=True)
 
-    patterns = train_patterns(training, runs, cache / 'patterns', plan.passes, dt)
+    from softfd_identify.air_estimate import AirEstimate, default_air_path
+    air = AirEstimate.from_yaml(default_air_path()) if args.air else None
+    from softfd_identify.model import VERSION
+    patterns = train_patterns(training, runs, cache / f'patterns_v{VERSION}{"" if args.air else "_no_air"}',
+                              plan.passes, dt, air)
     det = DetectorConfig(warmup=plan.warmup)
     cal = [repertoire.samples(runs[f'patcal_{t.name}'], dt) for t in training] + \
         [repertoire.samples(runs[f'session_{s}'], dt) for s in cal_sessions]
@@ -207,18 +217,21 @@ def main(argv=None) -> int:
               f'judged by another pattern {result["judged_by_another_pattern"]} samples', flush=True)
     detections = []
     for task in training:
-        for mode, onset, run in faults[task.name]:
-            statuses, detector, _ = replay(patterns, config, run, dt)
+        for fault in faults[task.name]:
+            mode, onset = fault.mode, fault.onset
+            statuses, detector, _ = replay(patterns, config, fault.series, dt)
             at_onset = next((x for x in statuses if x.t >= onset), None)
             alarm = detector.alarms[0] if detector.alarms else None
             detections.append({'task': task.name, 'mode': list(mode), 'onset': onset,
+                               'tip_effect': fault.tip_effect, 'observable': fault.observable,
                                'judged_at_onset': bool(at_onset is not None and at_onset.state == MONITORING),
                                'pattern_at_onset': at_onset.pattern if at_onset is not None else '',
                                'detected_at': None if alarm is None else alarm.t_d,
                                'delay': None if alarm is None or alarm.t_d < onset else alarm.t_d - onset,
                                'before_onset': bool(alarm is not None and alarm.t_d < onset)})
         print(f'[task_patterns] {task.name}: delays ' + ', '.join(
-            '-' if d['delay'] is None else f'{d["delay"]:.2f}' for d in detections[-len(faults[task.name]):]), flush=True)
+            ('-' if d['observable'] else 'unseen') if d['delay'] is None else f'{d["delay"]:.2f}'
+            for d in detections[-len(faults[task.name]):]), flush=True)
     unknown = []
     for task in untrained:
         statuses, detector, alarms = replay(patterns, config, runs[f'test_{task.name}'], dt, rearm=True)
@@ -239,6 +252,8 @@ def main(argv=None) -> int:
         'judged_share_sessions': float(np.mean([r['judged_share'] for r in session_results])),
         'judged_by_another_pattern': sum(r['judged_by_another_pattern'] for r in session_results),
         'faults': {mode: {'of': len(ds), 'detected': sum(d['delay'] is not None for d in ds),
+                          'observable': sum(d['observable'] for d in ds),
+                          'observable_detected': sum(d['observable'] and d['delay'] is not None for d in ds),
                           'before_onset': sum(d['before_onset'] for d in ds),
                           'judged_at_onset': sum(d['judged_at_onset'] for d in ds),
                           'median_delay': float(np.median([d['delay'] for d in ds if d['delay'] is not None]))
@@ -263,8 +278,8 @@ def main(argv=None) -> int:
 def sweep(patterns, config, sessions, runs, dt, warmup, path) -> int:
     """False alarms and the share judged in the validation sessions for a grid of the recall's parameters."""
     rows = []
-    for distance in (0.04, 0.1):              # (0.02 judged 61-64 % of the sessions with 3 and 6 s: too strict)
-        for settle in (6.0, 10.0, 15.0):
+    for distance in (0.1, 0.2):
+        for settle in (0.0, 5.0, 10.0):
             c = replace(config, max_command_distance=distance, pattern_settle=settle)
             results = [judge_session(patterns, c, runs[f'session_{s}'], parts, dt, warmup) for s, parts in sessions]
             rows.append({'max_command_distance': distance, 'pattern_settle': settle,
@@ -301,10 +316,12 @@ def figure(names: list, sessions: list, detections: list, path) -> None:
         ys = [d['delay'] if d['delay'] is not None else np.nan for d in ds]
         line = b.scatter(xs, ys, s=14, label=mode)
         b.axhline(PAPER_DELAYS[mode], color=line.get_facecolor()[0], lw=1, ls='--')
-        missed = [xx for xx, d in zip(xs, ds) if d['delay'] is None]
+        missed = [xx for xx, d in zip(xs, ds) if d['delay'] is None and d['observable']]
         b.scatter(missed, [0.0] * len(missed), marker='x', color=line.get_facecolor()[0])
+        unseen = [xx for xx, d in zip(xs, ds) if d['delay'] is None and not d['observable']]
+        b.scatter(unseen, [0.0] * len(unseen), marker='o', facecolors='none', color=line.get_facecolor()[0])
     b.set_xticks(x, names, rotation=45, ha='right', fontsize=7)
-    b.set_ylabel('detection delay, s (x: missed; dashed: the paper)')
+    b.set_ylabel('detection delay, s (x: missed; o: the tip never shows it; dashed: the paper)')
     b.set_title('every fault mode on every task')
     b.legend(fontsize=7)
     fig.tight_layout()

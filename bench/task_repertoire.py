@@ -198,7 +198,7 @@ def per_task(model, det, training, runs, tasks, faults, cases, margin, samples) 
 
     for task, case in zip(tasks, cases):
         detections = []
-        for mode, onset, run in faults[task.name]:
+        for mode, onset, run, _ in faults[task.name]:
             alarm = first_alarm(run)
             detections.append({'mode': list(mode), 'onset': onset, 'detected_at': alarm,
                                'delay': None if alarm is None or alarm < onset else alarm - onset})
@@ -281,7 +281,7 @@ def judge(envelope, training, held_out, outside, runs, faults, args) -> dict:
                           'open_loop_nrmse': (np.sqrt((err ** 2).mean(axis=0)) / spread).tolist(),
                           'persistence_nrmse': (np.sqrt((persistence ** 2).mean(axis=0)) / spread).tolist()})
             detections = []
-            for mode, onset, run in faults[task.name]:
+            for mode, onset, run, _ in faults[task.name]:
                 d = FaultDetector(model, replace(det, thresholds=tuple(thresholds)))
                 st = d.run(*samples(run))
                 state_at = next((x.state for x in st if x.t >= onset), None)

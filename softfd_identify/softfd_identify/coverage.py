@@ -24,14 +24,18 @@ carries its coverage, learned from the training run:
   2-3 s), and x is regressed (ridge) on phi = [1, L_tau(u), L_tau(u)^2]: a stable, drift-free estimate of
   the reduced state from the command history alone (it converges in about 3 max(taus) from any start).
 
-- **the commands' history the training saw**: the lagged commands L (above) along the training, kept every
-  ``LAG_EVERY`` samples; `command_distance` is the distance (units of u) from the current lags to the nearest
-  of them. The reduced state hides the chambers' pressures (they follow the lagged commands): the same
-  state reached with another command history is another point of the plant's true state space, on which
-  the model was not trained. So a sample is judged only where both c(x) and this distance say so.
+- **the commands' history the training saw**: along the training, every ``LAG_EVERY`` samples, the history
+  vector h = [L, a]: the lagged commands L (above, units of u) and the chambers' air a the pump law gives from
+  the same commands (`softfd_identify.air_estimate`, units of the stall pressure: the air remembers a closed
+  valve or a slow leak long after the lags forgot); `command_distance` is the distance from the current h to
+  the nearest of them. The reduced state hides the chambers' pressures: the same state reached with another
+  command history is another point of the plant's true state space, on which the model was not trained. So a
+  sample is judged only where both c(x) and this distance say so. The fastest lag (0.1 s) leaves a task's
+  history within a few samples of a change of task, before the model of the task that ended judges the new
+  one (docs/fault_detection.md section 10).
 
-`Coverage.fit(trainer)` learns all three from a fitted `Trainer`; `judge(x)` gives c;
-`CommandState` runs the predictor live. A model file stores the arrays (`softfd_identify.model`).
+`Coverage.fit(trainer, air)` learns all three from a fitted `Trainer`; `judge(x)` gives c;
+`CommandState` runs the predictor, the lags and the air estimate live. A model file stores the arrays (`softfd_identify.model`).
 """
 
 from __future__ import annotations
@@ -40,17 +44,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from softfd_identify.air_estimate import AirEstimate
 from softfd_identify.rbf_lattice import LatticeSpec, RBFLattice
 
-TAUS = (0.3, 1.0, 3.0)        # s: the predictor's command lags
-LAG_EVERY = 2                 # training samples between the kept lagged commands: on the fastest orbit of the
-                              # envelope (4 s, full amplitude) the 0.3 s lag moves 0.03 in 2 samples, a third of
-                              # max_command_distance (every 10th: a trained task's own run was beyond 0.1 2.5 %
-                              # of the time, and never judged for a whole window)
+TAUS = (0.1, 0.3, 1.0, 3.0)   # s: the predictor's command lags (0.1: a change of task is seen within samples)
+LAG_EVERY = 1                 # training samples between the kept histories: every one (the 0.1 s lag moves
+                              # 0.1 u of a full step in one 10 ms sample; every 10th left a trained task's own
+                              # run beyond 0.1 2.5 % of the time, and never judged for a whole window)
 E_MIN = 3.0                   # learning exponent at which a node counts as trained (exp(-3): 5 % error left)
 RIDGE = 1e-6                  # of the predictor's regression, relative to the features' scale
 ARRAYS = ('coverage_nodes', 'coverage_excitation', 'coverage_taus', 'coverage_B', 'coverage_settings',
-          'coverage_lags')
+          'coverage_lags')       # and, from model version 4, 'coverage_air' (`AirEstimate.arrays`)
 
 
 def lags(U: np.ndarray, dt: float, taus) -> np.ndarray:
@@ -71,34 +75,53 @@ def lag_features(L: np.ndarray) -> np.ndarray:
     return np.concatenate([np.ones((*flat.shape[:-1], 1)), flat, flat * flat], axis=-1)
 
 
-class CommandState:
-    """The command-driven state predictor, stepped live: lags of u, the regression B (features, r)."""
+def history(L: np.ndarray, P: np.ndarray | None, air: AirEstimate | None) -> np.ndarray:
+    """The history vectors h (..., len(taus) m [+ m]) of lagged commands L (..., len(taus), m) and, with an
+    ``air`` estimate, its pressures P (..., m) (module docstring)."""
+    flat = L.reshape(*L.shape[:-2], -1)
+    return flat if air is None else np.concatenate([flat, air.features(P)], axis=-1)
 
-    def __init__(self, taus, B: np.ndarray, m: int):
-        self.taus, self.B, self.m = np.asarray(taus, float), np.asarray(B, float), m
+
+class CommandState:
+    """The command-driven state predictor, stepped live: lags of u, the regression B (features, r), and with
+    an ``air`` estimate the chambers' air from the same commands."""
+
+    def __init__(self, taus, B: np.ndarray, m: int, air: AirEstimate | None = None):
+        self.taus, self.B, self.m, self.air = np.asarray(taus, float), np.asarray(B, float), m, air
         self.L = None
+        self.p = None          # the air estimate's gauge pressures (m,), Pa
 
     def reset(self, u) -> None:
-        """Lags at rest on the command u (m,)."""
+        """Lags and air at rest on the command u (m,) (held for ever)."""
         self.L = np.tile(np.asarray(u, float), (len(self.taus), 1))
+        self.p = None if self.air is None else self.air.held(u)
 
     def step(self, u, dt: float) -> None:
-        """Advance the lags by dt s with u (m,) held (exact for a held command)."""
+        """Advance the lags (exact for a held command) and the air by dt s with u (m,) held."""
         u = np.asarray(u, float)
         if self.L is None:
             self.reset(u)
         a = 1.0 - np.exp(-dt / self.taus)[:, None]
         self.L = self.L + a * (u - self.L)
+        if self.air is not None:
+            self.p = self.air.step(self.p, u, dt)
 
     @property
     def x(self) -> np.ndarray:
         """The predicted reduced state (r,)."""
         return lag_features(self.L) @ self.B
 
+    @property
+    def h(self) -> np.ndarray:
+        """The command history vector (module docstring) that `Coverage.command_distance` measures."""
+        return history(self.L, self.p, self.air)
+
     def run(self, U: np.ndarray, dt: float) -> np.ndarray:
         """Predicted states (k, r) along commands U (k, m) on a grid of step dt, from rest on U[0] (`lags`)."""
-        L = lags(np.asarray(U, float), dt, self.taus)
+        U = np.asarray(U, float)
+        L = lags(U, dt, self.taus)
         self.L = L[-1]
+        self.p = None if self.air is None else self.air.run(U, dt)[-1]
         return lag_features(L) @ self.B
 
 
@@ -125,7 +148,8 @@ def _regress(Ls: list, X: list, settle: int) -> np.ndarray:
 class Coverage:
     """A model's coverage (module docstring): ``nodes`` (K,) lattice indices with their learning exponents
     ``excitation`` (K,); the predictor's ``taus`` (s) and ``B`` (features, r); ``e_min``; the lattice ``spec``;
-    the basis's ``x_center``, ``x_scale``; the training's lagged commands ``lags``."""
+    the basis's ``x_center``, ``x_scale``; the training's command ``histories`` (h, module docstring) and the
+    ``air`` estimate they hold (None: lags only, a model file before version 4)."""
 
     spec: LatticeSpec
     nodes: np.ndarray
@@ -135,8 +159,9 @@ class Coverage:
     x_center: np.ndarray
     x_scale: np.ndarray
     e_min: float = E_MIN
-    lags: np.ndarray | None = None     # (k, len(taus) m): the training's lagged commands (None: not judged)
+    histories: np.ndarray | None = None   # (k, len(taus) m [+ m]): the training's h (None: not judged)
     c_train: float = 1.0               # the raw share's 5th percentile along the training (the normalisation)
+    air: AirEstimate | None = None
 
     def __post_init__(self):
         self.nodes = np.asarray(self.nodes, np.int64)
@@ -150,20 +175,25 @@ class Coverage:
         self._trained = np.zeros(self.spec.n_nodes, np.float32)     # min(1, e_i / e_min), dense
         self._trained[self.nodes] = np.minimum(1.0, self.excitation / self.e_min)
         self._tree = None
-        if self.lags is not None:
+        if self.histories is not None:
             from scipy.spatial import cKDTree
-            self.lags = np.asarray(self.lags, float).reshape(len(self.lags), -1)
-            self._tree = cKDTree(self.lags)
+            self.histories = np.asarray(self.histories, float).reshape(len(self.histories), -1)
+            width = len(self.taus) * self.m + (0 if self.air is None else self.air.m)
+            if self.histories.shape[1] != width:
+                raise ValueError(f'coverage: histories of {self.histories.shape[1]} numbers, the lags and air '
+                                 f'need {width}')
+            self._tree = cKDTree(self.histories)
 
     @property
     def m(self) -> int:
         return (self.B.shape[0] - 1) // (2 * len(self.taus))
 
     @classmethod
-    def fit(cls, trainer, taus=TAUS, e_min: float = E_MIN) -> 'Coverage':
+    def fit(cls, trainer, air: AirEstimate | None = None, taus=TAUS, e_min: float = E_MIN) -> 'Coverage':
         """From a fitted `Trainer`: the learning exponents along the series it trained on (after its skip), the
-        predictor and the kept lagged commands along the records as they were recorded (from their start,
-        where the lags start at rest: the samples from 3 max(taus) on)."""
+        predictor and the kept command histories (the lags and, with ``air``, its estimate) along the records as
+        they were recorded (from their start, where the lags and the air start at rest: the samples from
+        3 max(taus) on)."""
         if trainer.identifier is None:
             raise RuntimeError('fit the trainer first')
         basis, spec = trainer.basis, trainer.config.lattice
@@ -177,9 +207,11 @@ class Coverage:
         settle = int(np.ceil(3 * max(taus) / dt))
         Ls = [lags(s.u, dt, taus) for s in trainer.recorded]
         B = _regress(Ls, [trainer.nn_input(s) for s in trainer.recorded], settle)
-        kept = np.vstack([L[settle::LAG_EVERY].reshape(-1, L[0].size) for L in Ls])
+        Ps = [None if air is None else air.run(s.u, dt) for s in trainer.recorded]
+        kept = np.vstack([history(L, P, air)[settle::LAG_EVERY] for L, P in zip(Ls, Ps)])
         nodes = np.flatnonzero(excitation)
-        coverage = cls(spec, nodes, excitation[nodes], taus, B, basis.x_center, basis.x_scale, e_min, kept)
+        coverage = cls(spec, nodes, excitation[nodes], taus, B, basis.x_center, basis.x_scale, e_min, kept,
+                       air=air)
         raw = [coverage.share(x) for L in Ls for x in lag_features(L[settle::LAG_EVERY]) @ B]
         coverage.c_train = float(np.clip(np.percentile(raw, 5), 1e-6, 1.0)) if raw else 1.0
         return coverage
@@ -197,22 +229,23 @@ class Coverage:
         """c(x) in [0, 1]: the share at x relative to the training's own (module docstring)."""
         return min(1.0, self.share(x) / self.c_train)
 
-    def command_distance(self, L) -> float:
-        """The distance (units of u) from the lagged commands L (len(taus), m) to the nearest the training saw
-        (0 if the coverage keeps none)."""
+    def command_distance(self, h) -> float:
+        """The distance from the command history h (`CommandState.h`) to the nearest the training saw (0 if
+        the coverage keeps none)."""
         if self._tree is None:
             return 0.0
-        return float(self._tree.query(np.asarray(L, float).reshape(-1))[0])
+        return float(self._tree.query(np.asarray(h, float).reshape(-1))[0])
 
     def predictor(self) -> CommandState:
-        return CommandState(self.taus, self.B, self.m)
+        return CommandState(self.taus, self.B, self.m, self.air)
 
     # --- the model file's arrays ---------------------------------------------------------------------------------
     def arrays(self) -> dict:
         return {'coverage_nodes': self.nodes, 'coverage_excitation': self.excitation.astype(np.float32),
                 'coverage_taus': self.taus, 'coverage_B': self.B, 'coverage_settings': np.array([self.e_min, self.c_train]),
-                'coverage_lags': (np.zeros((0, len(self.taus) * self.m)) if self.lags is None else self.lags
-                                  ).astype(np.float32)}
+                'coverage_lags': (np.zeros((0, len(self.taus) * self.m)) if self.histories is None
+                                  else self.histories).astype(np.float32),
+                **({} if self.air is None else {'coverage_air': self.air.arrays()})}
 
     @classmethod
     def from_arrays(cls, arrays: dict, spec: LatticeSpec, x_center, x_scale) -> 'Coverage | None':
@@ -224,12 +257,14 @@ class Coverage:
             raise ValueError(f'coverage arrays incomplete: {", ".join(missing)} missing')
         nodes, taus, B = arrays['coverage_nodes'], arrays['coverage_taus'], arrays['coverage_B']
         kept = arrays['coverage_lags']
+        air = AirEstimate.from_arrays(arrays['coverage_air']) if 'coverage_air' in arrays else None
         r = len(x_center)
         if (nodes.ndim != 1 or (len(nodes) and not 0 <= nodes.min() <= nodes.max() < spec.n_nodes)
                 or taus.ndim != 1 or not len(taus) or np.any(taus <= 0) or B.ndim != 2 or B.shape[1] != r
                 or (B.shape[0] - 1) % (2 * len(taus)) or kept.ndim != 2
-                or kept.shape[1] != (B.shape[0] - 1) // 2 or arrays['coverage_settings'].shape != (2,)):
+                or kept.shape[1] != (B.shape[0] - 1) // 2 + (0 if air is None else air.m)
+                or arrays['coverage_settings'].shape != (2,)):
             raise ValueError('coverage arrays do not fit the lattice and the basis')
         return cls(spec, nodes, arrays['coverage_excitation'], taus, B, x_center, x_scale,
                    float(arrays['coverage_settings'][0]), kept if len(kept) else None,
-                   float(arrays['coverage_settings'][1]))
+                   float(arrays['coverage_settings'][1]), air)

@@ -25,7 +25,8 @@ from softfd_identify.coverage import Coverage
 from softfd_identify.rbf_lattice import LatticeSpec, RBFLattice
 from softfd_sim import npz_io
 
-KIND, VERSION = 'model', 3       # 2: the affine rows A1_bar, A2_bar (a version-1 file has none); 3: the coverage
+KIND, VERSION = 'model', 4       # 2: the affine rows A1_bar, A2_bar (a version-1 file has none); 3: the coverage;
+                                 # 4: the coverage's air estimate (coverage_air)
 ARRAYS = ('nodes', 'W1_bar', 'W2_bar', 'lattice', 'C_r', 'y_ref', 'x_center', 'x_scale')
 
 
@@ -109,7 +110,7 @@ class ConstantModel:
 
     @classmethod
     def load(cls, path) -> 'ConstantModel':
-        arrays, metadata, model_id = npz_io.load(path, KIND, (1, 2, VERSION), required=ARRAYS)
+        arrays, metadata, model_id = npz_io.load(path, KIND, (1, 2, 3, VERSION), required=ARRAYS)
         dim, n, eta, cutoff = arrays['lattice']
         spec = LatticeSpec(int(dim), int(n), float(eta), float(cutoff))
         K = len(arrays['nodes'])

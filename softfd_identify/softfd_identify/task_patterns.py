@@ -12,9 +12,9 @@ the pattern in force recalled at run time.
 **Recall by the commands, never by the residual.** The literature recalls the pattern whose model
 synchronises best with the measurement (the smallest residual); a fault changes the measurement, so a
 faulty trunk would be "recognised" as the pattern that fits its fault best. Here the pattern in force is the
-one whose training saw the present command history: the distance (units of u) from the lagged commands
-L (`coverage.lags`) to the nearest lagged commands of its training
-(`Coverage.command_distance`), which no fault of the plant changes. `recall` keeps the pattern in force while
+one whose training saw the present command history: the distance from the history h (the lagged commands
+and the chambers' air the pump law gives from them: `softfd_identify.coverage`) to the nearest of its
+training (`Coverage.command_distance`), which no fault of the plant changes. `recall` keeps the pattern in force while
 its distance stays within the limit (a pattern does not flicker to a neighbour that happens to be nearer) and
 otherwise takes the nearest within it; beyond the limit of every pattern, none: the monitor cannot judge.
 
@@ -60,12 +60,15 @@ class TaskPatterns:
         if len(set(names)) != len(names):
             raise ValueError(f'task patterns: one model per task, got {names}')
         for name, model in self.entries:
-            if model.coverage is None or model.coverage.lags is None:
+            if model.coverage is None or model.coverage.histories is None:
                 raise ValueError(f'task pattern {name!r}: its model has no coverage (the command history its '
                                  'training saw): train it with this softfd (model format version 3)')
             if tuple(model.coverage.taus) != tuple(self.models[0].coverage.taus):
                 raise ValueError(f'task pattern {name!r}: its command lags {list(model.coverage.taus)} differ '
                                  f'from {self.names[0]!r}\'s {list(self.models[0].coverage.taus)}')
+            if model.coverage.air != self.models[0].coverage.air:
+                raise ValueError(f'task pattern {name!r}: its air estimate differs from {self.names[0]!r}\'s '
+                                 '(train every task with one --air)')
         bases = {model.basis_id for model in self.models}
         if len(bases) != 1:
             raise ValueError(f'task patterns on different POD bases: {sorted(bases)} (train every task on one '
@@ -82,17 +85,17 @@ class TaskPatterns:
     def models(self) -> list[ConstantModel]:
         return [model for _, model in self.entries]
 
-    def distances(self, L) -> np.ndarray:
-        """(K,) the distance (units of u) of the lagged commands L (len(taus), m) to each pattern's training."""
-        return np.array([model.coverage.command_distance(L) for model in self.models])
+    def distances(self, h) -> np.ndarray:
+        """(K,) the distance of the command history h (`coverage.CommandState.h`) to each pattern's training."""
+        return np.array([model.coverage.command_distance(h) for model in self.models])
 
-    def recall(self, L, limit: float, current: int | None = None) -> int | None:
-        """The pattern in force at the lagged commands L (`recall`); the other patterns' distances are taken only
-        when ``current`` is out of reach (a ninth of the queries on a nine-task repertoire, the monitor's every
-        sample)."""
-        if current is not None and self.models[current].coverage.command_distance(L) <= limit:
+    def recall(self, h, limit: float, current: int | None = None) -> int | None:
+        """The pattern in force at the command history h (`recall`); the other patterns' distances are taken
+        only when ``current`` is out of reach (a ninth of the queries on a nine-task repertoire, the monitor's
+        every sample)."""
+        if current is not None and self.models[current].coverage.command_distance(h) <= limit:
             return current
-        return recall(self.distances(L), limit)
+        return recall(self.distances(h), limit)
 
     def save(self, folder) -> dict[str, str]:
         """One model file per task into ``folder`` (created), named for it; {file name: model_id}."""

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from softfd_identify.config_files import shipped_config
 from softfd_sim.input_program import InputProgram, load_yaml
 
 KINDS = ('orbit', 'hold', 'steps')
@@ -218,15 +219,5 @@ class TaskEnvelope:
 
 
 def default_envelope_path() -> str:
-    """The shipped envelope: the installed package's ``config/task_envelope.yaml`` (the source tree's when the
-    package is not installed)."""
-    from pathlib import Path
-    try:
-        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
-        try:
-            return str(Path(get_package_share_directory('softfd_identify')) / 'config' / 'task_envelope.yaml')
-        except PackageNotFoundError:
-            pass
-    except ImportError:
-        pass
-    return str(Path(__file__).resolve().parents[1] / 'config' / 'task_envelope.yaml')
+    """The shipped envelope, softfd_identify's ``config/task_envelope.yaml``."""
+    return shipped_config('task_envelope.yaml')

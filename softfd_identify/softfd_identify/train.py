@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from softfd_identify import training_data
+from softfd_identify.air_estimate import AirEstimate, default_air_path
 from softfd_identify.identifier import IdentifierParams
 from softfd_identify.pod import PODBasis
 from softfd_identify.rbf_lattice import LatticeSpec
@@ -62,10 +63,10 @@ def config_from(args, basis: PODBasis) -> TrainConfig:
 
 
 def fit(data: list, basis: PODBasis, basis_file, config: TrainConfig, threads: int, desc: str = 'train',
-        metadata: dict | None = None, coverage: bool = True):
+        metadata: dict | None = None, coverage: bool = True, air=None):
     """The trainer fitted on ``data`` (bag folders or snapshot files), with a progress bar, and its model
-    (``metadata`` added to its own: the plant, the input envelope; with its coverage unless ``coverage`` is
-    false: `Trainer.model`)."""
+    (``metadata`` added to its own: the plant, the input envelope; with its coverage, its command histories
+    holding the ``air`` estimate if given, unless ``coverage`` is false: `Trainer.model`)."""
     series = training_data.load(data, config.identifier.dt, use_state=True, basis=basis)
     trainer = Trainer(basis, config, threads=threads)
     steps = trainer.total_steps(series)
@@ -75,7 +76,7 @@ def fit(data: list, basis: PODBasis, basis_file, config: TrainConfig, threads: i
     wall = time.monotonic() - start
     model = trainer.model({'sources': [str(p) for p in data], 'basis_file': str(basis_file),
                            'wall_time': wall, 'steps_per_s': steps / max(wall, 1e-9), **(metadata or {})},
-                          coverage=coverage)
+                          coverage=coverage, air=air)
     return trainer, model
 
 
@@ -88,6 +89,9 @@ def parse_args(argv=None):
     p.add_argument('--plant', default='', help="the plant the bags were recorded on, as fd_monitor's plant parameter "
                                                'will name it (fem_sim: its /diagnostics plant_identity)')
     p.add_argument('--envelope', help='the task envelope YAML the bags\' tasks were drawn from (recorded in the model)')
+    p.add_argument('--air', default=default_air_path(),
+                   help="the pumps' and chambers' air parameters YAML (softfd_identify.air_estimate), which the "
+                        "model's coverage runs on the commands (default: the demo plant's, config/air.yaml)")
     p.add_argument('--task', default='', help='the task the bags recorded, for a model that is one of a repertoire\'s '
                                               'task patterns (softfd_identify.task_patterns; write it into the '
                                               'patterns folder, on the repertoire\'s one --basis)')
@@ -126,7 +130,8 @@ def main(argv=None) -> int:
     try:
         basis = PODBasis.load(args.basis)
         config = config_from(args, basis)
-        trainer, model = fit(args.data, basis, args.basis, config, args.threads, metadata=provenance(args))
+        air = AirEstimate.from_yaml(args.air)
+        trainer, model = fit(args.data, basis, args.basis, config, args.threads, metadata=provenance(args), air=air)
     except (ValueError, FileNotFoundError, FileFormatError) as exc:
         print(f'train: {exc}', file=sys.stderr)
         return 2

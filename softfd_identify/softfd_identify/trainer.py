@@ -175,16 +175,17 @@ class Trainer:
             k = max(k + 1, int(np.searchsorted(t, next_norm)))
         return next_norm
 
-    def model(self, metadata: dict | None = None, coverage: bool = True) -> ConstantModel:
+    def model(self, metadata: dict | None = None, coverage: bool = True, air=None) -> ConstantModel:
         """The constant model of eq. (16) from the averaging window, with its coverage (`Coverage.fit`: the
-        nodes the training excited and the command-driven state predictor; ValueError if the series are too
-        short for the predictor) unless ``coverage`` is false (a bank's fault models: the isolator compares them
-        where the healthy model judges)."""
+        nodes the training excited, the command-driven state predictor and the command histories, with the
+        chambers' ``air`` estimate (`softfd_identify.air_estimate.AirEstimate`) if given; ValueError if the
+        series are too short for the predictor) unless ``coverage`` is false (a bank's fault models: the
+        isolator compares them where the healthy model judges)."""
         if self.identifier is None:
             raise RuntimeError('fit() first')
         meta = {'training': self.config.as_metadata(),
                 'final_pass_error': np.asarray(self.history.pass_error[-1]).tolist(), **(metadata or {})}
         model = ConstantModel.from_identifier(self.identifier, self.basis, meta)
         if coverage:
-            model.coverage = Coverage.fit(self)
+            model.coverage = Coverage.fit(self, air)
         return model

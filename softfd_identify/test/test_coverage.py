@@ -38,7 +38,7 @@ def test_the_predictor_recovers_a_first_order_plant_with_one_of_its_time_constan
     U = [np.repeat(rng.uniform(-1, 1, size=(60, 2)), 50, axis=0)]    # 2 inputs, held 0.5 s each, 30 s
     L = lags(U[0], 0.01, (0.3, 1.0, 3.0))
     X = [np.column_stack([2.0 * L[:, 1, 0] - 0.5, L[:, 2, 1] ** 2])]   # x1 linear, x2 quadratic in the lags
-    B = fit_predictor(U, X, 0.01)
+    B = fit_predictor(U, X, 0.01, (0.3, 1.0, 3.0))
     predictor = CommandState((0.3, 1.0, 3.0), B, 2)
     np.testing.assert_allclose(predictor.run(U[0], 0.01)[1000:], X[0][1000:], atol=1e-4)   # the ridge: 1e-5
     live = CommandState((0.3, 1.0, 3.0), B, 2)        # stepped live gives the same states
@@ -92,7 +92,39 @@ def test_a_model_file_keeps_its_coverage_and_refuses_a_broken_one(trained, tmp_p
 def test_the_command_distance_is_small_on_the_training_commands_and_large_on_others(trained):
     data, _, trainer, coverage = trained
     L = lags(data.u, 0.01, coverage.taus)
-    # the kept lags are every 10th settled training sample: any training sample is within a step's change
-    assert max(coverage.command_distance(L[k]) for k in range(2000, 6000, 397)) < 0.05
+    # the kept lags are every settled training sample
+    assert max(coverage.command_distance(L[k]) for k in range(2000, 6000, 397)) < 1e-5   # float32
     held = np.full((len(coverage.taus), 1), 0.95)                 # the training's input never held still
     assert coverage.command_distance(held) > 0.3
+
+
+def test_a_coverage_with_the_air_estimate_keeps_it_in_the_model_file_and_reads_a_file_without_it(trained, tmp_path):
+    from softfd_identify.air_estimate import AirEstimate
+    from softfd_sim.pneumatics import PneumaticParams
+    data, _, trainer, plain = trained
+    air = AirEstimate(PneumaticParams(stall_pressure=5e4, vacuum_pressure=-5e3), (3e-5,))
+    coverage = Coverage.fit(trainer, air)
+    assert coverage.histories.shape[1] == len(coverage.taus) + 1 == plain.histories.shape[1] + 1
+    model = trainer.model(air=air)
+    model.save(tmp_path / 'm.npz')
+    back = ConstantModel.load(tmp_path / 'm.npz').coverage
+    assert back.air == air
+    # the live predictor's history is the one the training kept, at the same sample
+    live = back.predictor()
+    k = 3000
+    live.run(data.u[:k + 1], 0.01)
+    assert back.command_distance(live.h) < 1e-5
+    # a version-3 file: the same arrays without coverage_air and the air's column, read as lags alone
+    from softfd_sim import npz_io
+    arrays, metadata, _ = npz_io.load(tmp_path / 'm.npz', 'model', (4,))
+    del arrays['coverage_air']
+    arrays['coverage_lags'] = arrays['coverage_lags'][:, :-1]
+    npz_io.save(tmp_path / 'v3.npz', 'model', 3, arrays, metadata)
+    old = ConstantModel.load(tmp_path / 'v3.npz').coverage
+    assert old.air is None and old.predictor().air is None
+    np.testing.assert_array_equal(old.histories, plain.histories.astype(np.float32))
+    # histories that do not fit the lags and the air are refused
+    arrays['coverage_air'] = air.arrays()
+    npz_io.save(tmp_path / 'broken.npz', 'model', 4, arrays, metadata)
+    with pytest.raises(FileFormatError, match='coverage arrays do not fit'):
+        ConstantModel.load(tmp_path / 'broken.npz')

@@ -17,7 +17,7 @@ def held_model(u_held, basis_id='basis-a'):
                           np.eye(6), np.zeros(6), np.zeros(6), np.ones(6), basis_id=basis_id)
     lags = np.tile(np.asarray(u_held, float), (4, 3))              # (kept, len(taus) m): at rest on u_held
     model.coverage = Coverage(spec, np.array([0]), np.array([10.0]), (0.3, 1.0, 3.0), np.zeros((19, 6)),
-                              np.zeros(6), np.ones(6), lags=lags)
+                              np.zeros(6), np.ones(6), histories=lags)
     return model
 
 
@@ -45,7 +45,7 @@ def test_patterns_round_trip_as_a_folder_of_model_files_named_for_their_tasks(tm
     loaded = TaskPatterns.load(tmp_path)
     assert loaded.names == ['push', 'rest']
     assert [m.model_id for m in loaded.models] == [saved['push.npz'], saved['rest.npz']]
-    np.testing.assert_allclose(loaded.models[0].coverage.lags[0], np.tile([0.5, 0, 0], 3))
+    np.testing.assert_allclose(loaded.models[0].coverage.histories[0], np.tile([0.5, 0, 0], 3))
 
 
 def test_malformed_patterns_are_refused_naming_the_problem(tmp_path):

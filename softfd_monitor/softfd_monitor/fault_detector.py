@@ -344,9 +344,9 @@ class FaultDetector:
         h = (t - t0) / len(u)
         for uj in u:
             self.predictor.step(uj, h)
-        L = self.predictor.L
+        L, history = self.predictor.L, self.predictor.h
         if self.patterns is not None:
-            k = self.patterns.recall(L, self.config.max_command_distance, self.recalled)
+            k = self.patterns.recall(history, self.config.max_command_distance, self.recalled)
             if k is not None and k != self.active:
                 if self._first_recall is not None:     # a window of the new pattern's residuals, settled
                     self._pattern_from = t + max(self.config.pattern_settle - self.config.window_length, 0.0)
@@ -358,7 +358,7 @@ class FaultDetector:
                        and self.coverage.judge(lag_features(L) @ self.coverage.B) >= self.config.min_coverage)
         else:
             covered = (self.coverage.judge(self.predictor.x) >= self.config.min_coverage
-                       and self.coverage.command_distance(L) <= self.config.max_command_distance)
+                       and self.coverage.command_distance(history) <= self.config.max_command_distance)
         if covered and not self.covered:
             self._covered_since = t
         if covered:

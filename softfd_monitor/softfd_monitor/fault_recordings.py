@@ -25,6 +25,7 @@ import json
 import sys
 import tempfile
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import yaml
@@ -46,28 +47,55 @@ def fault_of(mode: tuple, onset: float, magnitude: float = 0.0) -> Fault:
     return Fault(FaultType.parse(kind), SEGMENT_ALL if segment is None else segment, magnitude, onset).validated()
 
 
+UNSEEN = 1e-4        # m: a fault that moves the true tip less than the mocap noise's std (ARCHITECTURE.md) is unseen
+
+
+class FaultRun(NamedTuple):
+    """One faulty run of `fault_runs`: the bank ``mode``, its ``onset`` (sim s), the joined ``series`` (``t``,
+    ``u``, ``t_y``, ``y``: healthy up to the onset) and ``tip_effect``, the largest distance (m) between the
+    true tip of the faulty run and of the healthy run at the same instants after the onset: a fault the tip
+    never shows (below UNSEEN: a blocked tube or an overvoltage while the valves hold the air and the pumps are
+    off, a segment stuck where it rests) is not observable by any monitor of the tip."""
+
+    mode: tuple
+    onset: float
+    series: dict
+    tip_effect: float
+
+    @property
+    def observable(self) -> bool:
+        return self.tip_effect >= UNSEEN
+
+
+def tip_effect(healthy: dict, branch: dict) -> float:
+    """The largest distance (m) between the branch's true tip positions and the healthy run's at its stamps."""
+    k = np.clip(np.searchsorted(healthy['t'], branch['t'] - 1e-9), 0, len(healthy['t']) - 1)
+    return float(np.max(np.linalg.norm(branch['y_true'][:, :3] - healthy['y_true'][k, :3], axis=1)))
+
+
 def fault_runs(plan, tasks: list, cache: Path, after: float, seed: int, first_onset: float, log=print) -> dict:
     """Per task, every bank mode (tube blocked and segment stuck on each segment, supply overvoltage) at its full
     magnitude, each at an onset drawn uniformly over one input period (16 s at most) from ``first_onset`` on
     (rng of ``seed`` and the task's index), forked off the task's healthy run on the plan's plant
-    (`plant_runs.branches`, mocap seed ``seed``), ``after`` s each: {task name: [(mode, onset, joined series
-    (t, u, t_y, y)), ...]}, cached in ``cache`` (one file per task and seed)."""
+    (`plant_runs.branches`, mocap seed ``seed``), ``after`` s each: {task name: [`FaultRun`, ...]}, cached in
+    ``cache`` (one file per task and seed; a file without the tip effects is simulated again)."""
     out = {}
     for k, task in enumerate(tasks):
         rng = np.random.default_rng([seed, k])
         span = min(task.period, 16.0) if np.isfinite(task.period) else 16.0
         onsets = [float(first_onset + rng.uniform(0, span)) for _ in BANK_MODES]
         path = Path(cache) / f'faults_{task.name}_{seed}.npz'
-        if not path.exists():
+        if not path.exists() or 'tip_effect' not in np.load(path):
             faults = [fault_of(mode, onset) for mode, onset in zip(BANK_MODES, onsets)]
             healthy, runs = branches(plan, seed, faults, after, Path(cache), program=task.program)
-            arrays = {}
+            arrays = {'tip_effect': np.array([tip_effect(healthy, branch) for branch in runs])}
             for j, (branch, onset) in enumerate(zip(runs, onsets)):
                 arrays.update({f'{j}_{key}': v for key, v in joined(healthy, branch, onset).items()})
             np.savez(path, onsets=np.array(onsets), **arrays)
         data = dict(np.load(path))
-        out[task.name] = [(mode, float(data['onsets'][j]), {key: data[f'{j}_{key}'] for key in ('t', 'u', 't_y', 'y')})
-                          for j, mode in enumerate(BANK_MODES)]
+        out[task.name] = [FaultRun(mode, float(data['onsets'][j]),
+                                   {key: data[f'{j}_{key}'] for key in ('t', 'u', 't_y', 'y')},
+                                   float(data['tip_effect'][j])) for j, mode in enumerate(BANK_MODES)]
         log(f'[fault_recordings] {task.name}: {len(BANK_MODES)} fault runs ready')
     return out
 

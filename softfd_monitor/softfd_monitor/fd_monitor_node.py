@@ -90,6 +90,9 @@ class FDMonitorNode(Node):
         if models[0].coverage is None:
             self.get_logger().warn('the model records no coverage (a file before version 3): every sample is judged, '
                                    'also where the model was never trained')
+        elif models[0].coverage.air is None:
+            self.get_logger().warn('the model\'s command history holds no air estimate (a file before version 4): '
+                                   'a held pose after an inflating task is judged as if from rest (retrain it)')
         self.predicted_rate = p['thresholds_predicted_rate']
         self.create_subscription(ActuatorCommand, 'actuator_cmd', self.on_command, STREAM)
         self.create_subscription(EndEffectorState, 'end_effector', self.on_end_effector, STREAM)

@@ -248,7 +248,7 @@ def test_a_fault_that_moves_the_measured_state_out_of_the_region_is_still_detect
 
 def test_a_command_history_the_training_never_saw_is_not_judged_even_at_a_trained_state():
     model = covered_model()
-    model.coverage.lags = np.zeros((1, 9))                 # the training only ever held u = 0
+    model.coverage.histories = np.zeros((1, 9))            # the training only ever held u = 0
     model.coverage.__post_init__()
     det = FaultDetector(model, DetectorConfig(thresholds=(1e-2,) * 6, window_length=1.0, observer_gain=GAIN,
                                               warmup=2.0, max_command_distance=0.1))
@@ -260,7 +260,7 @@ def test_a_command_history_the_training_never_saw_is_not_judged_even_at_a_traine
         det.command(t, [0.1, 0, 0])                          # state x_1 = 0.1: trained nodes; lags 0.17 away
         det.sample(t, np.zeros(6))
     assert det.coverage.judge(det.predictor.x) > 0.5 and det.state == UNTRAINED
-    assert det.coverage.command_distance(det.predictor.L) == pytest.approx(np.sqrt(3) * 0.1, rel=0.02)  # 3 s lag: 96 %
+    assert det.coverage.command_distance(det.predictor.h) == pytest.approx(np.sqrt(3) * 0.1, rel=0.02)  # 3 s lag: 96 %
 
 
 def pattern_model(u_held, drift=0.0):
@@ -274,7 +274,8 @@ def pattern_model(u_held, drift=0.0):
     model.A1_bar, model.A2_bar = A1, np.zeros((7, 6, 3), np.float32)
     spec = model.spec
     model.coverage = Coverage(spec, np.arange(spec.n_nodes), np.full(spec.n_nodes, 10.0), (0.3, 1.0, 3.0),
-                              np.zeros((19, 6)), np.zeros(6), np.ones(6), lags=np.tile(np.asarray(u_held, float), (4, 3)))
+                              np.zeros((19, 6)), np.zeros(6), np.ones(6),
+                              histories=np.tile(np.asarray(u_held, float), (4, 3)))
     return model
 
 

@@ -21,3 +21,28 @@ def test_the_cli_says_why_and_exits_2(tmp_path, capsys):
     (tmp_path / 'bags' / 'supply_overvoltage_at_20.00').mkdir(parents=True)
     assert main(['--demo', str(tmp_path / 'demo'), '--output', str(tmp_path / 'bags'), '--onsets', '20']) == 2
     assert 'supply_overvoltage_at_20.00 would be written twice' in capsys.readouterr().err
+
+
+def _fault_runs(folder):
+    import os
+    os.environ.setdefault('NUMBA_THREADING_LAYER', 'workqueue')    # branches forks (GNU OpenMP would not survive)
+    from softfd_identify.tasks import hold, orbit
+    from softfd_monitor.fault_recordings import fault_runs
+    tasks = [hold('valves_closed', 0.0), orbit('moving', 4.0, 1.0, 0.5, 0.0)]
+    return fault_runs(Plan(), tasks, folder, 1.0, 1, 2.0, log=lambda line: None)
+
+
+@pytest.mark.slow
+def test_a_fault_the_tip_never_shows_is_told_apart_from_one_it_shows(tmp_path):
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+    from softfd_monitor.fault_recordings import BANK_MODES, UNSEEN
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context('spawn')) as pool:
+        runs = pool.submit(_fault_runs, tmp_path).result()
+    # valves closed at rest (u = 0 in the dead band, ambient air): a blocked tube, a raised supply and a segment
+    # held where it rests change nothing the tip shows
+    closed = runs['valves_closed']
+    assert [r.mode for r in closed] == BANK_MODES
+    assert all(not r.observable and r.tip_effect < 1e-6 for r in closed)
+    # the full-range orbit: every mode moves the tip away from the healthy run's within a second
+    assert all(r.observable and r.tip_effect > 10 * UNSEEN for r in runs['moving'])
