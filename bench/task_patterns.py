@@ -115,8 +115,11 @@ def judge_session(patterns, config, run, parts, dt, warmup) -> dict:
             peak[s.pattern] = max(peak.get(s.pattern, 0.0), float(np.max(s.residual / th[s.pattern])))
     share = {name: float(np.mean([j for j, task, m in zip(judged, running, monitored) if task == name and m]))
              for name in patterns.names}
+    part = [int(np.searchsorted(starts, a - 1e-9, side='right')) - 1 for a in alarms]
     return {'duration': float(statuses[-1].t), 'false_alarms': alarms,
             'false_alarm_tasks': [running[int(np.searchsorted([x.t for x in statuses], a))] for a in alarms],
+            'false_alarm_after_change': [float(a - starts[k]) for a, k in zip(alarms, part)],
+            'false_alarm_previous_tasks': [parts[k - 1][1].name if k > 0 else '' for k in part],
             'judged_share': float(np.mean([j for j, m in zip(judged, monitored) if m])),
             'judged_share_per_task': share, 'judged_by_another_pattern': int(wrong),
             'pattern_changes': detector.counters.pattern_changes, 'max_ratio_per_pattern': peak,
@@ -131,6 +134,10 @@ def main(argv=None) -> int:
     ap.add_argument('--sweep', action='store_true',
                     help='instead: sessions with validation seeds, judged for a grid of max_command_distance and '
                          'pattern_settle (the choice of fd_monitor\'s defaults; nothing reported rests on it)')
+    ap.add_argument('--distances', type=float, nargs='+', default=(0.1, 0.2),
+                    help='--sweep: the max_command_distance values')
+    ap.add_argument('--settles', type=float, nargs='+', default=(0.0, 5.0, 10.0),
+                    help='--sweep: the pattern_settle values (s)')
     ap.add_argument('--calibration', type=float, default=130.0,
                     help='s each task runs for the thresholds (at least its duration in a session)')
     ap.add_argument('--calibration-sessions', type=int, default=0,
@@ -206,7 +213,7 @@ def main(argv=None) -> int:
               f'{r["monitored_time"]:.0f} s judged in calibration', flush=True)
 
     if args.sweep:
-        return sweep(patterns, config, sessions, runs, dt, plan.warmup, args.json)
+        return sweep(patterns, config, sessions, runs, dt, plan.warmup, args.json, args.distances, args.settles)
     session_results = []
     for s, parts in sessions:
         result = judge_session(patterns, config, runs[f'session_{s}'], parts, dt, plan.warmup)
@@ -275,20 +282,25 @@ def main(argv=None) -> int:
     return 0
 
 
-def sweep(patterns, config, sessions, runs, dt, warmup, path) -> int:
-    """False alarms and the share judged in the validation sessions for a grid of the recall's parameters."""
+def sweep(patterns, config, sessions, runs, dt, warmup, path, distances, settles) -> int:
+    """False alarms (and where they came) and the share judged in the validation sessions for a grid of the
+    recall's parameters."""
     rows = []
-    for distance in (0.1, 0.2):
-        for settle in (0.0, 5.0, 10.0):
+    for distance in distances:
+        for settle in settles:
             c = replace(config, max_command_distance=distance, pattern_settle=settle)
             results = [judge_session(patterns, c, runs[f'session_{s}'], parts, dt, warmup) for s, parts in sessions]
             rows.append({'max_command_distance': distance, 'pattern_settle': settle,
                          'false_alarms': sum(len(r['false_alarms']) for r in results),
+                         'false_alarm_where': [(task, previous, round(after, 2)) for r in results for task, previous, after
+                                               in zip(r['false_alarm_tasks'], r['false_alarm_previous_tasks'],
+                                                      r['false_alarm_after_change'])],
                          'judged_share': float(np.mean([r['judged_share'] for r in results])),
                          'healthy_time': sum(r['duration'] for r in results)})
             print(f'[task_patterns] sweep: max_command_distance {distance:g}, pattern_settle {settle:g} s: '
                   f'{rows[-1]["false_alarms"]} false alarms in {rows[-1]["healthy_time"]:.0f} s, judged '
-                  f'{rows[-1]["judged_share"]:.0%}', flush=True)
+                  f'{rows[-1]["judged_share"]:.0%}; (task, previous task, s after the change): '
+                  f'{rows[-1]["false_alarm_where"]}', flush=True)
     if path:
         from softfd_sim.sim_bench import write_results
         write_results(path, 'task_patterns_sweep', rows, seeds=[s for s, _ in sessions])

@@ -11,7 +11,7 @@ def shipped_config(name: str) -> str:
         from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
         try:
             return str(Path(get_package_share_directory('softfd_identify')) / 'config' / name)
-        except PackageNotFoundError:
+        except (PackageNotFoundError, OSError):         # not installed, or no ROS environment
             pass
     except ImportError:
         pass

@@ -102,7 +102,7 @@ def test_a_coverage_with_the_air_estimate_keeps_it_in_the_model_file_and_reads_a
     from softfd_identify.air_estimate import AirEstimate
     from softfd_sim.pneumatics import PneumaticParams
     data, _, trainer, plain = trained
-    air = AirEstimate(PneumaticParams(stall_pressure=5e4, vacuum_pressure=-5e3), (3e-5,))
+    air = AirEstimate(PneumaticParams(stall_pressure=5e4, vacuum_pressure=-5e3), (3e-5,), (7e-10,))
     coverage = Coverage.fit(trainer, air)
     assert coverage.histories.shape[1] == len(coverage.taus) + 1 == plain.histories.shape[1] + 1
     model = trainer.model(air=air)

@@ -5,7 +5,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from softfd_identify.model import ConstantModel
+from softfd_identify.model import VERSION, ConstantModel
 from softfd_identify.rbf_lattice import LatticeSpec, RBFLattice
 from softfd_sim import npz_io
 
@@ -61,7 +61,7 @@ def test_affine_rows_add_to_the_network_round_trip_and_a_version_1_file_has_none
     affine.save(tmp_path / 'affine.npz')
     np.testing.assert_array_equal(ConstantModel.load(tmp_path / 'affine.npz').f_g(x)[0], f)
     # a version-1 file (written before the affine rows existed) loads as the paper's model
-    arrays, meta, _ = npz_io.load(tmp_path / 'affine.npz', 'model', (3,))
+    arrays, meta, _ = npz_io.load(tmp_path / 'affine.npz', 'model', (VERSION,))
     old = {k: v for k, v in arrays.items() if k not in ('A1_bar', 'A2_bar')}
     npz_io.save(tmp_path / 'v1.npz', 'model', 1, old, meta, compress=True)
     v1 = ConstantModel.load(tmp_path / 'v1.npz')
