@@ -15,9 +15,9 @@ asks how well they predict the tip on the held-out tasks, after fitting on the e
    standard deviation on that task), with w the commands u, the true pressures p, or both;
 2. **a static map** from the true pressures, lagged by tau, to the tip's position (a polynomial of degree 3):
    its rms error in mm;
-3. **the pressures from the commands**: the pump model (`softfd_sim.pneumatics.mass_flow`, the plant's own
-   pump parameters) integrating the commands into the chambers' air at their rest volume, against the true
-   pressures: rms error over the rms pressure.
+3. **the pressures from the commands**: the air estimate the monitor's recall runs on the commands
+   (`softfd_identify.air_estimate`: the pump law on compliant chambers, the shipped `config/air.yaml`, which is
+   the plant's), against the true pressures: rms error over the rms pressure.
 """
 
 from __future__ import annotations
@@ -70,18 +70,6 @@ def lagged(x: np.ndarray, tau: float) -> np.ndarray:
     return out
 
 
-def pump_estimate(u: np.ndarray, volume: np.ndarray, params) -> np.ndarray:
-    """The gauge pressures (k, 3) the pump model gives from the commands, the air at the rest volume."""
-    from softfd_sim import pneumatics
-    RT = pneumatics.R_AIR * params.temperature
-    m, out = pneumatics.ambient_mass(volume, params), np.empty_like(u)
-    for k in range(len(u)):
-        p = m * RT / volume - params.p_atm
-        m = m + DT * pneumatics.mass_flow(u[k], p, params)
-        out[k] = m * RT / volume - params.p_atm        # at the end of step k, as the run's p
-    return out
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--cache', required=True, help="bench/task_repertoire.py's folder of runs")
@@ -90,10 +78,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     from softfd_identify import seeds
     from softfd_identify.tasks import TaskEnvelope, default_envelope_path
-    from softfd_monitor.demo import Plan
+    from softfd_identify.air_estimate import AirEstimate, default_air_path
     from softfd_monitor.repertoire import SETTLE
-    from softfd_sim.sim_driver import simulator
-    from softfd_sim.trunk import plant
     envelope = TaskEnvelope.from_yaml(default_envelope_path())
     cache = Path(args.cache)
     train = [dict(np.load(cache / f'train_{t.name}.npz')) for t in envelope.training()]
@@ -119,14 +105,13 @@ def main(argv=None) -> int:
                                                       'worst': mm.max(axis=0).tolist()}
         print(f'[pressure_oracle] static map (degree 3) of the pressures lagged {tau:g} s: rms x, y, z median '
               f'{np.round(np.median(mm, axis=0), 2)} mm, worst {np.round(mm.max(axis=0), 2)} mm', flush=True)
-    params = plant(Plan().plant)[1]
-    volume = simulator(Plan().driver_config()).chamber_volume()
+    air = AirEstimate.from_yaml(default_air_path())
     ratio = []
     for name, r in zip(names, held):
-        estimate = pump_estimate(r['u'], volume, params)
-        ratio.append(float(np.sqrt(np.mean((estimate - r['p']) ** 2)) / np.sqrt(np.mean(r['p'] ** 2))))
+        estimate = air.run(r['u'], DT)[1:]          # row k + 1: after command k, as the run's p[k]
+        ratio.append(float(np.sqrt(np.mean((estimate - r['p'][:-1]) ** 2)) / np.sqrt(np.mean(r['p'] ** 2))))
     results['pump_estimate'] = {'error_over_rms_pressure': dict(zip(names, ratio)), 'median': float(np.median(ratio))}
-    print(f'[pressure_oracle] pump model at the rest volume: rms error / rms pressure median {np.median(ratio):.2f}, '
+    print(f'[pressure_oracle] air estimate from the commands: rms error / rms pressure median {np.median(ratio):.2f}, '
           f'range {min(ratio):.2f}-{max(ratio):.2f}', flush=True)
     if args.json:
         from softfd_sim.sim_bench import write_results

@@ -13,10 +13,11 @@ pump law (`softfd_sim.pneumatics.mass_flow`, isothermal ideal gas) gives from th
 a compliant volume V_i(p) = V0_i + C_i p (C_i from its volume at rest and fully inflated):
 
     m_i = (p_i + p_atm) V_i(p_i) / (R T),    dm_i/dt = mdot_i(u_i, p_i),
-    so  dp_i/dt = R T mdot_i(u_i, p_i) / (V_i(p_i) + (p_i + p_atm) C_i),
 
-by forward Euler at the commands' step (as the simulator integrates its air), from the pressures the first
-command held for ever settles at (`AirEstimate.held`: from rest on it, as the lags start). On the demo's trunk
+the mass advanced by forward Euler at the commands' step (as the simulator advances its air) and the pressure
+the root of the first equation, from ambient: a trunk at rest,
+where every run the monitor learns from starts (the lags start on the first command held for ever; the air
+instead holds what the valves let in, and a trunk switched on has let in nothing). On the demo's trunk
 the air's capacity at full inflation is six times its rest volume's (67 ml at 51 kPa against 30 ml at rest,
 and the compression): the estimate at the rest volume alone drained six times too fast and was not kept. This
 is not the chambers' pressure (the volumes follow the trunk's bending, not the pressure alone), but a
@@ -57,8 +58,10 @@ class AirEstimate:
         v, c = np.asarray(self.volume, float), np.asarray(self.compliance, float)
         if v.ndim != 1 or not len(v) or not np.all(np.isfinite(v)) or np.any(v <= 0):
             raise ValueError(f'air estimate: the chambers\' rest volumes must be numbers > 0 (m^3), got {self.volume}')
-        if c.shape != v.shape or not np.all(np.isfinite(c)) or np.any(c < 0):
-            raise ValueError(f'air estimate: one compliance >= 0 (m^3/Pa) per chamber, got {self.compliance}')
+        if (c.shape != v.shape or not np.all(np.isfinite(c)) or np.any(c < 0)
+                or np.any(v + c * self.params.vacuum_pressure <= 0)):
+            raise ValueError(f'air estimate: one compliance >= 0 (m^3/Pa) per chamber that leaves it a volume at '
+                             f'the vacuum pressure, got {self.compliance}')
         object.__setattr__(self, 'volume', tuple(float(x) for x in v))
         object.__setattr__(self, 'compliance', tuple(float(x) for x in c))
         object.__setattr__(self, '_V0', v)
@@ -79,30 +82,40 @@ class AirEstimate:
         return len(self.volume)
 
     def chamber_volume(self, p) -> np.ndarray:
-        """V(p) = V0 + C p (..., m), m^3, at gauge pressures p (..., m), Pa (at least a tenth of V0)."""
-        return np.maximum(self._V0 + self._C * np.asarray(p, float), 0.1 * self._V0)
+        """V(p) = V0 + C p (..., m), m^3, at gauge pressures p (..., m), Pa."""
+        return self._V0 + self._C * np.asarray(p, float)
 
-    def held(self, u) -> np.ndarray:
-        """The gauge pressures (m,), Pa, the command u (m,) held for ever settles at, where the pump's flow
-        equals the leak: p = u Q / (u Q / p_stall + G) inflating, -|u| Q / (|u| Q / |p_vac| + G) deflating, and 0
-        with the valve closed (the leak empties it)."""
-        u, a = np.clip(np.asarray(u, float), -1.0, 1.0), self.params
-        flow, leak = np.abs(u) * a.free_flow, a.leak_conductance
-        return np.where(u > a.dead_band, flow / (flow / a.stall_pressure + leak),
-                        np.where(u < -a.dead_band, -flow / (flow / -a.vacuum_pressure + leak), 0.0))
+    def mass(self, p) -> np.ndarray:
+        """The air mass (..., m), kg, at gauge pressures p (..., m), Pa: (p + p_atm) V(p) / (R T)."""
+        p = np.asarray(p, float)
+        return (p + self.params.p_atm) * self.chamber_volume(p) / (R_AIR * self.params.temperature)
+
+    def pressure(self, mass) -> np.ndarray:
+        """The gauge pressures (m,), Pa, of air masses (m,), kg: the root of C p^2 + (V0 + C p_atm) p
+        + p_atm V0 - m R T = 0 (p = m R T / V0 - p_atm for a rigid chamber)."""
+        V0, C, pa = self._V0, self._C, self.params.p_atm
+        mRT = np.asarray(mass, float) * R_AIR * self.params.temperature
+        b = V0 + C * pa
+        disc = np.sqrt(b * b - 4.0 * C * (pa * V0 - mRT))
+        with np.errstate(invalid='ignore', divide='ignore'):       # C = 0: the rigid chamber's closed form
+            return np.where(C > 0, (disc - b) / (2.0 * np.where(C > 0, C, 1.0)), mRT / V0 - pa)
+
+    def start(self) -> np.ndarray:
+        """The gauge pressures (m,) of a trunk at rest: ambient (every run the monitor learns from starts there)."""
+        return np.zeros(self.m)
 
     def step(self, p: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
-        """The gauge pressures (m,), Pa, after the command u (m,) held for dt s from p (m,) (module docstring)."""
+        """The gauge pressures (m,), Pa, after the command u (m,) held for dt s from p (m,): the air mass
+        advanced by forward Euler, as the simulator advances its air (module docstring)."""
         p = np.asarray(p, float)
-        capacity = self.chamber_volume(p) + (p + self.params.p_atm) * self._C       # R T dm/dp, m^3
-        return p + dt * R_AIR * self.params.temperature * mass_flow(np.asarray(u, float), p, self.params) / capacity
+        return self.pressure(self.mass(p) + dt * mass_flow(np.asarray(u, float), p, self.params))
 
     def run(self, U: np.ndarray, dt: float) -> np.ndarray:
-        """The gauge pressures (k, m) along commands U (k, m) on a grid of step dt, from rest on U[0] (`held`):
-        row k after the commands U[:k] acted (as `coverage.lags`)."""
+        """The gauge pressures (k, m) along commands U (k, m) on a grid of step dt, from ambient: row k after
+        the commands U[:k] acted (as `coverage.lags`)."""
         U = np.asarray(U, float)
         P = np.empty(U.shape)
-        P[0] = self.held(U[0])
+        P[0] = self.start()
         for k in range(1, len(U)):
             P[k] = self.step(P[k - 1], U[k - 1], dt)
         return P

@@ -92,9 +92,9 @@ class CommandState:
         self.p = None          # the air estimate's gauge pressures (m,), Pa
 
     def reset(self, u) -> None:
-        """Lags and air at rest on the command u (m,) (held for ever)."""
+        """Lags at rest on the command u (m,) (held for ever), the air at rest (ambient: `AirEstimate.start`)."""
         self.L = np.tile(np.asarray(u, float), (len(self.taus), 1))
-        self.p = None if self.air is None else self.air.held(u)
+        self.p = None if self.air is None else self.air.start()
 
     def step(self, u, dt: float) -> None:
         """Advance the lags (exact for a held command) and the air by dt s with u (m,) held."""

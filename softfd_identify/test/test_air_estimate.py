@@ -28,24 +28,23 @@ def test_the_estimate_keeps_the_air_mass_the_pump_law_moves():
     U = np.concatenate([np.ones((1000, 3)), np.full((1000, 3), -0.3), np.full((1000, 3), 0.4)])
     U[:, 1] *= 0.5
     P = air.run(U, dt)
-    RT = R_AIR * air.params.temperature
-    mass = (P + air.params.p_atm) * air.chamber_volume(P) / RT              # (k, 3), kg
+    mass = (P + air.params.p_atm) * air.chamber_volume(P) / (R_AIR * air.params.temperature)    # (k, 3), kg
     moved = np.cumsum([mass_flow(u, p, air.params) * dt for u, p in zip(U[:-1], P[:-1])], axis=0)
-    # forward Euler on p: the mass it holds is the mass the law moved, to first order in dt
-    np.testing.assert_allclose(mass[1:] - mass[0], moved, atol=1e-3 * mass.max())
+    # the mass it holds is the mass the law moved (forward Euler on the mass, the pressure its exact root)
+    np.testing.assert_allclose(mass[1:] - mass[0], moved, rtol=1e-9, atol=1e-12 * mass.max())
+    np.testing.assert_allclose(air.pressure(air.mass(P[1500])), P[1500], atol=1e-6)
     assert P[1000, 0] > 0.9 * full_inflation_pressure(air.params) * (1 - np.exp(-1.0))   # filled in ~5 s
 
 
 def test_a_held_command_settles_where_the_pump_flow_equals_the_leak():
     air = SHIPPED_AIR
-    for level in (1.0, 0.3, -0.5, 0.0):
-        u = np.full(3, level)
-        p = np.zeros(3)
-        for _ in range(20000):                       # 200 s: many fill time constants, and the leak's
-            p = air.step(p, u, 0.01)
-        np.testing.assert_allclose(air.held(u), p, rtol=1e-6, atol=1e-3)
-    assert air.held(np.ones(3))[0] == pytest.approx(full_inflation_pressure(air.params), rel=1e-12)
-    assert np.all(air.held(np.zeros(3)) == 0.0)
+    P = air.run(np.ones((20000, 3)), 0.01)                  # 200 s at full duty: many fill time constants
+    assert np.all(P[0] == 0.0)                              # from ambient
+    np.testing.assert_allclose(P[-1], full_inflation_pressure(air.params), rtol=1e-6)
+    # deflating: the vacuum pump's flow -|u| Q (1 + p / |p_vac|) against the leak G p
+    u, a = 0.5, air.params
+    expected = -u * a.free_flow / (u * a.free_flow / -a.vacuum_pressure + a.leak_conductance)
+    np.testing.assert_allclose(air.run(np.full((20000, 3), -u), 0.01)[-1], expected, rtol=1e-6)
 
 
 def test_air_held_by_closed_valves_leaks_at_the_leak_rate_while_the_lags_forget():
