@@ -16,7 +16,7 @@ fd_monitor:
     max_bridge: 0.5             # s: a shorter gap is bridged by the model (no restart), a longer one restarts
     command_wait: 0.1           # s of newer samples a sample waits at most for the commands up to its stamp
     min_coverage: 0.5           # the model's coverage at the commanded state needed to judge (else UNTRAINED)
-    max_command_distance: 0.1   # units of u: the lagged commands at most this far from the training's (else UNTRAINED)
+    max_command_distance: 0.05  # the command history (lags in u, air / stall pressure) at most this far from the training's (else UNTRAINED)
     pattern_settle: 10.0        # s after a change of task pattern before it judges (the chambers' air drains)
     plant: ""                   # the plant monitored, as the model file's metadata names plants ('': the plant a
                                 # simulator announces, fem_sim's plant_identity on /diagnostics; none: not checked)

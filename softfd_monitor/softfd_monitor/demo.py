@@ -380,6 +380,7 @@ class Demo:
         """The identifier on every training bag (`train.fit`, the start of each skipped), with the plant
         and the envelope in the model's metadata; Figs. 5-6 and the weight norms."""
         from softfd_identify import train
+        from softfd_identify.air_estimate import AirEstimate, default_air_path
         from softfd_identify.pod import PODBasis
         from softfd_identify.rbf_lattice import LatticeSpec
         from softfd_identify.trainer import TrainConfig
@@ -388,8 +389,12 @@ class Demo:
         basis = PODBasis.load(basis_path)
         skip = p.period if p.repertoire == 'reference' else SETTLE      # the start from rest is off the orbit
         config = TrainConfig(passes=p.passes, skip=skip, lattice=LatticeSpec(basis.r))
+        # the chambers' air the coverage's command histories hold: the shipped plant's pumps and chambers (another
+        # plan's plant keeps them too: the estimate is a function of the commands, the same in training and live)
+        air = AirEstimate.from_yaml(default_air_path())
         trainer, model = train.fit([str(b) for b in bags], basis, basis_path, config, threads=1,
-                                   metadata={'plant': p.plant_model(), 'input_envelope': p.task_envelope().as_dict()})
+                                   metadata={'plant': p.plant_model(), 'input_envelope': p.task_envelope().as_dict()},
+                                   air=air)
         model_id = model.save(path)
         train.write_plots(trainer, self.figures)
         trained = int(np.count_nonzero(model.coverage.excitation >= model.coverage.e_min))

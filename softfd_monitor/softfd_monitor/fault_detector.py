@@ -30,14 +30,14 @@ Where the model can judge (`softfd_identify.coverage`, a model file of version 3
 section 9): beside the observer, the command-driven state predictor runs on the same commands, and a
 sample is judged only when, for the last window T (the window then holds no residual from outside the
 trained region), the model's coverage at the predicted state has been at least ``min_coverage`` and the
-lagged commands within ``max_command_distance`` of those the training saw (the reduced state hides the
-chambers' pressures, which follow the commands). The prediction comes from the commands alone, which no
+command history (the lagged commands and the chambers' air the pump law gives from them) within
+``max_command_distance`` of one the training saw (the reduced state hides the chambers' pressures). The prediction comes from the commands alone, which no
 fault of the plant changes: a blocked tube or a stuck segment that drives the trunk out of its usual
 region is judged as long as the commands are those of a trained task, so a fault cannot hide behind
 UNTRAINED. A model without coverage judges everywhere.
 
 Task patterns (`softfd_identify.task_patterns`: one model per task of a lab's repertoire, on one POD basis):
-the pattern in force is recalled from the same lagged commands (the nearest training within
+the pattern in force is recalled from the same command history (the nearest training within
 ``max_command_distance``, kept while within it), and its model, coverage and thresholds judge. The observer
 runs on the pattern in force (on the first pattern's until one is recalled) and at a change of pattern keeps its
 state (one basis) and runs on the new model. After a change the new pattern judges from ``pattern_settle`` s
@@ -95,7 +95,7 @@ class DetectorConfig:
                                            # (why 0.5: docs/fault_detection.md)
     min_coverage: float = 0.5              # the model's coverage c at the commanded state needed to judge
                                            # (softfd_identify.coverage; docs/fault_detection.md section 9)
-    max_command_distance: float = 0.1      # units of u: the lagged commands' distance to the training's, at most
+    max_command_distance: float = 0.05     # the command history's distance to the training's, at most (coverage)
     pattern_settle: float = 10.0           # s after a change of task pattern before it judges
 
     def validate(self, p: int = 6, patterns: int = 1) -> None:
