@@ -333,8 +333,8 @@ def figure(names: list, sessions: list, detections: list, path) -> None:
         unseen = [xx for xx, d in zip(xs, ds) if d['delay'] is None and not d['observable']]
         b.scatter(unseen, [0.0] * len(unseen), marker='o', facecolors='none', color=line.get_facecolor()[0])
     b.set_xticks(x, names, rotation=45, ha='right', fontsize=7)
-    b.set_ylabel('detection delay, s (x: missed; o: the tip never shows it; dashed: the paper)')
-    b.set_title('every fault mode on every task')
+    b.set_ylabel('detection delay, s')
+    b.set_title('every fault mode on every task (x: missed; o: unseen by the tip; dashed: the paper)', fontsize=9)
     b.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
