@@ -51,6 +51,9 @@ TAUS = (0.1, 0.3, 1.0, 3.0)   # s: the predictor's command lags (0.1: a change o
 LAG_EVERY = 1                 # training samples between the kept histories: every one (the 0.1 s lag moves
                               # 0.1 u of a full step in one 10 ms sample; every 10th left a trained task's own
                               # run beyond 0.1 2.5 % of the time, and never judged for a whole window)
+RATE_SPAN = 0.3               # s: the history holds the fastest lag's rate over it (a change of task between two
+                              # orbits that join without a jump changes the command's rate at once: 0.5 u/s
+                              # moves h by 0.15, three times max_command_distance)
 E_MIN = 3.0                   # learning exponent at which a node counts as trained (exp(-3): 5 % error left)
 RIDGE = 1e-6                  # of the predictor's regression, relative to the features' scale
 ARRAYS = ('coverage_nodes', 'coverage_excitation', 'coverage_taus', 'coverage_B', 'coverage_settings',
@@ -75,25 +78,34 @@ def lag_features(L: np.ndarray) -> np.ndarray:
     return np.concatenate([np.ones((*flat.shape[:-1], 1)), flat, flat * flat], axis=-1)
 
 
-def history(L: np.ndarray, P: np.ndarray | None, air: AirEstimate | None) -> np.ndarray:
-    """The history vectors h (..., len(taus) m [+ m]) of lagged commands L (..., len(taus), m) and, with an
-    ``air`` estimate, its pressures P (..., m) (module docstring)."""
-    flat = L.reshape(*L.shape[:-2], -1)
-    return flat if air is None else np.concatenate([flat, air.features(P)], axis=-1)
+def history(L: np.ndarray, u: np.ndarray, P: np.ndarray | None, taus, air: AirEstimate | None,
+            rate_span: float) -> np.ndarray:
+    """The history vectors h (..., len(taus) m [+ m] [+ m]) of lagged commands L (..., len(taus), m), with a
+    ``rate_span`` (s, > 0) the fastest lag's rate over it, rate_span (u - L_taus[0]) / taus[0] for the command u
+    (..., m) that last acted, and with an ``air`` estimate its pressures P (..., m) (module docstring)."""
+    parts = [L.reshape(*L.shape[:-2], -1)]
+    if rate_span:
+        parts.append(rate_span * (np.asarray(u, float) - L[..., 0, :]) / taus[0])
+    if air is not None:
+        parts.append(air.features(P))
+    return np.concatenate(parts, axis=-1)
 
 
 class CommandState:
     """The command-driven state predictor, stepped live: lags of u, the regression B (features, r), and with
     an ``air`` estimate the chambers' air from the same commands."""
 
-    def __init__(self, taus, B: np.ndarray, m: int, air: AirEstimate | None = None):
+    def __init__(self, taus, B: np.ndarray, m: int, air: AirEstimate | None = None, rate_span: float = 0.0):
         self.taus, self.B, self.m, self.air = np.asarray(taus, float), np.asarray(B, float), m, air
+        self.rate_span = rate_span
         self.L = None
+        self.u = None          # the command that last acted (m,)
         self.p = None          # the air estimate's gauge pressures (m,), Pa
 
     def reset(self, u) -> None:
         """Lags at rest on the command u (m,) (held for ever), the air at rest (ambient: `AirEstimate.start`)."""
         self.L = np.tile(np.asarray(u, float), (len(self.taus), 1))
+        self.u = np.asarray(u, float)
         self.p = None if self.air is None else self.air.start()
 
     def step(self, u, dt: float) -> None:
@@ -103,6 +115,7 @@ class CommandState:
             self.reset(u)
         a = 1.0 - np.exp(-dt / self.taus)[:, None]
         self.L = self.L + a * (u - self.L)
+        self.u = u
         if self.air is not None:
             self.p = self.air.step(self.p, u, dt)
 
@@ -114,13 +127,13 @@ class CommandState:
     @property
     def h(self) -> np.ndarray:
         """The command history vector (module docstring) that `Coverage.command_distance` measures."""
-        return history(self.L, self.p, self.air)
+        return history(self.L, self.u, self.p, self.taus, self.air, self.rate_span)
 
     def run(self, U: np.ndarray, dt: float) -> np.ndarray:
         """Predicted states (k, r) along commands U (k, m) on a grid of step dt, from rest on U[0] (`lags`)."""
         U = np.asarray(U, float)
         L = lags(U, dt, self.taus)
-        self.L = L[-1]
+        self.L, self.u = L[-1], U[max(len(U) - 2, 0)]
         self.p = None if self.air is None else self.air.run(U, dt)[-1]
         return lag_features(L) @ self.B
 
@@ -159,9 +172,10 @@ class Coverage:
     x_center: np.ndarray
     x_scale: np.ndarray
     e_min: float = E_MIN
-    histories: np.ndarray | None = None   # (k, len(taus) m [+ m]): the training's h (None: not judged)
+    histories: np.ndarray | None = None   # (k, len(taus) m [+ m] [+ m]): the training's h (None: not judged)
     c_train: float = 1.0               # the raw share's 5th percentile along the training (the normalisation)
     air: AirEstimate | None = None
+    rate_span: float = 0.0             # s: the fastest lag's rate over it in h (0: none, a file before version 4)
 
     def __post_init__(self):
         self.nodes = np.asarray(self.nodes, np.int64)
@@ -178,7 +192,7 @@ class Coverage:
         if self.histories is not None:
             from scipy.spatial import cKDTree
             self.histories = np.asarray(self.histories, float).reshape(len(self.histories), -1)
-            width = len(self.taus) * self.m + (0 if self.air is None else self.air.m)
+            width = len(self.taus) * self.m + (self.m if self.rate_span else 0) + (0 if self.air is None else self.air.m)
             if self.histories.shape[1] != width:
                 raise ValueError(f'coverage: histories of {self.histories.shape[1]} numbers, the lags and air '
                                  f'need {width}')
@@ -189,11 +203,12 @@ class Coverage:
         return (self.B.shape[0] - 1) // (2 * len(self.taus))
 
     @classmethod
-    def fit(cls, trainer, air: AirEstimate | None = None, taus=TAUS, e_min: float = E_MIN) -> 'Coverage':
+    def fit(cls, trainer, air: AirEstimate | None = None, taus=TAUS, e_min: float = E_MIN,
+            rate_span: float = RATE_SPAN) -> 'Coverage':
         """From a fitted `Trainer`: the learning exponents along the series it trained on (after its skip), the
-        predictor and the kept command histories (the lags and, with ``air``, its estimate) along the records as
-        they were recorded (from their start, where the lags and the air start at rest: the samples from
-        3 max(taus) on)."""
+        predictor and the kept command histories (the lags, the fastest lag's rate over ``rate_span`` s and, with
+        ``air``, its estimate) along the records as they were recorded (from their start, where the lags and the
+        air start at rest: the samples from 3 max(taus) on)."""
         if trainer.identifier is None:
             raise RuntimeError('fit the trainer first')
         basis, spec = trainer.basis, trainer.config.lattice
@@ -208,10 +223,11 @@ class Coverage:
         Ls = [lags(s.u, dt, taus) for s in trainer.recorded]
         B = _regress(Ls, [trainer.nn_input(s) for s in trainer.recorded], settle)
         Ps = [None if air is None else air.run(s.u, dt) for s in trainer.recorded]
-        kept = np.vstack([history(L, P, air)[settle::LAG_EVERY] for L, P in zip(Ls, Ps)])
+        last = [np.vstack([s.u[:1], s.u[:-1]]) for s in trainer.recorded]     # the command that acted before L[k]
+        kept = np.vstack([history(L, u, P, taus, air, rate_span)[settle::LAG_EVERY] for L, u, P in zip(Ls, last, Ps)])
         nodes = np.flatnonzero(excitation)
         coverage = cls(spec, nodes, excitation[nodes], taus, B, basis.x_center, basis.x_scale, e_min, kept,
-                       air=air)
+                       air=air, rate_span=rate_span)
         raw = [coverage.share(x) for L in Ls for x in lag_features(L[settle::LAG_EVERY]) @ B]
         coverage.c_train = float(np.clip(np.percentile(raw, 5), 1e-6, 1.0)) if raw else 1.0
         return coverage
@@ -237,12 +253,12 @@ class Coverage:
         return float(self._tree.query(np.asarray(h, float).reshape(-1))[0])
 
     def predictor(self) -> CommandState:
-        return CommandState(self.taus, self.B, self.m, self.air)
+        return CommandState(self.taus, self.B, self.m, self.air, self.rate_span)
 
     # --- the model file's arrays ---------------------------------------------------------------------------------
     def arrays(self) -> dict:
         return {'coverage_nodes': self.nodes, 'coverage_excitation': self.excitation.astype(np.float32),
-                'coverage_taus': self.taus, 'coverage_B': self.B, 'coverage_settings': np.array([self.e_min, self.c_train]),
+                'coverage_taus': self.taus, 'coverage_B': self.B, 'coverage_settings': np.array([self.e_min, self.c_train, self.rate_span]),
                 'coverage_lags': (np.zeros((0, len(self.taus) * self.m)) if self.histories is None
                                   else self.histories).astype(np.float32),
                 **({} if self.air is None else {'coverage_air': self.air.arrays()})}
@@ -256,15 +272,17 @@ class Coverage:
         if missing:
             raise ValueError(f'coverage arrays incomplete: {", ".join(missing)} missing')
         nodes, taus, B = arrays['coverage_nodes'], arrays['coverage_taus'], arrays['coverage_B']
-        kept = arrays['coverage_lags']
+        kept, settings = arrays['coverage_lags'], arrays['coverage_settings']
         air = AirEstimate.from_arrays(arrays['coverage_air']) if 'coverage_air' in arrays else None
+        rate_span = float(settings[2]) if settings.shape == (3,) else 0.0
+        m = (B.shape[0] - 1) // (2 * len(taus)) if B.ndim == 2 and len(taus) else 0
+        width = (B.shape[0] - 1) // 2 + (m if rate_span else 0) + (0 if air is None else air.m)
         r = len(x_center)
         if (nodes.ndim != 1 or (len(nodes) and not 0 <= nodes.min() <= nodes.max() < spec.n_nodes)
                 or taus.ndim != 1 or not len(taus) or np.any(taus <= 0) or B.ndim != 2 or B.shape[1] != r
-                or (B.shape[0] - 1) % (2 * len(taus)) or kept.ndim != 2
-                or kept.shape[1] != (B.shape[0] - 1) // 2 + (0 if air is None else air.m)
-                or arrays['coverage_settings'].shape != (2,)):
+                or (B.shape[0] - 1) % (2 * len(taus)) or kept.ndim != 2 or kept.shape[1] != width or rate_span < 0
+                or arrays['coverage_settings'].shape not in ((2,), (3,))):
             raise ValueError('coverage arrays do not fit the lattice and the basis')
         return cls(spec, nodes, arrays['coverage_excitation'], taus, B, x_center, x_scale,
                    float(arrays['coverage_settings'][0]), kept if len(kept) else None,
-                   float(arrays['coverage_settings'][1]), air)
+                   float(arrays['coverage_settings'][1]), air, rate_span)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import oscillator
-from softfd_identify.coverage import Coverage, CommandState, fit_predictor, lags
+from softfd_identify.coverage import Coverage, CommandState, fit_predictor, history, lags
 from softfd_identify.identifier import IdentifierParams
 from softfd_identify.model import ConstantModel
 from softfd_identify.rbf_lattice import LatticeSpec
@@ -92,10 +92,12 @@ def test_a_model_file_keeps_its_coverage_and_refuses_a_broken_one(trained, tmp_p
 def test_the_command_distance_is_small_on_the_training_commands_and_large_on_others(trained):
     data, _, trainer, coverage = trained
     L = lags(data.u, 0.01, coverage.taus)
-    # the kept lags are every settled training sample
-    assert max(coverage.command_distance(L[k]) for k in range(2000, 6000, 397)) < 1e-5   # float32
-    held = np.full((len(coverage.taus), 1), 0.95)                 # the training's input never held still
-    assert coverage.command_distance(held) > 0.3
+    last = np.vstack([data.u[:1], data.u[:-1]])
+    h = history(L, last, None, coverage.taus, None, coverage.rate_span)
+    # the kept histories are every settled training sample
+    assert max(coverage.command_distance(h[k]) for k in range(2000, 6000, 397)) < 1e-5   # float32
+    held = history(np.full((len(coverage.taus), 1), 0.95), [0.95], None, coverage.taus, None, coverage.rate_span)
+    assert coverage.command_distance(held) > 0.3                  # the training's input never held still
 
 
 def test_a_coverage_with_the_air_estimate_keeps_it_in_the_model_file_and_reads_a_file_without_it(trained, tmp_path):
@@ -104,7 +106,8 @@ def test_a_coverage_with_the_air_estimate_keeps_it_in_the_model_file_and_reads_a
     data, _, trainer, plain = trained
     air = AirEstimate(PneumaticParams(stall_pressure=5e4, vacuum_pressure=-5e3), (3e-5,), (7e-10,))
     coverage = Coverage.fit(trainer, air)
-    assert coverage.histories.shape[1] == len(coverage.taus) + 1 == plain.histories.shape[1] + 1
+    # m = 1: a lag per tau, the fastest lag's rate, the air
+    assert coverage.histories.shape[1] == len(coverage.taus) + 2 == plain.histories.shape[1] + 1
     model = trainer.model(air=air)
     model.save(tmp_path / 'm.npz')
     back = ConstantModel.load(tmp_path / 'm.npz').coverage
@@ -114,17 +117,50 @@ def test_a_coverage_with_the_air_estimate_keeps_it_in_the_model_file_and_reads_a
     k = 3000
     live.run(data.u[:k + 1], 0.01)
     assert back.command_distance(live.h) < 1e-5
-    # a version-3 file: the same arrays without coverage_air and the air's column, read as lags alone
+    # a version-3 file: the same arrays without coverage_air, the rate's and the air's columns and the rate
+    # span in the settings, read as lags alone
     from softfd_sim import npz_io
     arrays, metadata, _ = npz_io.load(tmp_path / 'm.npz', 'model', (4,))
     del arrays['coverage_air']
-    arrays['coverage_lags'] = arrays['coverage_lags'][:, :-1]
+    arrays['coverage_lags'] = arrays['coverage_lags'][:, :-2]
+    arrays['coverage_settings'] = arrays['coverage_settings'][:2]
     npz_io.save(tmp_path / 'v3.npz', 'model', 3, arrays, metadata)
     old = ConstantModel.load(tmp_path / 'v3.npz').coverage
-    assert old.air is None and old.predictor().air is None
-    np.testing.assert_array_equal(old.histories, plain.histories.astype(np.float32))
+    assert old.air is None and old.rate_span == 0.0 and old.predictor().air is None
+    lags_only = Coverage.fit(trainer, rate_span=0.0)
+    np.testing.assert_array_equal(old.histories, lags_only.histories.astype(np.float32))
     # histories that do not fit the lags and the air are refused
     arrays['coverage_air'] = air.arrays()
     npz_io.save(tmp_path / 'broken.npz', 'model', 4, arrays, metadata)
     with pytest.raises(FileFormatError, match='coverage arrays do not fit'):
         ConstantModel.load(tmp_path / 'broken.npz')
+
+
+@pytest.mark.parametrize('rate_span', [0.0, 0.3])
+def test_the_commands_rate_tells_two_orbits_apart_that_join_without_a_jump(rate_span):
+    from softfd_identify.coverage import TAUS
+    dt, taus = 0.01, np.asarray(TAUS)
+    t = dt * np.arange(4000)
+    fast = 0.3 * np.sin(2 * np.pi * t / 2.0)[:, None]              # the trained orbit: period 2 s, 40 s
+    L = lags(fast, dt, taus)
+    last = np.vstack([fast[:1], fast[:-1]])
+    kept = history(L, last, None, taus, None, rate_span)[900:]
+    spec = LatticeSpec(2, 5, 0.5, 1e-6)
+    coverage = Coverage(spec, np.array([0]), np.array([10.0]), taus, np.zeros((1 + 2 * len(taus), 2)),
+                        np.zeros(2), np.ones(2), histories=kept, rate_span=rate_span)
+    # at 40 s (phase 0) the task changes to the same orbit four times slower: the command goes on without a jump
+    slow = 0.3 * np.sin(2 * np.pi * t[:100] / 8.0)[:, None]
+    U = np.vstack([fast, slow])
+    state = coverage.predictor()
+    state.reset(U[0])
+    distance = []
+    for k, u in enumerate(U):
+        state.step(u, dt)
+        if k >= 3999:
+            distance.append(coverage.command_distance(state.h))
+    assert max(distance[:1]) < 1e-3                                 # on the trained orbit up to the change
+    left = next((k * dt for k, d in enumerate(distance) if d > 0.05), np.inf)
+    if rate_span:
+        assert left <= 0.1                          # the rate changed by 0.7 u/s: out of reach within 0.1 s
+    else:
+        assert left > 0.2                           # the lags alone keep the old orbit in reach
