@@ -25,14 +25,16 @@ carries its coverage, learned from the training run:
   the reduced state from the command history alone (it converges in about 3 max(taus) from any start).
 
 - **the commands' history the training saw**: along the training, every ``LAG_EVERY`` samples, the history
-  vector h = [L, a]: the lagged commands L (above, units of u) and the chambers' air a the pump law gives from
-  the same commands (`softfd_identify.air_estimate`, units of the stall pressure: the air remembers a closed
-  valve or a slow leak long after the lags forgot); `command_distance` is the distance from the current h to
-  the nearest of them. The reduced state hides the chambers' pressures: the same state reached with another
+  vector h = [L, T dL_0/dt, a]: the lagged commands L (above, units of u), the fastest lag's rate over
+  ``rate_span`` T = 0.3 s (T (u - L_0) / tau_0: two orbits that join without a jump differ in the command's
+  rate at once, in the lags only later), and the chambers' air a the pump law gives from the same commands
+  (`softfd_identify.air_estimate`, units of the stall pressure: the air remembers a closed valve or a slow
+  leak long after the lags forgot); `command_distance` is the distance from the current h to the nearest of
+  them. The reduced state hides the chambers' pressures: the same state reached with another
   command history is another point of the plant's true state space, on which the model was not trained. So a
-  sample is judged only where both c(x) and this distance say so. The fastest lag (0.1 s) leaves a task's
-  history within a few samples of a change of task, before the model of the task that ended judges the new
-  one (docs/fault_detection.md section 10).
+  sample is judged only where both c(x) and this distance say so. The fastest lag (0.1 s) and its rate leave
+  a task's history within a few samples of a change of task, before the model of the task that ended judges
+  the new one (docs/fault_detection.md section 10).
 
 `Coverage.fit(trainer, air)` learns all three from a fitted `Trainer`; `judge(x)` gives c;
 `CommandState` runs the predictor, the lags and the air estimate live. A model file stores the arrays (`softfd_identify.model`).
