@@ -94,7 +94,7 @@ def main(argv=None) -> int:
         alarms, peak = replay(model, config, healthy, offset, dt)
         delays = {m[0]: [] for m in modes}
         for (m, onset), branch in zip(keys, runs):
-            times, _ = replay(model, config, joined(base, branch, onset), offset, dt)
+            times, _ = replay(model, config, joined(base, branch), offset, dt)
             after = [t for t in times if t >= onset]
             early = [t for t in times if t < onset]                  # a false alarm before the onset: no delay
             delays[m[0]].append(None if not after or early else round(float(after[0] - onset), 3))

@@ -170,7 +170,7 @@ def main(argv=None) -> int:
         for k, ((m, onset, magnitude), fault, run) in enumerate(zip(draws, faults, runs), start=1):
             answers = []
             for name, noise in evidence.items():
-                t_d, diagnosis, _ = replay(model, config, bank, iso, joined(healthy, run, onset), dt, noise,
+                t_d, diagnosis, _ = replay(model, config, bank, iso, joined(healthy, run), dt, noise,
                                            1000 * seed + k)       # each run its own pressure-noise draw
                 unseen = magnitude == 0.5 and m == UNKNOWN_MODE
                 answer = None if diagnosis is None else (mode_name(diagnosis.mode) if diagnosis.mode else 'unknown')

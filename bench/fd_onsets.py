@@ -151,7 +151,7 @@ def main(argv=None) -> int:
             delays, exact = [], []
             for onset in onsets:
                 branch = branches[(kind, float(onset))]
-                t_d, _ = replay(model, config, joined(healthy, branch, onset), dt)
+                t_d, _ = replay(model, config, joined(healthy, branch), dt)
                 delays.append(None if t_d is None else round(float(t_d - onset), 3))
                 e = exact_model_delay(healthy, branch, onset, th, config.window_length, dt)
                 exact.append(None if e is None else round(float(e), 3))

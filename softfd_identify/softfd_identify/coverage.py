@@ -25,14 +25,14 @@ carries its coverage, learned from the training run:
   the reduced state from the command history alone (it converges in about 3 max(taus) from any start).
 
 - **the commands' history the training saw**: along the training, every ``LAG_EVERY`` samples, the history
-  vector h = [L, T dL_0/dt, a]: the lagged commands L (above, units of u), the fastest lag's rate over
-  ``rate_span`` T = 0.3 s (T (u - L_0) / tau_0: two orbits that join without a jump differ in the command's
-  rate at once, in the lags only later), and the chambers' air a the pump law gives from the same commands
+  vector h = [L, T du/dt, a]: the lagged commands L (above, units of u), the commands' rate over ``rate_span``
+  T = 0.6 s as the two fastest lags give it (T (L_0 - L_1) / (tau_1 - tau_0): two orbits that join without a
+  jump differ in the command's rate within a fast lag, in the lags themselves only later), and the chambers' air a the pump law gives from the same commands
   (`softfd_identify.air_estimate`, units of the stall pressure: the air remembers a closed valve or a slow
   leak long after the lags forgot); `command_distance` is the distance from the current h to the nearest of
   them. The reduced state hides the chambers' pressures: the same state reached with another
   command history is another point of the plant's true state space, on which the model was not trained. So a
-  sample is judged only where both c(x) and this distance say so. The fastest lag (0.1 s) and its rate leave
+  sample is judged only where both c(x) and this distance say so. The fastest lag (0.1 s) and the rate leave
   a task's history within a few samples of a change of task, before the model of the task that ended judges
   the new one (docs/fault_detection.md section 10).
 
@@ -53,9 +53,9 @@ TAUS = (0.1, 0.3, 1.0, 3.0)   # s: the predictor's command lags (0.1: a change o
 LAG_EVERY = 1                 # training samples between the kept histories: every one (the 0.1 s lag moves
                               # 0.1 u of a full step in one 10 ms sample; every 10th left a trained task's own
                               # run beyond 0.1 2.5 % of the time, and never judged for a whole window)
-RATE_SPAN = 0.3               # s: the history holds the fastest lag's rate over it (a change of task between two
-                              # orbits that join without a jump changes the command's rate at once: 0.5 u/s
-                              # moves h by 0.15, three times max_command_distance)
+RATE_SPAN = 0.6               # s: the history holds the commands' rate over it: where two orbits join without a
+                              # jump, a rate changed by 0.5 u/s moves h beyond 0.05 within 0.2 s (the lags alone:
+                              # after 0.4 s); a command a sample late moves it by < 0.005 on the fastest orbit
 E_MIN = 3.0                   # learning exponent at which a node counts as trained (exp(-3): 5 % error left)
 RIDGE = 1e-6                  # of the predictor's regression, relative to the features' scale
 ARRAYS = ('coverage_nodes', 'coverage_excitation', 'coverage_taus', 'coverage_B', 'coverage_settings',
@@ -80,14 +80,14 @@ def lag_features(L: np.ndarray) -> np.ndarray:
     return np.concatenate([np.ones((*flat.shape[:-1], 1)), flat, flat * flat], axis=-1)
 
 
-def history(L: np.ndarray, u: np.ndarray, P: np.ndarray | None, taus, air: AirEstimate | None,
-            rate_span: float) -> np.ndarray:
+def history(L: np.ndarray, P: np.ndarray | None, taus, air: AirEstimate | None, rate_span: float) -> np.ndarray:
     """The history vectors h (..., len(taus) m [+ m] [+ m]) of lagged commands L (..., len(taus), m), with a
-    ``rate_span`` (s, > 0) the fastest lag's rate over it, rate_span (u - L_taus[0]) / taus[0] for the command u
-    (..., m) that last acted, and with an ``air`` estimate its pressures P (..., m) (module docstring)."""
+    ``rate_span`` (s, > 0) the commands' rate the two fastest lags give times it, rate_span (L_0 - L_1) /
+    (tau_1 - tau_0) (exact on a ramp, smooth: a command late by a sample moves it by 1 % of the rate's range),
+    and with an ``air`` estimate its pressures P (..., m) (module docstring)."""
     parts = [L.reshape(*L.shape[:-2], -1)]
     if rate_span:
-        parts.append(rate_span * (np.asarray(u, float) - L[..., 0, :]) / taus[0])
+        parts.append(rate_span * (L[..., 0, :] - L[..., 1, :]) / (taus[1] - taus[0]))
     if air is not None:
         parts.append(air.features(P))
     return np.concatenate(parts, axis=-1)
@@ -101,13 +101,11 @@ class CommandState:
         self.taus, self.B, self.m, self.air = np.asarray(taus, float), np.asarray(B, float), m, air
         self.rate_span = rate_span
         self.L = None
-        self.u = None          # the command that last acted (m,)
         self.p = None          # the air estimate's gauge pressures (m,), Pa
 
     def reset(self, u) -> None:
         """Lags at rest on the command u (m,) (held for ever), the air at rest (ambient: `AirEstimate.start`)."""
         self.L = np.tile(np.asarray(u, float), (len(self.taus), 1))
-        self.u = np.asarray(u, float)
         self.p = None if self.air is None else self.air.start()
 
     def step(self, u, dt: float) -> None:
@@ -117,7 +115,6 @@ class CommandState:
             self.reset(u)
         a = 1.0 - np.exp(-dt / self.taus)[:, None]
         self.L = self.L + a * (u - self.L)
-        self.u = u
         if self.air is not None:
             self.p = self.air.step(self.p, u, dt)
 
@@ -129,13 +126,13 @@ class CommandState:
     @property
     def h(self) -> np.ndarray:
         """The command history vector (module docstring) that `Coverage.command_distance` measures."""
-        return history(self.L, self.u, self.p, self.taus, self.air, self.rate_span)
+        return history(self.L, self.p, self.taus, self.air, self.rate_span)
 
     def run(self, U: np.ndarray, dt: float) -> np.ndarray:
         """Predicted states (k, r) along commands U (k, m) on a grid of step dt, from rest on U[0] (`lags`)."""
         U = np.asarray(U, float)
         L = lags(U, dt, self.taus)
-        self.L, self.u = L[-1], U[max(len(U) - 2, 0)]
+        self.L = L[-1]
         self.p = None if self.air is None else self.air.run(U, dt)[-1]
         return lag_features(L) @ self.B
 
@@ -225,8 +222,7 @@ class Coverage:
         Ls = [lags(s.u, dt, taus) for s in trainer.recorded]
         B = _regress(Ls, [trainer.nn_input(s) for s in trainer.recorded], settle)
         Ps = [None if air is None else air.run(s.u, dt) for s in trainer.recorded]
-        last = [np.vstack([s.u[:1], s.u[:-1]]) for s in trainer.recorded]     # the command that acted before L[k]
-        kept = np.vstack([history(L, u, P, taus, air, rate_span)[settle::LAG_EVERY] for L, u, P in zip(Ls, last, Ps)])
+        kept = np.vstack([history(L, P, taus, air, rate_span)[settle::LAG_EVERY] for L, P in zip(Ls, Ps)])
         nodes = np.flatnonzero(excitation)
         coverage = cls(spec, nodes, excitation[nodes], taus, B, basis.x_center, basis.x_scale, e_min, kept,
                        air=air, rate_span=rate_span)

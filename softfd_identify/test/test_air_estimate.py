@@ -63,9 +63,9 @@ def test_air_held_by_closed_valves_leaks_at_the_leak_rate_while_the_lags_forget(
     # the lags have forgotten the inflation (the 3 s lag at 0.7 %), the history has not: a hold of u = 0 from
     # rest is within 0.01 in the lags alone, far more with the air
     L = lags(U, dt, TAUS)
-    rest = history(np.zeros((len(TAUS), 3)), np.zeros(3), np.zeros(3), TAUS, SHIPPED_AIR, 0.0)
+    rest = history(np.zeros((len(TAUS), 3)), np.zeros(3), TAUS, SHIPPED_AIR, 0.0)
     assert np.linalg.norm(L[-1]) < 0.01
-    assert np.linalg.norm(history(L[-1], U[-1], compliant[-1], TAUS, SHIPPED_AIR, 0.0) - rest) > 0.5
+    assert np.linalg.norm(history(L[-1], compliant[-1], TAUS, SHIPPED_AIR, 0.0) - rest) > 0.5
 
 
 def test_an_air_estimate_round_trips_through_its_array_and_refuses_bad_parameters(tmp_path):

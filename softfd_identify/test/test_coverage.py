@@ -92,11 +92,10 @@ def test_a_model_file_keeps_its_coverage_and_refuses_a_broken_one(trained, tmp_p
 def test_the_command_distance_is_small_on_the_training_commands_and_large_on_others(trained):
     data, _, trainer, coverage = trained
     L = lags(data.u, 0.01, coverage.taus)
-    last = np.vstack([data.u[:1], data.u[:-1]])
-    h = history(L, last, None, coverage.taus, None, coverage.rate_span)
+    h = history(L, None, coverage.taus, None, coverage.rate_span)
     # the kept histories are every settled training sample
     assert max(coverage.command_distance(h[k]) for k in range(2000, 6000, 397)) < 1e-5   # float32
-    held = history(np.full((len(coverage.taus), 1), 0.95), [0.95], None, coverage.taus, None, coverage.rate_span)
+    held = history(np.full((len(coverage.taus), 1), 0.95), None, coverage.taus, None, coverage.rate_span)
     assert coverage.command_distance(held) > 0.3                  # the training's input never held still
 
 
@@ -136,15 +135,14 @@ def test_a_coverage_with_the_air_estimate_keeps_it_in_the_model_file_and_reads_a
         ConstantModel.load(tmp_path / 'broken.npz')
 
 
-@pytest.mark.parametrize('rate_span', [0.0, 0.3])
+@pytest.mark.parametrize('rate_span', [0.0, 0.6])
 def test_the_commands_rate_tells_two_orbits_apart_that_join_without_a_jump(rate_span):
     from softfd_identify.coverage import TAUS
     dt, taus = 0.01, np.asarray(TAUS)
     t = dt * np.arange(4000)
     fast = 0.3 * np.sin(2 * np.pi * t / 2.0)[:, None]              # the trained orbit: period 2 s, 40 s
     L = lags(fast, dt, taus)
-    last = np.vstack([fast[:1], fast[:-1]])
-    kept = history(L, last, None, taus, None, rate_span)[900:]
+    kept = history(L, None, taus, None, rate_span)[900:]
     spec = LatticeSpec(2, 5, 0.5, 1e-6)
     coverage = Coverage(spec, np.array([0]), np.array([10.0]), taus, np.zeros((1 + 2 * len(taus), 2)),
                         np.zeros(2), np.ones(2), histories=kept, rate_span=rate_span)
@@ -161,6 +159,19 @@ def test_the_commands_rate_tells_two_orbits_apart_that_join_without_a_jump(rate_
     assert max(distance[:1]) < 1e-3                                 # on the trained orbit up to the change
     left = next((k * dt for k, d in enumerate(distance) if d > 0.05), np.inf)
     if rate_span:
-        assert left <= 0.1                          # the rate changed by 0.7 u/s: out of reach within 0.1 s
+        assert left <= 0.2                          # the rate changed by 0.7 u/s: out of reach within 0.2 s
     else:
-        assert left > 0.2                           # the lags alone keep the old orbit in reach
+        assert left > 0.3                           # the lags alone keep the old orbit in reach
+
+
+def test_a_command_a_sample_late_moves_the_history_by_a_hundredth_of_the_rates_range():
+    from softfd_identify.coverage import RATE_SPAN, TAUS
+    dt, taus = 0.01, np.asarray(TAUS)
+    t = dt * np.arange(1500)
+    U = np.sin(2 * np.pi * t / 2.0)[:, None]                        # the fastest orbit's command: 3.1 u/s at most
+    late = U.copy()
+    late[1000] = late[999]                                           # one command held a sample too long
+    h, h_late = (history(lags(u, dt, taus), None, taus, None, RATE_SPAN) for u in (U, late))
+    rate_range = RATE_SPAN * 2 * np.pi / 2.0 * 2                     # the rate feature spans +-T du/dt
+    assert np.abs(h_late - h).max() < 0.01 * rate_range
+    assert np.abs(h_late - h).max() < 0.05 / 2                       # well within max_command_distance

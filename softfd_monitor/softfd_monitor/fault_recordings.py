@@ -90,7 +90,7 @@ def fault_runs(plan, tasks: list, cache: Path, after: float, seed: int, first_on
             healthy, runs = branches(plan, seed, faults, after, Path(cache), program=task.program)
             arrays = {'tip_effect': np.array([tip_effect(healthy, branch) for branch in runs])}
             for j, (branch, onset) in enumerate(zip(runs, onsets)):
-                arrays.update({f'{j}_{key}': v for key, v in joined(healthy, branch, onset).items()})
+                arrays.update({f'{j}_{key}': v for key, v in joined(healthy, branch).items()})
             np.savez(path, onsets=np.array(onsets), **arrays)
         data = dict(np.load(path))
         out[task.name] = [FaultRun(mode, float(data['onsets'][j]),

@@ -126,10 +126,13 @@ def branches(plan: Plan, seed: int, faults: list[Fault], after: float, folder: P
     return run.arrays(), [dict(np.load(paths[i])) for i in range(len(faults))]
 
 
-def joined(healthy: dict, branch: dict, onset: float) -> dict:
-    """The healthy series up to the onset, then the branch's (``t``, ``u``, ``t_y``, ``y``, and ``p`` where
-    both have it)."""
-    i, j = np.searchsorted(healthy['t'], onset - 1e-9), np.searchsorted(healthy['t_y'], onset - 1e-9)
+def joined(healthy: dict, branch: dict) -> dict:
+    """The healthy series up to the branch's fork, then the branch's (``t``, ``u``, ``t_y``, ``y``, and ``p``
+    where both have it): every healthy sample stamped before the branch's first (the fork comes at the first
+    step end at or after the onset, so the healthy step that ended there is the last before the fault; cut at the
+    onset, it was lost: a 20 ms hole in the commands at every fork)."""
+    i = np.searchsorted(healthy['t'], branch['t'][0] - 1e-9)
+    j = np.searchsorted(healthy['t_y'], branch['t_y'][0] - 1e-9) if len(branch['t_y']) else len(healthy['t_y'])
     return {'t': np.r_[healthy['t'][:i], branch['t']], 'u': np.vstack([healthy['u'][:i], branch['u']]),
             't_y': np.r_[healthy['t_y'][:j], branch['t_y']], 'y': np.vstack([healthy['y'][:j], branch['y']]),
             **({'p': np.vstack([healthy['p'][:i], branch['p']])} if 'p' in healthy and 'p' in branch else {})}

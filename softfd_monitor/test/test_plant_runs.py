@@ -1,5 +1,5 @@
 """plant_runs.branches: each faulty run is the healthy run up to its onset and its own fault after it, whatever
-the number of children running at once; `joined` puts the two together at the onset."""
+the number of children running at once; `joined` puts the two together at the fork."""
 
 import multiprocessing
 import os
@@ -57,11 +57,13 @@ def test_a_fault_changes_its_branch_and_only_after_its_onset(runs):
     for fault, run in zip(FAULTS, faulty):
         i = np.searchsorted(healthy['t'], fault.onset + 0.01 - 1e-9)
         assert not np.allclose(run['p'], healthy['p'][i:i + 15], rtol=0, atol=1e-3)   # Pa: the fault acted
-    # the same healthy history up to the onset: the joined series is the healthy one before it
-    s = joined(healthy, faulty[0], FAULTS[0].onset)
-    n = np.searchsorted(healthy['t'], FAULTS[0].onset - 1e-9)
+    # the same healthy history up to the fork: the joined series is the healthy one before it, with no hole
+    s = joined(healthy, faulty[0])
+    n = np.searchsorted(healthy['t'], faulty[0]['t'][0] - 1e-9)
     np.testing.assert_array_equal(s['u'][:n], healthy['u'][:n])
     np.testing.assert_array_equal(s['t'][n:], faulty[0]['t'])
+    np.testing.assert_allclose(np.diff(s['t']), 0.01, atol=1e-9)        # every step once
+    assert s['t'][n - 1] >= FAULTS[0].onset - 1e-9                     # the step that ended at the onset is kept
 
 
 def test_two_children_at_once_give_what_one_at_a_time_gives(runs):
