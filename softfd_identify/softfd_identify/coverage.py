@@ -174,16 +174,16 @@ class Coverage:
     histories: np.ndarray | None = None   # (k, len(taus) m [+ m] [+ m]): the training's h (None: not judged)
     c_train: float = 1.0               # the raw share's 5th percentile along the training (the normalisation)
     air: AirEstimate | None = None
-    rate_span: float = 0.0             # s: the fastest lag's rate over it in h (0: none, a file before version 4)
+    rate_span: float = 0.0             # s: h holds the commands' rate times it (0: not, a file before version 4)
 
     def __post_init__(self):
         self.nodes = np.asarray(self.nodes, np.int64)
         self.excitation = np.asarray(self.excitation, float)
         self.taus, self.B = np.asarray(self.taus, float), np.asarray(self.B, float)
         if (self.nodes.shape != self.excitation.shape or np.any(self.excitation < 0) or not self.e_min > 0
-                or not 0 < self.c_train <= 1):
+                or not 0 < self.c_train <= 1 or self.rate_span < 0 or (self.rate_span and len(self.taus) < 2)):
             raise ValueError('coverage: nodes and excitation must match, excitation >= 0, e_min > 0, '
-                             '0 < c_train <= 1')
+                             '0 < c_train <= 1, rate_span >= 0 (> 0 needs two lags)')
         self._lattice = RBFLattice(self.spec)
         self._trained = np.zeros(self.spec.n_nodes, np.float32)     # min(1, e_i / e_min), dense
         self._trained[self.nodes] = np.minimum(1.0, self.excitation / self.e_min)
