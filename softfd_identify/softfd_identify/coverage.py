@@ -27,9 +27,9 @@ carries its coverage, learned from the training run:
 - **the commands' history the training saw**: along the training, every ``LAG_EVERY`` samples, the history
   vector h = [L, T du/dt, a]: the lagged commands L (above, units of u), the commands' rate over ``rate_span``
   T = 0.6 s as the two fastest lags give it (T (L_0 - L_1) / (tau_1 - tau_0): two orbits that join without a
-  jump differ in the command's rate within a fast lag, in the lags themselves only later), and the chambers' air a the pump law gives from the same commands
-  (`softfd_identify.air_estimate`, units of the stall pressure: the air remembers a closed valve or a slow
-  leak long after the lags forgot); `command_distance` is the distance from the current h to the nearest of
+  jump differ in the command's rate within a fast lag, in the lags themselves only later), and the chambers'
+  air a the pump law gives from the same commands (`softfd_identify.air_estimate`, units of the stall
+  pressure: the air remembers a closed valve or a slow leak long after the lags forgot); `command_distance` is the distance from the current h to the nearest of
   them. The reduced state hides the chambers' pressures: the same state reached with another
   command history is another point of the plant's true state space, on which the model was not trained. So a
   sample is judged only where both c(x) and this distance say so. The fastest lag (0.1 s) and the rate leave
@@ -37,7 +37,8 @@ carries its coverage, learned from the training run:
   the new one (docs/fault_detection.md section 10).
 
 `Coverage.fit(trainer, air)` learns all three from a fitted `Trainer`; `judge(x)` gives c;
-`CommandState` runs the predictor, the lags and the air estimate live. A model file stores the arrays (`softfd_identify.model`).
+`CommandState` runs the predictor, the lags and the air estimate live. A model file stores the arrays
+(`softfd_identify.model`).
 """
 
 from __future__ import annotations
@@ -78,6 +79,11 @@ def lag_features(L: np.ndarray) -> np.ndarray:
     """phi (..., 1 + 2 L.size) of the lagged commands L (..., len(taus), m)."""
     flat = L.reshape(*L.shape[:-2], -1)
     return np.concatenate([np.ones((*flat.shape[:-1], 1)), flat, flat * flat], axis=-1)
+
+
+def history_width(taus, m: int, air: AirEstimate | None, rate_span: float) -> int:
+    """The length of a history vector h (`history`): len(taus) m lags, m rates with a ``rate_span``, m air."""
+    return len(taus) * m + (m if rate_span else 0) + (0 if air is None else air.m)
 
 
 def history(L: np.ndarray, P: np.ndarray | None, taus, air: AirEstimate | None, rate_span: float) -> np.ndarray:
@@ -191,10 +197,10 @@ class Coverage:
         if self.histories is not None:
             from scipy.spatial import cKDTree
             self.histories = np.asarray(self.histories, float).reshape(len(self.histories), -1)
-            width = len(self.taus) * self.m + (self.m if self.rate_span else 0) + (0 if self.air is None else self.air.m)
+            width = history_width(self.taus, self.m, self.air, self.rate_span)
             if self.histories.shape[1] != width:
-                raise ValueError(f'coverage: histories of {self.histories.shape[1]} numbers, the lags and air '
-                                 f'need {width}')
+                raise ValueError(f'coverage: histories of {self.histories.shape[1]} numbers, the lags, rate and '
+                                 f'air need {width}')
             self._tree = cKDTree(self.histories)
 
     @property
@@ -205,7 +211,7 @@ class Coverage:
     def fit(cls, trainer, air: AirEstimate | None = None, taus=TAUS, e_min: float = E_MIN,
             rate_span: float = RATE_SPAN) -> 'Coverage':
         """From a fitted `Trainer`: the learning exponents along the series it trained on (after its skip), the
-        predictor and the kept command histories (the lags, the fastest lag's rate over ``rate_span`` s and, with
+        predictor and the kept command histories (the lags, the commands' rate times ``rate_span`` s and, with
         ``air``, its estimate) along the records as they were recorded (from their start, where the lags and the
         air start at rest: the samples from 3 max(taus) on)."""
         if trainer.identifier is None:
@@ -257,8 +263,8 @@ class Coverage:
     def arrays(self) -> dict:
         return {'coverage_nodes': self.nodes, 'coverage_excitation': self.excitation.astype(np.float32),
                 'coverage_taus': self.taus, 'coverage_B': self.B, 'coverage_settings': np.array([self.e_min, self.c_train, self.rate_span]),
-                'coverage_lags': (np.zeros((0, len(self.taus) * self.m)) if self.histories is None
-                                  else self.histories).astype(np.float32),
+                'coverage_lags': (np.zeros((0, history_width(self.taus, self.m, self.air, self.rate_span)))
+                                  if self.histories is None else self.histories).astype(np.float32),
                 **({} if self.air is None else {'coverage_air': self.air.arrays()})}
 
     @classmethod
@@ -274,7 +280,7 @@ class Coverage:
         air = AirEstimate.from_arrays(arrays['coverage_air']) if 'coverage_air' in arrays else None
         rate_span = float(settings[2]) if settings.shape == (3,) else 0.0
         m = (B.shape[0] - 1) // (2 * len(taus)) if B.ndim == 2 and len(taus) else 0
-        width = (B.shape[0] - 1) // 2 + (m if rate_span else 0) + (0 if air is None else air.m)
+        width = history_width(taus, m, air, rate_span)
         r = len(x_center)
         if (nodes.ndim != 1 or (len(nodes) and not 0 <= nodes.min() <= nodes.max() < spec.n_nodes)
                 or taus.ndim != 1 or not len(taus) or np.any(taus <= 0) or B.ndim != 2 or B.shape[1] != r

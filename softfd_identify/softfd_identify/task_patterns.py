@@ -12,8 +12,8 @@ the pattern in force recalled at run time.
 **Recall by the commands, never by the residual.** The literature recalls the pattern whose model
 synchronises best with the measurement (the smallest residual); a fault changes the measurement, so a
 faulty trunk would be "recognised" as the pattern that fits its fault best. Here the pattern in force is the
-one whose training saw the present command history: the distance from the history h (the lagged commands
-and the chambers' air the pump law gives from them: `softfd_identify.coverage`) to the nearest of its
+one whose training saw the present command history: the distance from the history h (the lagged commands,
+their rate and the chambers' air the pump law gives from them: `softfd_identify.coverage`) to the nearest of its
 training (`Coverage.command_distance`), which no fault of the plant changes. `recall` keeps the pattern in force while
 its distance stays within the limit (a pattern does not flicker to a neighbour that happens to be nearer) and
 otherwise takes the nearest within it; beyond the limit of every pattern, none: the monitor cannot judge.
@@ -66,9 +66,10 @@ class TaskPatterns:
             if tuple(model.coverage.taus) != tuple(self.models[0].coverage.taus):
                 raise ValueError(f'task pattern {name!r}: its command lags {list(model.coverage.taus)} differ '
                                  f'from {self.names[0]!r}\'s {list(self.models[0].coverage.taus)}')
-            if model.coverage.air != self.models[0].coverage.air:
-                raise ValueError(f'task pattern {name!r}: its air estimate differs from {self.names[0]!r}\'s '
-                                 '(train every task with one --air)')
+            if (model.coverage.air, model.coverage.rate_span) != (self.models[0].coverage.air,
+                                                                  self.models[0].coverage.rate_span):
+                raise ValueError(f'task pattern {name!r}: its command history (air estimate, rate) differs from '
+                                 f'{self.names[0]!r}\'s (train every task with this softfd and one --air)')
         bases = {model.basis_id for model in self.models}
         if len(bases) != 1:
             raise ValueError(f'task patterns on different POD bases: {sorted(bases)} (train every task on one '

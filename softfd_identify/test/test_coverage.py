@@ -128,6 +128,11 @@ def test_a_coverage_with_the_air_estimate_keeps_it_in_the_model_file_and_reads_a
     assert old.air is None and old.rate_span == 0.0 and old.predictor().air is None
     lags_only = Coverage.fit(trainer, rate_span=0.0)
     np.testing.assert_array_equal(old.histories, lags_only.histories.astype(np.float32))
+    # a coverage that keeps no histories writes an empty array of their width, and reads back without them
+    bare = ConstantModel.load(tmp_path / 'm.npz')
+    bare.coverage.histories = None
+    bare.save(tmp_path / 'bare.npz')
+    assert ConstantModel.load(tmp_path / 'bare.npz').coverage.histories is None
     # histories that do not fit the lags and the air are refused
     arrays['coverage_air'] = air.arrays()
     npz_io.save(tmp_path / 'broken.npz', 'model', 4, arrays, metadata)

@@ -53,6 +53,12 @@ def test_malformed_patterns_are_refused_naming_the_problem(tmp_path):
         TaskPatterns([('rest', held_model([0, 0, 0])), ('rest', held_model([0.5, 0, 0]))])
     with pytest.raises(ValueError, match='different POD bases'):
         TaskPatterns([('rest', held_model([0, 0, 0])), ('push', held_model([0.5, 0, 0], 'basis-b'))])
+    rated = held_model([0.5, 0, 0])                          # its history also holds the commands' rate
+    c = rated.coverage
+    rated.coverage = Coverage(c.spec, c.nodes, c.excitation, c.taus, c.B, c.x_center, c.x_scale,
+                              histories=np.hstack([c.histories, np.zeros((len(c.histories), 3))]), rate_span=0.6)
+    with pytest.raises(ValueError, match=r"'rest': its command history \(air estimate, rate\) differs from 'push'"):
+        TaskPatterns([('rest', held_model([0, 0, 0])), ('push', rated)])
     bare = held_model([0, 0, 0])
     bare.coverage = None
     with pytest.raises(ValueError, match="'rest': its model has no coverage"):
